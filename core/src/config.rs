@@ -1,0 +1,451 @@
+//! The controller's configuration, kept apart from its learned state, and its one-time validation.
+//!
+//! [`ControllerConfig::validate`] checks every value once (finite, weights symmetric positive
+//! definite, rates in range, limits consistent) and returns a [`ConfigError`] naming the field; a
+//! validated configuration lets the tick run without ever failing.
+
+use core::fmt;
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::learner::LearningSettings;
+use crate::linalg::{all_finite, c, is_spd, is_symmetric};
+use crate::optimizer::OptimizerConfig;
+use crate::safety::{ActuatorConfig, SafetyConfig};
+use crate::tracker::TrackerConfig;
+
+/// Which loops run (the paper's operating modes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Mode {
+    /// Standalone tracker (STA1 / STA2): `U_T = C_k`.
+    TrackerOnly,
+    /// Optimized tracker (OTA1 / OTA2): `U_T = U_k + C_k`, both loops learning.
+    TrackerAndOptimizer,
+}
+
+/// The whole configuration of a controller with N states, M controls, a D = N + M state critic,
+/// NE error samples, NC past tracker commands, NS = NE + NC tracker inputs and a DE = NS + 1
+/// tracker critic.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerConfig<
+    T,
+    const N: usize,
+    const M: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+> {
+    /// Tracker only or tracker plus optimizer.
+    pub mode: Mode,
+    /// The tracker loop.
+    pub tracker: TrackerConfig<T, NE, NC, NS, DE>,
+    /// The optimizer loop (unused in [`Mode::TrackerOnly`], but still validated).
+    pub optimizer: OptimizerConfig<T, N, M, D>,
+    /// How the scalar tracker command C enters the M controls: `U_T = U + allocation C`.
+    pub tracker_allocation: SVector<T, M>,
+    /// Saturation and rate limit of the command.
+    pub actuator: ActuatorConfig<T, M>,
+    /// Input ranges and the safe command.
+    pub safety: SafetyConfig<T, N, M>,
+}
+
+/// Why a configuration was rejected; the string names the field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ConfigError {
+    /// A value is NaN or infinite.
+    NonFinite(&'static str),
+    /// A matrix that must be symmetric positive definite is not.
+    NotSymmetricPositiveDefinite(&'static str),
+    /// A learning rate is outside (0, 1).
+    RateOutOfRange(&'static str),
+    /// A value is outside its allowed range (discount, guard, limit, scale, index, allocation).
+    OutOfRange(&'static str),
+    /// A lower bound is above its upper bound, or a value is outside the bounds it must respect.
+    InvalidRange(&'static str),
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConfigError::NonFinite(field) => write!(f, "{field}: value is not finite"),
+            ConfigError::NotSymmetricPositiveDefinite(field) => {
+                write!(f, "{field}: matrix is not symmetric positive definite")
+            }
+            ConfigError::RateOutOfRange(field) => write!(f, "{field}: learning rate must lie in (0, 1)"),
+            ConfigError::OutOfRange(field) => write!(f, "{field}: value out of range"),
+            ConfigError::InvalidRange(field) => write!(f, "{field}: lower bound above upper bound"),
+        }
+    }
+}
+
+impl core::error::Error for ConfigError {}
+
+fn finite<T: RealField + Copy, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+    field: &'static str,
+) -> Result<(), ConfigError> {
+    if all_finite(m) { Ok(()) } else { Err(ConfigError::NonFinite(field)) }
+}
+
+fn finite_scalar<T: RealField + Copy>(x: T, field: &'static str) -> Result<(), ConfigError> {
+    if x.is_finite() { Ok(()) } else { Err(ConfigError::NonFinite(field)) }
+}
+
+fn spd<T: RealField + Copy, const D: usize>(
+    m: &SMatrix<T, D, D>,
+    field: &'static str,
+) -> Result<(), ConfigError> {
+    finite(m, field)?;
+    if is_spd(m) { Ok(()) } else { Err(ConfigError::NotSymmetricPositiveDefinite(field)) }
+}
+
+fn rate<T: RealField + Copy>(x: T, field: &'static str) -> Result<(), ConfigError> {
+    finite_scalar(x, field)?;
+    if x > T::zero() && x < T::one() { Ok(()) } else { Err(ConfigError::RateOutOfRange(field)) }
+}
+
+/// Field names of one loop, so errors say which loop they are about.
+struct LoopFields {
+    critic_rate: &'static str,
+    actor_rate: &'static str,
+    discount: &'static str,
+    guard: &'static str,
+    critic_limit: &'static str,
+    gain_limit: &'static str,
+    initial_critic: &'static str,
+    initial_gain: &'static str,
+}
+
+fn learning<T: RealField + Copy>(s: &LearningSettings<T>, f: &LoopFields) -> Result<(), ConfigError> {
+    rate(s.critic.rate, f.critic_rate)?;
+    rate(s.actor_rate, f.actor_rate)?;
+    finite_scalar(s.critic.discount, f.discount)?;
+    if !(s.critic.discount > T::zero() && s.critic.discount <= T::one()) {
+        return Err(ConfigError::OutOfRange(f.discount));
+    }
+    finite_scalar(s.control_guard, f.guard)?;
+    if s.control_guard < T::zero() {
+        return Err(ConfigError::OutOfRange(f.guard));
+    }
+    finite_scalar(s.critic_limit, f.critic_limit)?;
+    if s.critic_limit <= T::zero() {
+        return Err(ConfigError::OutOfRange(f.critic_limit));
+    }
+    finite_scalar(s.gain_limit, f.gain_limit)?;
+    if s.gain_limit <= T::zero() {
+        return Err(ConfigError::OutOfRange(f.gain_limit));
+    }
+    Ok(())
+}
+
+fn initial_critic<T: RealField + Copy, const D: usize, const S: usize, const M: usize>(
+    h: &SMatrix<T, D, D>,
+    s: &LearningSettings<T>,
+    f: &LoopFields,
+) -> Result<(), ConfigError> {
+    spd(h, f.initial_critic)?;
+    if !is_symmetric(h) || h.iter().any(|x| x.abs() > s.critic_limit) {
+        return Err(ConfigError::OutOfRange(f.initial_critic));
+    }
+    if !crate::critic::QuadraticCritic::new(*h).control_block_ok::<S, M>(s.control_guard) {
+        return Err(ConfigError::OutOfRange(f.initial_critic));
+    }
+    Ok(())
+}
+
+fn initial_gain<T: RealField + Copy, const R: usize, const C: usize>(
+    k: &SMatrix<T, R, C>,
+    s: &LearningSettings<T>,
+    f: &LoopFields,
+) -> Result<(), ConfigError> {
+    finite(k, f.initial_gain)?;
+    if k.iter().any(|x| x.abs() > s.gain_limit) {
+        return Err(ConfigError::OutOfRange(f.initial_gain));
+    }
+    Ok(())
+}
+
+const TRACKER_FIELDS: LoopFields = LoopFields {
+    critic_rate: "tracker.learning.critic.rate",
+    actor_rate: "tracker.learning.actor_rate",
+    discount: "tracker.learning.critic.discount",
+    guard: "tracker.learning.control_guard",
+    critic_limit: "tracker.learning.critic_limit",
+    gain_limit: "tracker.learning.gain_limit",
+    initial_critic: "tracker.initial_critic",
+    initial_gain: "tracker.initial_gain",
+};
+
+const OPTIMIZER_FIELDS: LoopFields = LoopFields {
+    critic_rate: "optimizer.learning.critic.rate",
+    actor_rate: "optimizer.learning.actor_rate",
+    discount: "optimizer.learning.critic.discount",
+    guard: "optimizer.learning.control_guard",
+    critic_limit: "optimizer.learning.critic_limit",
+    gain_limit: "optimizer.learning.gain_limit",
+    initial_critic: "optimizer.initial_critic",
+    initial_gain: "optimizer.initial_gain",
+};
+
+impl<
+    T: RealField + Copy,
+    const N: usize,
+    const M: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+> ControllerConfig<T, N, M, D, NE, NC, NS, DE>
+{
+    /// Checks every value once. The first problem found is returned, naming its field.
+    ///
+    /// ```
+    /// use adaptrack::{presets, Algorithm, ConfigError, Mode};
+    /// let mut config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+    /// assert!(config.validate().is_ok());
+    /// config.tracker.learning.critic.rate = 1.5;
+    /// assert_eq!(config.validate(), Err(ConfigError::RateOutOfRange("tracker.learning.critic.rate")));
+    /// ```
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        const {
+            assert!(D == N + M, "ControllerConfig: D must equal N + M");
+            assert!(NS == NE + NC, "ControllerConfig: NS must equal NE + NC");
+            assert!(DE == NS + 1, "ControllerConfig: DE must equal NS + 1");
+            assert!(NE >= 1 && N >= 1 && M >= 1, "ControllerConfig: empty loop");
+        };
+        let t = &self.tracker;
+        if t.tracked_state >= N {
+            return Err(ConfigError::OutOfRange("tracker.tracked_state"));
+        }
+        finite_scalar(t.error_scale, "tracker.error_scale")?;
+        if t.error_scale == T::zero() {
+            return Err(ConfigError::OutOfRange("tracker.error_scale"));
+        }
+        spd(&t.error_weight, "tracker.error_weight (S)")?;
+        finite_scalar(t.command_weight, "tracker.command_weight (M)")?;
+        if t.command_weight <= T::zero() {
+            return Err(ConfigError::NotSymmetricPositiveDefinite("tracker.command_weight (M)"));
+        }
+        learning(&t.learning, &TRACKER_FIELDS)?;
+        initial_critic::<T, DE, NS, 1>(&t.initial_critic, &t.learning, &TRACKER_FIELDS)?;
+        initial_gain(&t.initial_gain, &t.learning, &TRACKER_FIELDS)?;
+
+        let o = &self.optimizer;
+        spd(&o.state_weight, "optimizer.state_weight (Q)")?;
+        spd(&o.control_weight, "optimizer.control_weight (R)")?;
+        learning(&o.learning, &OPTIMIZER_FIELDS)?;
+        initial_critic::<T, D, N, M>(&o.initial_critic, &o.learning, &OPTIMIZER_FIELDS)?;
+        initial_gain(&o.initial_gain, &o.learning, &OPTIMIZER_FIELDS)?;
+
+        finite(&self.tracker_allocation, "tracker_allocation")?;
+        if self.tracker_allocation.iter().all(|x| *x == T::zero()) {
+            return Err(ConfigError::OutOfRange("tracker_allocation"));
+        }
+
+        if let Some(range) = &self.actuator.limits {
+            finite(&range.lower, "actuator.limits.lower")?;
+            finite(&range.upper, "actuator.limits.upper")?;
+            if range.lower.iter().zip(range.upper.iter()).any(|(l, u)| l >= u) {
+                return Err(ConfigError::InvalidRange("actuator.limits"));
+            }
+        }
+        if let Some(rate) = &self.actuator.rate_limit {
+            finite(rate, "actuator.rate_limit")?;
+            if rate.iter().any(|r| *r <= T::zero()) {
+                return Err(ConfigError::OutOfRange("actuator.rate_limit"));
+            }
+        }
+
+        let s = &self.safety;
+        finite(&s.measurement_lower, "safety.measurement_lower")?;
+        finite(&s.measurement_upper, "safety.measurement_upper")?;
+        if s.measurement_lower.iter().zip(s.measurement_upper.iter()).any(|(l, u)| l > u) {
+            return Err(ConfigError::InvalidRange("safety.measurement"));
+        }
+        finite_scalar(s.reference_lower, "safety.reference_lower")?;
+        finite_scalar(s.reference_upper, "safety.reference_upper")?;
+        if s.reference_lower > s.reference_upper {
+            return Err(ConfigError::InvalidRange("safety.reference"));
+        }
+        finite(&s.neutral_command, "safety.neutral_command")?;
+        if let Some(range) = &self.actuator.limits {
+            let inside = s
+                .neutral_command
+                .iter()
+                .zip(range.lower.iter().zip(range.upper.iter()))
+                .all(|(n, (l, u))| n >= l && n <= u);
+            if !inside {
+                return Err(ConfigError::InvalidRange("safety.neutral_command"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The identity matrix scaled by `x`, for building weights in configuration code.
+pub fn scaled_identity<T: RealField + Copy, const D: usize>(x: f64) -> SMatrix<T, D, D> {
+    SMatrix::<T, D, D>::identity() * c::<T>(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::WingConfig;
+    use crate::critic::Algorithm;
+    use crate::presets::wing_robust;
+    use crate::safety::CommandRange;
+
+    fn good() -> WingConfig<f64> {
+        wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified)
+    }
+
+    fn rejects(edit: impl FnOnce(&mut WingConfig<f64>), expected: ConfigError) {
+        let mut config = good();
+        edit(&mut config);
+        assert_eq!(config.validate(), Err(expected));
+        assert!(crate::Controller::try_new(config).is_err());
+    }
+
+    #[test]
+    fn presets_are_valid() {
+        assert_eq!(good().validate(), Ok(()));
+        assert_eq!(
+            crate::presets::wing_paper::<f32>(Mode::TrackerOnly, Algorithm::Direct).validate(),
+            Ok(())
+        );
+    }
+
+    #[test]
+    fn rejects_non_finite_values() {
+        rejects(|c| c.tracker.error_scale = f64::NAN, ConfigError::NonFinite("tracker.error_scale"));
+        rejects(
+            |c| c.optimizer.state_weight[(1, 1)] = f64::INFINITY,
+            ConfigError::NonFinite("optimizer.state_weight (Q)"),
+        );
+        rejects(|c| c.tracker.initial_gain[0] = f64::NAN, ConfigError::NonFinite("tracker.initial_gain"));
+        rejects(
+            |c| c.optimizer.learning.critic.discount = f64::NAN,
+            ConfigError::NonFinite("optimizer.learning.critic.discount"),
+        );
+        rejects(|c| c.safety.neutral_command[0] = f64::NAN, ConfigError::NonFinite("safety.neutral_command"));
+    }
+
+    #[test]
+    fn rejects_weights_that_are_not_spd() {
+        rejects(
+            |c| c.optimizer.state_weight[(0, 0)] = -1.0,
+            ConfigError::NotSymmetricPositiveDefinite("optimizer.state_weight (Q)"),
+        );
+        rejects(
+            |c| c.optimizer.state_weight[(0, 1)] = 0.5,
+            ConfigError::NotSymmetricPositiveDefinite("optimizer.state_weight (Q)"),
+        );
+        rejects(
+            |c| c.optimizer.control_weight[(0, 0)] = 0.0,
+            ConfigError::NotSymmetricPositiveDefinite("optimizer.control_weight (R)"),
+        );
+        rejects(
+            |c| c.tracker.error_weight = SMatrix::zeros(),
+            ConfigError::NotSymmetricPositiveDefinite("tracker.error_weight (S)"),
+        );
+        rejects(
+            |c| c.tracker.command_weight = -1e-4,
+            ConfigError::NotSymmetricPositiveDefinite("tracker.command_weight (M)"),
+        );
+        rejects(
+            |c| c.tracker.initial_critic[(3, 3)] = -1.0,
+            ConfigError::NotSymmetricPositiveDefinite("tracker.initial_critic"),
+        );
+    }
+
+    #[test]
+    fn rejects_rates_out_of_range() {
+        rejects(
+            |c| c.tracker.learning.critic.rate = 0.0,
+            ConfigError::RateOutOfRange("tracker.learning.critic.rate"),
+        );
+        rejects(
+            |c| c.tracker.learning.actor_rate = 1.0,
+            ConfigError::RateOutOfRange("tracker.learning.actor_rate"),
+        );
+        rejects(
+            |c| c.optimizer.learning.critic.rate = -0.1,
+            ConfigError::RateOutOfRange("optimizer.learning.critic.rate"),
+        );
+        rejects(
+            |c| c.optimizer.learning.actor_rate = 2.0,
+            ConfigError::RateOutOfRange("optimizer.learning.actor_rate"),
+        );
+    }
+
+    #[test]
+    fn rejects_other_values_out_of_range() {
+        rejects(|c| c.tracker.tracked_state = 5, ConfigError::OutOfRange("tracker.tracked_state"));
+        rejects(|c| c.tracker.error_scale = 0.0, ConfigError::OutOfRange("tracker.error_scale"));
+        rejects(
+            |c| c.tracker.learning.critic.discount = 1.5,
+            ConfigError::OutOfRange("tracker.learning.critic.discount"),
+        );
+        rejects(
+            |c| c.tracker.learning.control_guard = -1.0,
+            ConfigError::OutOfRange("tracker.learning.control_guard"),
+        );
+        rejects(
+            |c| c.tracker.learning.gain_limit = 0.0,
+            ConfigError::OutOfRange("tracker.learning.gain_limit"),
+        );
+        rejects(|c| c.tracker.initial_gain[0] = 2e6, ConfigError::OutOfRange("tracker.initial_gain"));
+        rejects(|c| c.tracker_allocation[0] = 0.0, ConfigError::OutOfRange("tracker_allocation"));
+        rejects(
+            |c| c.actuator.rate_limit = Some(SVector::<f64, 1>::new(0.0)),
+            ConfigError::OutOfRange("actuator.rate_limit"),
+        );
+    }
+
+    #[test]
+    fn rejects_inconsistent_ranges() {
+        rejects(
+            |c| {
+                c.actuator.limits = Some(CommandRange {
+                    lower: SVector::<f64, 1>::new(1.0),
+                    upper: SVector::<f64, 1>::new(-1.0),
+                })
+            },
+            ConfigError::InvalidRange("actuator.limits"),
+        );
+        rejects(
+            |c| {
+                c.actuator.limits = Some(CommandRange {
+                    lower: SVector::<f64, 1>::new(1.0),
+                    upper: SVector::<f64, 1>::new(2.0),
+                })
+            },
+            ConfigError::InvalidRange("safety.neutral_command"),
+        );
+        rejects(
+            |c| {
+                c.safety.measurement_lower[2] = 5.0;
+                c.safety.measurement_upper[2] = 1.0;
+            },
+            ConfigError::InvalidRange("safety.measurement"),
+        );
+        rejects(
+            |c| {
+                c.safety.reference_lower = 1.0;
+                c.safety.reference_upper = 0.0;
+            },
+            ConfigError::InvalidRange("safety.reference"),
+        );
+    }
+
+    #[test]
+    fn errors_display_their_field() {
+        let msg = ConfigError::RateOutOfRange("tracker.learning.actor_rate").to_string();
+        assert_eq!(msg, "tracker.learning.actor_rate: learning rate must lie in (0, 1)");
+    }
+}

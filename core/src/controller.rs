@@ -1,0 +1,525 @@
+//! The controller: both learning loops behind one `tick` per sample.
+//!
+//! Each tick, in the order of DESIGN.md:
+//! 1. check the inputs (finite, within the configured ranges); a bad sample gets a fault status and
+//!    a safe command, and nothing is learned from it or from the transition after it;
+//! 2. form the tracking error `e_k = scale (T_k - X_k[i])` and the error memory `E_k`
+//!    (`E_0 = [e_0, e_0, e_0]`, and the same after a fault);
+//! 3. learn from the transition k-1 -> k: each loop's critic step and then its actor step
+//!    ([`crate::learner`]);
+//! 4. act: `C_k = Omega_a E_k`, `U_k = Upsilon_a X_k` (zero in tracker-only mode),
+//!    `U_T = sat(U_k + C_k)`;
+//! 5. remember `z_k` (with the command as applied) and its cost for the next tick, and report.
+//!
+//! The tick does the same work whatever the data: every candidate is computed and then kept or
+//! dropped by selection, and no path can panic.
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::config::{ConfigError, ControllerConfig, Mode};
+use crate::learner::{LearnOutcome, LoopFlags};
+use crate::linalg::{all_finite, el, pick};
+use crate::optimizer::{CriticAction, Optimizer};
+use crate::safety::{applied_ratio, check_inputs, shape_command};
+use crate::status::Status;
+use crate::tracker::Tracker;
+
+/// Multipliers of the configured critic and actor learning rates for one tick (1 and 1
+/// nominally; the paper's uncertain scenario draws both from U(0, 2) every tick). A non-finite or
+/// negative scale disables learning for that tick and raises [`Status::RATE_FAULT`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RateScale<T> {
+    /// Multiplier of both critic rates.
+    pub critic: T,
+    /// Multiplier of both actor rates.
+    pub actor: T,
+}
+
+impl<T: RealField + Copy> RateScale<T> {
+    /// Both multipliers 1.
+    pub fn nominal() -> Self {
+        Self { critic: T::one(), actor: T::one() }
+    }
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickReport<T, const M: usize> {
+    /// The command applied to the actuator, `U_T = U + allocation C` after rate limit and
+    /// saturation.
+    pub command: SVector<T, M>,
+    /// The optimizer's share U of the applied command (zero in tracker-only mode).
+    pub optimizer_command: SVector<T, M>,
+    /// The tracker's share C of the applied command.
+    pub tracker_command: T,
+    /// The tracking error `e_k` in scaled units (degrees for the wing); on a faulty sample, the
+    /// error of the last good sample.
+    pub tracking_error: T,
+    /// The tracker critic's temporal-difference error (zero when it did not learn).
+    pub tracker_td_error: T,
+    /// The state critic's temporal-difference error (zero when it did not learn).
+    pub optimizer_td_error: T,
+    /// What happened (faults, safe command, guards, rejections, saturation).
+    pub status: Status,
+}
+
+#[cfg(feature = "defmt")]
+impl<T: RealField + Copy + Into<f64>, const M: usize> defmt::Format for TickReport<T, M> {
+    fn format(&self, f: defmt::Formatter<'_>) {
+        let u_t: f64 = el(&self.command, 0).into();
+        let c: f64 = self.tracker_command.into();
+        let e: f64 = self.tracking_error.into();
+        defmt::write!(f, "TickReport {{ U_T[0]: {}, C: {}, e: {}, status: {} }}", u_t, c, e, self.status);
+    }
+}
+
+const TRACKER_FLAGS: LoopFlags = LoopFlags {
+    guard: Status::TRACKER_GUARD,
+    critic_rejected: Status::TRACKER_CRITIC_REJECTED,
+    actor_rejected: Status::TRACKER_ACTOR_REJECTED,
+};
+
+const OPTIMIZER_FLAGS: LoopFlags = LoopFlags {
+    guard: Status::OPTIMIZER_GUARD,
+    critic_rejected: Status::OPTIMIZER_CRITIC_REJECTED,
+    actor_rejected: Status::OPTIMIZER_ACTOR_REJECTED,
+};
+
+/// The adaptive tracking controller (see the [module docs](self) for the tick).
+///
+/// Const generics: N states, M controls, D = N + M (state critic), NE error samples, NC past
+/// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic). The relations
+/// are checked at compile time. [`crate::WingController`] names the paper's sizes.
+#[derive(Clone, Debug)]
+pub struct Controller<
+    T,
+    const N: usize,
+    const M: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+> {
+    config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
+    tracker: Tracker<T, NE, NC, NS, DE>,
+    optimizer: Optimizer<T, N, M, D>,
+    /// The command applied on the previous tick (the rate limit's reference).
+    last_command: SVector<T, M>,
+    /// The parts of the last command applied on a good tick (what a fault holds).
+    held_optimizer_command: SVector<T, M>,
+    held_tracker_command: T,
+    /// The last good inputs, used in place of bad ones so that arithmetic stays finite.
+    last_measurement: SVector<T, N>,
+    last_reference: T,
+    /// The error memory holds an unbroken history up to the previous tick.
+    memory_valid: bool,
+    /// The previous tick was good, so the transition from it may be learned from.
+    transition_valid: bool,
+    fault_ticks: u32,
+    ticks: u64,
+}
+
+impl<
+    T: RealField + Copy,
+    const N: usize,
+    const M: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+> Controller<T, N, M, D, NE, NC, NS, DE>
+{
+    /// Validates the configuration and builds a controller at its initial weights.
+    pub fn try_new(config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>) -> Result<Self, ConfigError> {
+        config.validate()?;
+        Ok(Self {
+            tracker: Tracker::new(&config.tracker),
+            optimizer: Optimizer::new(&config.optimizer),
+            last_command: config.safety.neutral_command,
+            held_optimizer_command: SVector::zeros(),
+            held_tracker_command: T::zero(),
+            last_measurement: SVector::zeros(),
+            last_reference: T::zero(),
+            memory_valid: false,
+            transition_valid: false,
+            fault_ticks: 0,
+            ticks: 0,
+            config,
+        })
+    }
+
+    /// The validated configuration.
+    pub fn config(&self) -> &ControllerConfig<T, N, M, D, NE, NC, NS, DE> {
+        &self.config
+    }
+
+    /// The tracker loop (gain `Omega_a`, critic `Omega_c`, error memory).
+    pub fn tracker(&self) -> &Tracker<T, NE, NC, NS, DE> {
+        &self.tracker
+    }
+
+    /// The optimizer loop (gain `Upsilon_a`, critic `Upsilon_c`).
+    pub fn optimizer(&self) -> &Optimizer<T, N, M, D> {
+        &self.optimizer
+    }
+
+    /// The tracker gain `Omega_a` (1 x NS).
+    pub fn tracker_gain(&self) -> &SMatrix<T, 1, NS> {
+        self.tracker.gain()
+    }
+
+    /// The optimizer gain `Upsilon_a` (M x N).
+    pub fn optimizer_gain(&self) -> &SMatrix<T, M, N> {
+        self.optimizer.gain()
+    }
+
+    /// Number of ticks run since construction.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// The command applied on the last tick.
+    pub fn last_command(&self) -> &SVector<T, M> {
+        &self.last_command
+    }
+
+    /// One sample with the nominal learning rates: see [`Controller::tick_scaled`].
+    pub fn tick(&mut self, measurement: &SVector<T, N>, reference: T) -> TickReport<T, M> {
+        self.tick_scaled(measurement, reference, RateScale::nominal())
+    }
+
+    /// One sample: `measurement` is `X_k` (the plant's units), `reference` is `T_k` for the
+    /// tracked state (same units), `rates` scales the learning rates for this tick only.
+    /// Never fails and never panics; problems are reported in [`TickReport::status`].
+    pub fn tick_scaled(
+        &mut self,
+        measurement: &SVector<T, N>,
+        reference: T,
+        rates: RateScale<T>,
+    ) -> TickReport<T, M> {
+        let cfg = &self.config;
+
+        // 1. Inputs.
+        let mut status = check_inputs(&cfg.safety, measurement, reference);
+        let inputs_ok = status.is_empty();
+        let rates_ok = rates.critic.is_finite()
+            & rates.actor.is_finite()
+            & (rates.critic >= T::zero())
+            & (rates.actor >= T::zero());
+        status.set_if(Status::RATE_FAULT, !rates_ok);
+        let x = pick(inputs_ok, *measurement, self.last_measurement);
+        let reference = pick(inputs_ok, reference, self.last_reference);
+        let critic_scale = pick(rates_ok, rates.critic, T::zero());
+        let actor_scale = pick(rates_ok, rates.actor, T::zero());
+
+        // 2. Error and tracker state.
+        let error = cfg.tracker.error_scale * (reference - el(&x, cfg.tracker.tracked_state));
+        let errors = self.tracker.errors_after(error, !self.memory_valid);
+        let s = self.tracker.state_with(&errors);
+
+        // 3. Learn from the transition k-1 -> k.
+        let learn = inputs_ok & rates_ok & self.transition_valid;
+        status.set_if(Status::LEARNING_SKIPPED, !learn);
+        let tracker_out = self.tracker.pair.learn(
+            &cfg.tracker.learning,
+            TRACKER_FLAGS,
+            &s,
+            learn,
+            critic_scale,
+            actor_scale,
+        );
+        let optimizer_out = match cfg.mode {
+            Mode::TrackerAndOptimizer => self.optimizer.pair.learn(
+                &cfg.optimizer.learning,
+                OPTIMIZER_FLAGS,
+                &x,
+                learn,
+                critic_scale,
+                actor_scale,
+            ),
+            Mode::TrackerOnly => LearnOutcome { td_error: T::zero(), status: Status::NONE },
+        };
+        status |= tracker_out.status | optimizer_out.status;
+
+        // 4. Act.
+        let tracker_request = el(&self.tracker.pair.act(&s), 0);
+        let optimizer_request = match cfg.mode {
+            Mode::TrackerAndOptimizer => self.optimizer.pair.act(&x),
+            Mode::TrackerOnly => SVector::zeros(),
+        };
+        let command_ok = all_finite(&(optimizer_request + cfg.tracker_allocation * tracker_request));
+        let fault = !inputs_ok | !command_ok;
+        status.set_if(Status::COMMAND_FAULT, inputs_ok & !command_ok);
+        let fault_ticks = pick(fault, self.fault_ticks.saturating_add(1), 0);
+        let holding = fault & (fault_ticks <= cfg.safety.hold_ticks);
+        let neutral = fault & !holding;
+        status.set_if(Status::HOLDING, holding);
+        status.set_if(Status::NEUTRAL, neutral);
+        let optimizer_part = pick(
+            holding,
+            self.held_optimizer_command,
+            pick(neutral, cfg.safety.neutral_command, optimizer_request),
+        );
+        let tracker_part =
+            pick(holding, self.held_tracker_command, pick(neutral, T::zero(), tracker_request));
+        let requested = optimizer_part + cfg.tracker_allocation * tracker_part;
+        let (command, shaping) = shape_command(&cfg.actuator, &requested, &self.last_command);
+        status |= shaping;
+        let ratio = applied_ratio(&requested, &command);
+        let optimizer_applied = optimizer_part.component_mul(&ratio);
+        let tracker_ratio = ratio
+            .iter()
+            .zip(cfg.tracker_allocation.iter())
+            .fold(T::one(), |m, (r, a)| pick(*a != T::zero(), m.min(*r), m));
+        let tracker_applied = tracker_part * tracker_ratio;
+
+        // 5. Remember.
+        self.tracker.set_errors(pick(inputs_ok, errors, *self.tracker.errors()));
+        let tracker_cost = Tracker::cost(&cfg.tracker, &errors, tracker_applied);
+        self.tracker.pair.remember(&s, &SVector::<T, 1>::new(tracker_applied), tracker_cost);
+        self.tracker.push_command(tracker_applied);
+        if cfg.mode == Mode::TrackerAndOptimizer {
+            let action = match cfg.optimizer.critic_action {
+                CriticAction::OwnCommand => optimizer_applied,
+                CriticAction::AppliedCommand => command,
+            };
+            let optimizer_cost = Optimizer::cost(&cfg.optimizer, &x, &action);
+            self.optimizer.pair.remember(&x, &action, optimizer_cost);
+        }
+        self.memory_valid = inputs_ok;
+        self.transition_valid = !fault;
+        self.fault_ticks = fault_ticks;
+        self.last_command = command;
+        self.held_optimizer_command = pick(fault, self.held_optimizer_command, optimizer_applied);
+        self.held_tracker_command = pick(fault, self.held_tracker_command, tracker_applied);
+        self.last_measurement = x;
+        self.last_reference = reference;
+        self.ticks = self.ticks.wrapping_add(1);
+
+        TickReport {
+            command,
+            optimizer_command: optimizer_applied,
+            tracker_command: tracker_applied,
+            tracking_error: error,
+            tracker_td_error: tracker_out.td_error,
+            optimizer_td_error: optimizer_out.td_error,
+            status,
+        }
+    }
+
+    /// Forgets the error and command memories and the last transition (learned weights are kept):
+    /// the next tick starts as the first one did. Use after the plant was restarted.
+    pub fn restart(&mut self) {
+        self.tracker.set_errors(SVector::zeros());
+        self.tracker.set_past_commands(SVector::zeros());
+        self.last_command = self.config.safety.neutral_command;
+        self.held_optimizer_command = SVector::zeros();
+        self.held_tracker_command = T::zero();
+        self.memory_valid = false;
+        self.transition_valid = false;
+        self.fault_ticks = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::WingController;
+    use crate::critic::{Algorithm, QuadraticCritic};
+    use crate::presets::{wing_paper, wing_robust};
+    use crate::safety::CommandRange;
+    use nalgebra::SVector;
+
+    fn x0() -> SVector<f64, 5> {
+        SVector::from([40.0, 1.6, 0.8, -0.8, 0.2])
+    }
+
+    /// A crude stand-in plant (the paper's discrete A, B rounded) so that ticks see moving data.
+    fn plant_step(x: &SVector<f64, 5>, u: f64) -> SVector<f64, 5> {
+        let a = SMatrix::<f64, 5, 5>::from_row_slice(&[
+            0.9998, -0.0002, -0.0108, 0.0097, -0.0013, //
+            -0.0015, 0.9789, 0.0074, 0.0, 0.0, //
+            0.0003, 0.0037, 0.9979, 0.0, 0.0, //
+            0.0, 0.0010, 0.0, 1.0, 0.0, //
+            0.0, 0.0, 0.0010, 0.0, 1.0,
+        ]);
+        let b = SVector::<f64, 5>::from([0.0, 0.0036, 0.0004, 0.0, 0.0]);
+        a * x + b * u
+    }
+
+    #[test]
+    fn first_tick_learns_nothing_and_reseeds_the_error_memory() {
+        let mut c =
+            WingController::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let r = c.tick(&x0(), 0.0);
+        assert!(r.status.contains(Status::LEARNING_SKIPPED));
+        let e0 = 0.8 * crate::presets::DEGREES_PER_RADIAN;
+        assert!((r.tracking_error - e0).abs() < 1e-12);
+        assert_eq!(*c.tracker().errors(), SVector::<f64, 3>::repeat(r.tracking_error));
+        // Zero actors: nothing is commanded yet.
+        assert_eq!(r.command[0], 0.0);
+    }
+
+    #[test]
+    fn tick_follows_the_design_order() {
+        // Replay two ticks by hand with the public pieces: critic step from z_{k-1} to
+        // z'_k = [s_k; K s_k] with the old gain, then the actor step toward the new greedy gain.
+        let config = wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let mut c = WingController::try_new(config).unwrap();
+        let r0 = c.tick(&x0(), 0.0);
+        let x1 = plant_step(&x0(), r0.command[0]);
+        let z_prev = *c.tracker().actor_critic().last_state_action();
+        let cost_prev = c.tracker().actor_critic().last_cost();
+        let gain_before = *c.tracker_gain();
+        let critic_before = QuadraticCritic::new(*c.tracker().critic_matrix());
+        let r1 = c.tick(&x1, 0.01);
+        assert!(!r1.status.contains(Status::LEARNING_SKIPPED));
+
+        let e1 = crate::presets::DEGREES_PER_RADIAN * (0.01 - x1[3]);
+        let s1 = SVector::<f64, 3>::new(e1, r0.tracking_error, r0.tracking_error);
+        let z_next = crate::linalg::stack(&s1, &(gain_before * s1));
+        let step = critic_before.step(&config.tracker.learning.critic, 1.0, &z_prev, &z_next, cost_prev);
+        assert!((r1.tracker_td_error - step.td_error).abs() < 1e-12);
+        assert!((c.tracker().critic_matrix() - step.matrix).abs().max() < 1e-12);
+        let (g, ok) = QuadraticCritic::new(step.matrix).greedy_gain::<3, 1>(1e-8);
+        assert!(ok);
+        let k = crate::actor::LinearActor::new(gain_before).step(&g, &s1, 1e-4);
+        assert!((c.tracker_gain() - k).abs().max() < 1e-12);
+        assert!((r1.tracker_command - (k * s1)[0]).abs() < 1e-12);
+        assert_eq!(r1.command[0], r1.tracker_command + r1.optimizer_command[0]);
+    }
+
+    #[test]
+    fn paper_preset_learns_nothing() {
+        let mut c =
+            WingController::try_new(wing_paper(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let mut x = x0();
+        for k in 0..500 {
+            let r = c.tick(&x, 0.3 * (k as f64 * 1e-3).sin());
+            x = plant_step(&x, r.command[0]);
+        }
+        assert_eq!(*c.tracker_gain(), SMatrix::<f64, 1, 3>::zeros());
+        assert_eq!(*c.optimizer_gain(), SMatrix::<f64, 1, 5>::zeros());
+        let h = c.tracker().critic_matrix();
+        assert_eq!(h.fixed_view::<1, 3>(3, 0).abs().max(), 0.0, "cross terms moved: {h}");
+    }
+
+    #[test]
+    fn bad_measurement_holds_then_goes_neutral_and_never_touches_weights() {
+        let mut config = wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        config.safety.hold_ticks = 3;
+        config.safety.neutral_command = SVector::<f64, 1>::new(0.05);
+        let mut c = WingController::try_new(config).unwrap();
+        let mut x = x0();
+        let mut last = 0.0;
+        for k in 0..50 {
+            let r = c.tick(&x, 0.01 * k as f64);
+            last = r.command[0];
+            x = plant_step(&x, last);
+        }
+        let tracker_before = *c.tracker();
+        let optimizer_before = *c.optimizer();
+        let mut bad = x;
+        bad[1] = f64::NAN;
+        for k in 0..5 {
+            let r = c.tick(&bad, 0.0);
+            assert!(r.status.contains(Status::MEASUREMENT_FAULT | Status::LEARNING_SKIPPED));
+            if k < 3 {
+                assert!(r.status.contains(Status::HOLDING));
+                assert_eq!(r.command[0], last);
+            } else {
+                assert!(r.status.contains(Status::NEUTRAL));
+                assert_eq!(r.command[0], 0.05);
+            }
+            assert_eq!(c.tracker().critic_matrix(), tracker_before.critic_matrix());
+            assert_eq!(c.tracker_gain(), tracker_before.gain());
+            assert_eq!(c.optimizer().critic_matrix(), optimizer_before.critic_matrix());
+            assert_eq!(c.optimizer_gain(), optimizer_before.gain());
+        }
+        // First good sample: no learning yet (its predecessor was bad), memory reseeded.
+        let r = c.tick(&x, 0.0);
+        assert!(r.status.contains(Status::LEARNING_SKIPPED) && !r.status.is_fault());
+        assert_eq!(c.tracker().critic_matrix(), tracker_before.critic_matrix());
+        assert_eq!(*c.tracker().errors(), SVector::<f64, 3>::repeat(r.tracking_error));
+        // Second good sample learns again.
+        let r = c.tick(&plant_step(&x, r.command[0]), 0.0);
+        assert!(!r.status.contains(Status::LEARNING_SKIPPED));
+        assert_ne!(c.tracker().critic_matrix(), tracker_before.critic_matrix());
+    }
+
+    #[test]
+    fn saturation_clips_and_the_critic_sees_the_applied_command() {
+        let mut config = wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+        config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(1.0, 0.0, 0.0);
+        config.actuator.limits =
+            Some(CommandRange { lower: SVector::<f64, 1>::new(-2.0), upper: SVector::<f64, 1>::new(2.0) });
+        let mut c = WingController::try_new(config).unwrap();
+        let r = c.tick(&x0(), 0.0);
+        // C requested = 1 * 45.8 deg -> clipped to 2.
+        assert!(r.status.contains(Status::SATURATED));
+        assert_eq!(r.command[0], 2.0);
+        assert!((r.tracker_command - 2.0).abs() < 1e-12);
+        assert!((c.tracker().actor_critic().last_state_action()[3] - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn invalid_rate_scale_skips_learning_but_still_controls() {
+        let mut c =
+            WingController::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Direct)).unwrap();
+        c.tick(&x0(), 0.0);
+        let before = *c.tracker();
+        let r = c.tick_scaled(&x0(), 0.0, RateScale { critic: f64::NAN, actor: 1.0 });
+        assert!(r.status.contains(Status::RATE_FAULT | Status::LEARNING_SKIPPED));
+        assert!(!r.status.contains(Status::HOLDING));
+        assert_eq!(c.tracker().critic_matrix(), before.critic_matrix());
+    }
+
+    fn eight_by_eight<const N: usize, const M: usize>() {
+        // A generic chain of integrators with M inputs, both loops learning.
+        type Cfg<const N: usize, const M: usize> = ControllerConfig<f32, N, M, 8, 3, 0, 3, 4>;
+        let base = wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let config: Cfg<N, M> = ControllerConfig {
+            mode: Mode::TrackerAndOptimizer,
+            tracker: TrackerConfig { tracked_state: 0, ..base.tracker },
+            optimizer: crate::optimizer::OptimizerConfig {
+                state_weight: SMatrix::identity(),
+                control_weight: SMatrix::identity(),
+                learning: base.optimizer.learning,
+                critic_action: base.optimizer.critic_action,
+                initial_critic: SMatrix::identity(),
+                initial_gain: SMatrix::zeros(),
+            },
+            tracker_allocation: SVector::repeat(1.0),
+            actuator: crate::safety::ActuatorConfig::unlimited(),
+            safety: crate::safety::SafetyConfig::finite_only(),
+        };
+        let mut c = Controller::try_new(config).unwrap();
+        let mut x = SVector::<f32, N>::repeat(0.1);
+        for k in 0..200 {
+            let r = c.tick(&x, 0.05 * (k as f32 * 0.01).sin());
+            assert!(r.command.iter().all(|v| v.is_finite()));
+            x = SVector::from_fn(|i, _| {
+                let next = if i + 1 < N { x[i + 1] } else { 0.0 };
+                x[i] + 0.001 * next + if i >= N - M { 0.001 * r.command[i + M - N] } else { 0.0 }
+            });
+        }
+        assert_eq!(c.ticks(), 200);
+        assert!(c.optimizer().critic_matrix().iter().all(|v| v.is_finite()));
+        assert_ne!(*c.optimizer().critic_matrix(), SMatrix::<f32, 8, 8>::identity());
+    }
+
+    use crate::tracker::TrackerConfig;
+
+    #[test]
+    fn builds_and_ticks_an_8x8_state_critic_with_one_control() {
+        eight_by_eight::<7, 1>();
+    }
+
+    #[test]
+    fn builds_and_ticks_an_8x8_state_critic_with_two_controls() {
+        eight_by_eight::<6, 2>();
+    }
+}

@@ -1,0 +1,408 @@
+//! The quadratic critic: a value function `1/2 z^T H z` over a state–action vector `z = [s; a]`,
+//! its temporal-difference update (the paper's Algorithm 1, eq. `critic1`, and Algorithm 2,
+//! eq. `critic2`) and the greedy gain it implies (eqs. `op1`/`op2`).
+//!
+//! The same type serves both loops: the tracker critic `Omega_c` / `Lambda_c` over
+//! `z_E = [E_k; C_k]` and the state critic `Upsilon_c` / `Delta_c` over `z_X = [X_k; U_k]`.
+//!
+//! # The two updates in matrix form
+//! With `delta` the temporal-difference error and `eta` the (possibly normalised) step:
+//! - Algorithm 1 (direct value iteration, eq. `critic1`): target `D_k + gamma 1/2 z'^T H z'` from
+//!   the current `H`, `delta = 1/2 z^T H z - target`, `H <- H - eta delta z z^T`.
+//! - Algorithm 2 (modified value iteration, eq. `critic2`): on the weight vector `w` (row-major upper
+//!   triangle of `H`), `delta = 1/2 w . phi - D_k`, `w <- w - eta delta phi`. With the quadratic basis
+//!   of [`quadratic_basis`] (off-diagonal terms doubled) this is `H <- H - eta delta (2P - diag P)`
+//!   where `P = z z^T - gamma z' z'^T` for [`Regressor::DifferenceOfBases`] and `P = tau tau^T`,
+//!   `tau = z - sqrt(gamma) z'`, for the paper's literal [`Regressor::BasisOfDifference`].
+//!
+//! Normalisation divides the step by `1 + |phi|^2` (for Algorithm 1, `|phi|^2 = |z|^4`).
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::linalg::{at, control_blocks, guarded_solve};
+
+/// Which temporal-difference form trains the critic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Algorithm {
+    /// Algorithm 1, direct value iteration (eq. `val_bell1`, critic update eq. `critic1`).
+    Direct,
+    /// Algorithm 2, modified value iteration on `Gamma(z_k) - Gamma(z_{k+1}) = O_k`
+    /// (eq. `val_bell2`, critic update eq. `critic2`).
+    Modified,
+}
+
+/// The regressor of Algorithm 2 (DESIGN decision 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Regressor {
+    /// `basis(z_k) - basis(z'_{k+1})`: the gradient of the Bellman residual that Algorithm 2
+    /// actually fits (the `robust()` preset).
+    DifferenceOfBases,
+    /// `basis(z_k - z'_{k+1})`: the paper's literal "vector transformation of tau" (the `paper()`
+    /// preset). The quadratic of a difference is not the difference of quadratics, so this fits a
+    /// different function; it is kept to reproduce the paper as printed.
+    BasisOfDifference,
+}
+
+/// How a critic is trained: the algorithm and its step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CriticSettings<T> {
+    /// Algorithm 1 or 2.
+    pub algorithm: Algorithm,
+    /// The regressor used by Algorithm 2 (ignored by Algorithm 1).
+    pub regressor: Regressor,
+    /// The critic learning rate `alpha_c` (Algorithm 1) or `eta_c` (Algorithm 2), in (0, 1).
+    pub rate: T,
+    /// Divide the step by `1 + |phi|^2` (DESIGN decision 4).
+    pub normalized: bool,
+    /// Discount `gamma` in (0, 1] on the next-state value of the Bellman target; 1 in the paper.
+    pub discount: T,
+}
+
+/// The result of one critic step, not yet committed: the caller checks it before keeping it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CriticStep<T, const D: usize> {
+    /// The updated critic matrix.
+    pub matrix: SMatrix<T, D, D>,
+    /// The temporal-difference error `delta` of this step (before the update).
+    pub td_error: T,
+}
+
+/// A quadratic critic `1/2 z^T H z` of dimension D (state entries first, control entries last).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuadraticCritic<T, const D: usize> {
+    matrix: SMatrix<T, D, D>,
+}
+
+impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
+    /// A critic with the given (symmetric) matrix `H`.
+    pub fn new(matrix: SMatrix<T, D, D>) -> Self {
+        Self { matrix }
+    }
+
+    /// The critic matrix `H`.
+    pub fn matrix(&self) -> &SMatrix<T, D, D> {
+        &self.matrix
+    }
+
+    /// Replaces the critic matrix (used to commit a checked [`CriticStep`]).
+    pub fn set_matrix(&mut self, matrix: SMatrix<T, D, D>) {
+        self.matrix = matrix;
+    }
+
+    /// The value `1/2 z^T H z`.
+    ///
+    /// ```
+    /// use adaptrack::critic::QuadraticCritic;
+    /// use nalgebra::{Matrix2, Vector2};
+    /// let critic = QuadraticCritic::new(Matrix2::new(2.0, 0.0, 0.0, 4.0));
+    /// assert_eq!(critic.value(&Vector2::new(1.0, 1.0)), 3.0);
+    /// ```
+    pub fn value(&self, z: &SVector<T, D>) -> T {
+        half::<T>() * z.dot(&(self.matrix * z))
+    }
+
+    /// One temporal-difference step from the transition `z -> z_next` with stage cost `cost`,
+    /// with the learning rate scaled by `rate_scale` (1 in the nominal case).
+    ///
+    /// `z` is what was applied at k-1 and `z_next` is `[s_k; K s_k]` built with the actor gains as
+    /// they were. Returns the candidate matrix and the TD error; nothing is committed.
+    pub fn step(
+        &self,
+        settings: &CriticSettings<T>,
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> CriticStep<T, D> {
+        let half = half::<T>();
+        let (direction, td_error, norm2) = match settings.algorithm {
+            Algorithm::Direct => {
+                let target = cost + settings.discount * self.value(z_next);
+                let td = self.value(z) - target;
+                let zz = z.dot(z);
+                (z * z.transpose(), td, zz * zz)
+            }
+            Algorithm::Modified => {
+                let p = match settings.regressor {
+                    Regressor::DifferenceOfBases => {
+                        z * z.transpose() - z_next * z_next.transpose() * settings.discount
+                    }
+                    Regressor::BasisOfDifference => {
+                        let tau = z - z_next * settings.discount.sqrt();
+                        tau * tau.transpose()
+                    }
+                };
+                let td = half * self.matrix.component_mul(&p).sum() - cost;
+                // phi in matrix form: diagonal P_ii, off-diagonal 2 P_ij.
+                let diag = SMatrix::<T, D, D>::from_diagonal(&p.diagonal());
+                let direction = p * two::<T>() - diag;
+                // |phi|^2 over the upper triangle = (|G|_F^2 + sum G_ii^2) / 2.
+                let norm2 = (direction.norm_squared() + diag.norm_squared()) * half;
+                (direction, td, norm2)
+            }
+        };
+        let mut eta = settings.rate * rate_scale;
+        if settings.normalized {
+            eta /= T::one() + norm2;
+        }
+        CriticStep { matrix: self.matrix - direction * (eta * td_error), td_error }
+    }
+
+    /// The greedy gain of the control block, `G = -H_cc^{-1} H_cs` (eqs. `op1`/`op2`), for S state
+    /// entries and M control entries (S + M = D). Returns `(G, ok)`, `ok` false when the control
+    /// block fails its guard (for M = 1: `H_cc <= guard`); G is then finite but meaningless.
+    ///
+    /// ```
+    /// use adaptrack::critic::QuadraticCritic;
+    /// use nalgebra::Matrix3;
+    /// let critic = QuadraticCritic::new(Matrix3::new(
+    ///     1.0, 0.0, 2.0,
+    ///     0.0, 1.0, -4.0,
+    ///     2.0, -4.0, 2.0,
+    /// ));
+    /// let (gain, ok) = critic.greedy_gain::<2, 1>(1e-8);
+    /// assert!(ok);
+    /// assert_eq!((gain[(0, 0)], gain[(0, 1)]), (-1.0, 2.0));
+    /// ```
+    pub fn greedy_gain<const S: usize, const M: usize>(&self, guard: T) -> (SMatrix<T, M, S>, bool) {
+        let (cc, cs) = control_blocks::<T, S, M, D>(&self.matrix);
+        let (x, ok) = guarded_solve(&cc, &cs, guard);
+        (-x, ok)
+    }
+
+    /// The control block's guard test alone (for M = 1, `H_cc > guard`).
+    pub fn control_block_ok<const S: usize, const M: usize>(&self, guard: T) -> bool {
+        self.greedy_gain::<S, M>(guard).1
+    }
+}
+
+/// The quadratic basis of dimension W = D (D + 1) / 2: `z_i^2` on the diagonal and `2 z_i z_j`
+/// (i < j) off it, in row-major upper-triangle order, so that `1/2 w . basis(z) = 1/2 z^T H z`
+/// for `w = `[`weights`]`(H)`.
+///
+/// ```
+/// use adaptrack::critic::{quadratic_basis, weights};
+/// use nalgebra::{Matrix2, Vector2};
+/// let h = Matrix2::new(2.0, 1.0, 1.0, 3.0);
+/// let z = Vector2::new(1.0, -1.0);
+/// let w = weights::<f64, 2, 3>(&h);
+/// let phi = quadratic_basis::<f64, 2, 3>(&z);
+/// assert_eq!(w.dot(&phi), (z.transpose() * h * z)[(0, 0)]);
+/// ```
+pub fn quadratic_basis<T: RealField + Copy, const D: usize, const W: usize>(
+    z: &SVector<T, D>,
+) -> SVector<T, W> {
+    const { assert!(W == D * (D + 1) / 2, "quadratic_basis: W must be D (D + 1) / 2") };
+    let outer = z * z.transpose();
+    let mut phi = SVector::<T, W>::zeros();
+    let mut entries = phi.iter_mut();
+    for i in 0..D {
+        for j in i..D {
+            if let Some(slot) = entries.next() {
+                let v = at(&outer, i, j);
+                *slot = if i == j { v } else { v + v };
+            }
+        }
+    }
+    phi
+}
+
+/// The weight vector of a symmetric matrix: its upper triangle, row-major (length D (D + 1) / 2).
+pub fn weights<T: RealField + Copy, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
+    const { assert!(W == D * (D + 1) / 2, "weights: W must be D (D + 1) / 2") };
+    let mut w = SVector::<T, W>::zeros();
+    let mut entries = w.iter_mut();
+    for i in 0..D {
+        for j in i..D {
+            if let Some(slot) = entries.next() {
+                *slot = at(h, i, j);
+            }
+        }
+    }
+    w
+}
+
+/// The symmetric matrix whose row-major upper triangle is `w` (the inverse of [`weights`]).
+pub fn from_weights<T: RealField + Copy, const D: usize, const W: usize>(
+    w: &SVector<T, W>,
+) -> SMatrix<T, D, D> {
+    const { assert!(W == D * (D + 1) / 2, "from_weights: W must be D (D + 1) / 2") };
+    let mut h = SMatrix::<T, D, D>::zeros();
+    let mut entries = w.iter();
+    for i in 0..D {
+        for j in i..D {
+            let v = entries.next().copied().unwrap_or_else(T::zero);
+            if let Some(slot) = h.get_mut((i, j)) {
+                *slot = v;
+            }
+            if let Some(slot) = h.get_mut((j, i)) {
+                *slot = v;
+            }
+        }
+    }
+    h
+}
+
+#[inline(always)]
+fn half<T: RealField + Copy>() -> T {
+    crate::linalg::c(0.5)
+}
+
+#[inline(always)]
+fn two<T: RealField + Copy>() -> T {
+    crate::linalg::c(2.0)
+}
+
+#[cfg(test)]
+mod tests {
+    //! Single-step checks against numbers worked out by hand (in the comments) or computed here
+    //! with plain arrays, independently of the matrix code under test.
+    use super::*;
+    use nalgebra::{Matrix2, Vector2};
+    use proptest::prelude::*;
+
+    fn settings(algorithm: Algorithm, regressor: Regressor, normalized: bool) -> CriticSettings<f64> {
+        CriticSettings { algorithm, regressor, rate: 0.1, normalized, discount: 1.0 }
+    }
+
+    #[test]
+    fn algorithm1_step_by_hand() {
+        // H = I, z = [1, 2], z' = [1, 0], cost = 0.5.
+        // V(z) = 1/2 * 5 = 2.5; V(z') = 0.5; target = 0.5 + 0.5 = 1; delta = 1.5.
+        // H' = I - 0.1 * 1.5 * [[1, 2], [2, 4]] = [[0.85, -0.3], [-0.3, 0.4]].
+        let critic = QuadraticCritic::new(Matrix2::<f64>::identity());
+        let s = settings(Algorithm::Direct, Regressor::DifferenceOfBases, false);
+        let step = critic.step(&s, 1.0, &Vector2::new(1.0, 2.0), &Vector2::new(1.0, 0.0), 0.5);
+        assert!((step.td_error - 1.5).abs() < 1e-15);
+        let expected = Matrix2::new(0.85, -0.3, -0.3, 0.4);
+        assert!((step.matrix - expected).abs().max() < 1e-15, "{}", step.matrix);
+    }
+
+    #[test]
+    fn algorithm1_normalised_step_by_hand() {
+        // Same as above; |z|^4 = 25, step = 0.1 / 26.
+        let critic = QuadraticCritic::new(Matrix2::<f64>::identity());
+        let s = settings(Algorithm::Direct, Regressor::DifferenceOfBases, true);
+        let step = critic.step(&s, 1.0, &Vector2::new(1.0, 2.0), &Vector2::new(1.0, 0.0), 0.5);
+        let eta = 0.1 / 26.0;
+        let expected = Matrix2::new(1.0 - eta * 1.5, -eta * 3.0, -eta * 3.0, 1.0 - eta * 6.0);
+        assert!((step.matrix - expected).abs().max() < 1e-15);
+    }
+
+    /// Algorithm 2 on the weight vector with plain arrays: w = [h00, h01, h11].
+    fn algorithm2_by_arrays(
+        h: [[f64; 2]; 2],
+        phi: [f64; 3],
+        cost: f64,
+        rate: f64,
+        normalized: bool,
+    ) -> ([[f64; 2]; 2], f64) {
+        let w = [h[0][0], h[0][1], h[1][1]];
+        let delta = 0.5 * (w[0] * phi[0] + w[1] * phi[1] + w[2] * phi[2]) - cost;
+        let n2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2];
+        let eta = if normalized { rate / (1.0 + n2) } else { rate };
+        let w2 = [w[0] - eta * delta * phi[0], w[1] - eta * delta * phi[1], w[2] - eta * delta * phi[2]];
+        ([[w2[0], w2[1]], [w2[1], w2[2]]], delta)
+    }
+
+    fn assert_matches(step: &CriticStep<f64, 2>, expected: ([[f64; 2]; 2], f64)) {
+        let (m, delta) = expected;
+        assert!((step.td_error - delta).abs() < 1e-14, "{} vs {}", step.td_error, delta);
+        for (i, row) in m.iter().enumerate() {
+            for (j, want) in row.iter().enumerate() {
+                assert!((step.matrix[(i, j)] - want).abs() < 1e-14, "({i},{j}) {}", step.matrix);
+            }
+        }
+    }
+
+    #[test]
+    fn algorithm2_difference_of_bases_by_hand() {
+        // z = [1, 2], z' = [0.5, 1]: basis(z) = [1, 4, 4], basis(z') = [0.25, 1, 1];
+        // phi = [0.75, 3, 3]. H = [[2, 0.5], [0.5, 1]]: w = [2, 0.5, 1];
+        // 1/2 w.phi = 1/2 (1.5 + 1.5 + 3) = 3; cost 1 -> delta = 2.
+        let h = [[2.0, 0.5], [0.5, 1.0]];
+        let critic = QuadraticCritic::new(Matrix2::new(2.0, 0.5, 0.5, 1.0));
+        for normalized in [false, true] {
+            let s = settings(Algorithm::Modified, Regressor::DifferenceOfBases, normalized);
+            let step = critic.step(&s, 1.0, &Vector2::new(1.0, 2.0), &Vector2::new(0.5, 1.0), 1.0);
+            let expected = algorithm2_by_arrays(h, [0.75, 3.0, 3.0], 1.0, 0.1, normalized);
+            assert!((expected.1 - 2.0).abs() < 1e-15);
+            assert_matches(&step, expected);
+        }
+    }
+
+    #[test]
+    fn algorithm2_basis_of_difference_by_hand() {
+        // tau = z - z' = [0.5, 1]: basis(tau) = [0.25, 1, 1].
+        let h = [[2.0, 0.5], [0.5, 1.0]];
+        let critic = QuadraticCritic::new(Matrix2::new(2.0, 0.5, 0.5, 1.0));
+        let s = settings(Algorithm::Modified, Regressor::BasisOfDifference, false);
+        let step = critic.step(&s, 1.0, &Vector2::new(1.0, 2.0), &Vector2::new(0.5, 1.0), 1.0);
+        assert_matches(&step, algorithm2_by_arrays(h, [0.25, 1.0, 1.0], 1.0, 0.1, false));
+    }
+
+    #[test]
+    fn rate_scale_and_discount_enter_the_step() {
+        let critic = QuadraticCritic::new(Matrix2::<f64>::identity());
+        let mut s = settings(Algorithm::Direct, Regressor::DifferenceOfBases, false);
+        s.discount = 0.5;
+        // V(z) = 2.5, V(z') = 0.5, target = 0.5 + 0.5 * 0.5 = 0.75, delta = 1.75.
+        let step = critic.step(&s, 2.0, &Vector2::new(1.0, 2.0), &Vector2::new(1.0, 0.0), 0.5);
+        assert!((step.td_error - 1.75).abs() < 1e-15);
+        assert!((step.matrix[(0, 0)] - (1.0 - 0.2 * 1.75)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn greedy_gain_and_guard() {
+        // H_cc = 2, H_cs = [2, -4] -> G = -[1, -2].
+        let h = nalgebra::Matrix3::new(1.0, 0.0, 2.0, 0.0, 1.0, -4.0, 2.0, -4.0, 2.0);
+        let (g, ok) = QuadraticCritic::new(h).greedy_gain::<2, 1>(1e-8);
+        assert!(ok);
+        assert_eq!(g, SMatrix::<f64, 1, 2>::new(-1.0, 2.0));
+        let mut h2 = h;
+        h2[(2, 2)] = 1e-9;
+        assert!(!QuadraticCritic::new(h2).control_block_ok::<2, 1>(1e-8));
+        h2[(2, 2)] = -1.0;
+        assert!(!QuadraticCritic::new(h2).control_block_ok::<2, 1>(1e-8));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+        #[test]
+        fn basis_reproduces_the_quadratic_form(
+            entries in proptest::collection::vec(-10.0f64..10.0, 21),
+            z in proptest::collection::vec(-10.0f64..10.0, 6),
+        ) {
+            let w = SVector::<f64, 21>::from_iterator(entries.iter().copied());
+            let h = from_weights::<f64, 6, 21>(&w);
+            prop_assert_eq!(weights::<f64, 6, 21>(&h), w);
+            let z = SVector::<f64, 6>::from_iterator(z.iter().copied());
+            let lhs = 0.5 * w.dot(&quadratic_basis::<f64, 6, 21>(&z));
+            let rhs = QuadraticCritic::new(h).value(&z);
+            prop_assert!((lhs - rhs).abs() <= 1e-9 * (1.0 + rhs.abs()), "{} vs {}", lhs, rhs);
+        }
+
+        #[test]
+        fn algorithm2_matrix_form_equals_weight_form(
+            entries in proptest::collection::vec(-5.0f64..5.0, 10),
+            z in proptest::collection::vec(-3.0f64..3.0, 4),
+            zn in proptest::collection::vec(-3.0f64..3.0, 4),
+            cost in 0.0f64..10.0,
+        ) {
+            let w = SVector::<f64, 10>::from_iterator(entries.iter().copied());
+            let critic = QuadraticCritic::new(from_weights::<f64, 4, 10>(&w));
+            let z = SVector::<f64, 4>::from_iterator(z.iter().copied());
+            let zn = SVector::<f64, 4>::from_iterator(zn.iter().copied());
+            let s = settings(Algorithm::Modified, Regressor::DifferenceOfBases, true);
+            let step = critic.step(&s, 1.0, &z, &zn, cost);
+            let phi = quadratic_basis::<f64, 4, 10>(&z) - quadratic_basis::<f64, 4, 10>(&zn);
+            let delta = 0.5 * w.dot(&phi) - cost;
+            let w2 = w - phi * (0.1 / (1.0 + phi.norm_squared()) * delta);
+            prop_assert!((step.td_error - delta).abs() <= 1e-9 * (1.0 + delta.abs()));
+            let got = weights::<f64, 4, 10>(&step.matrix);
+            prop_assert!((got - w2).abs().max() <= 1e-9 * (1.0 + w2.abs().max()));
+        }
+    }
+}

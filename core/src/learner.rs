@@ -1,0 +1,228 @@
+//! One actor–critic pair and its online value-iteration step: the machinery the tracker and the
+//! optimizer loops share.
+//!
+//! Per tick, the learning step of [`ActorCritic`] does, for the transition k-1 -> k:
+//! 1. the critic step with `z_{k-1}` (what was applied), its cost, and `z'_k = [s_k; K s_k]` built
+//!    with the actor gain as it was (eq. `critic1` or `critic2`);
+//! 2. a health check of the candidate critic (finite, within its limit, and optionally its control
+//!    block above the guard); only a healthy candidate is committed;
+//! 3. the actor step toward the greedy gain of the (possibly updated) critic (eq. `actor1` /
+//!    `actor2`), skipped when the control block fails its guard (DESIGN decision 7), and committed
+//!    only if finite and within the gain limit.
+//!
+//! All candidates are computed every tick and kept or dropped by selection, so the work does not
+//! depend on the data; weights are never overwritten by a value that failed its check.
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::actor::LinearActor;
+use crate::critic::{CriticSettings, QuadraticCritic};
+use crate::linalg::{all_finite, all_within, pick, stack};
+use crate::status::Status;
+
+/// How one loop learns: its critic update, its actor rate and the guards on both.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LearningSettings<T> {
+    /// The critic update (algorithm, regressor, rate, normalisation, discount).
+    pub critic: CriticSettings<T>,
+    /// The actor learning rate `alpha_a` / `eta_a`, in (0, 1).
+    pub actor_rate: T,
+    /// The guard on the critic's control block: the actor step is skipped when `H_cc <= guard`
+    /// (DESIGN decision 7; 1e-8 in both presets).
+    pub control_guard: T,
+    /// Also refuse a critic update whose control block would fail the guard (keeps the last good
+    /// critic instead). Off in `paper()`, which lets the critic go where the update takes it.
+    pub reject_guard_failure: bool,
+    /// Largest magnitude allowed for any critic entry; an update beyond it is refused.
+    pub critic_limit: T,
+    /// Largest magnitude allowed for any actor gain entry; an update beyond it is refused.
+    pub gain_limit: T,
+}
+
+/// The status flags one loop reports under.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LoopFlags {
+    pub guard: Status,
+    pub critic_rejected: Status,
+    pub actor_rejected: Status,
+}
+
+/// What one learning step did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LearnOutcome<T> {
+    /// The critic's temporal-difference error (zero when learning was disabled).
+    pub td_error: T,
+    /// Guard and rejection flags of this loop.
+    pub status: Status,
+}
+
+/// A quadratic critic of dimension D over `[s; a]` and a linear actor `a = K s` (M x S), with the
+/// state–action vector and cost of the previous tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActorCritic<T, const S: usize, const M: usize, const D: usize> {
+    critic: QuadraticCritic<T, D>,
+    actor: LinearActor<T, M, S>,
+    last_z: SVector<T, D>,
+    last_cost: T,
+}
+
+impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize> ActorCritic<T, S, M, D> {
+    /// A pair with the given initial critic matrix and actor gain.
+    pub fn new(critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>) -> Self {
+        const { assert!(D == S + M, "ActorCritic: D must equal S + M") };
+        Self {
+            critic: QuadraticCritic::new(critic),
+            actor: LinearActor::new(gain),
+            last_z: SVector::zeros(),
+            last_cost: T::zero(),
+        }
+    }
+
+    /// The critic.
+    pub fn critic(&self) -> &QuadraticCritic<T, D> {
+        &self.critic
+    }
+
+    /// The actor.
+    pub fn actor(&self) -> &LinearActor<T, M, S> {
+        &self.actor
+    }
+
+    /// The state–action vector remembered from the previous tick.
+    pub fn last_state_action(&self) -> &SVector<T, D> {
+        &self.last_z
+    }
+
+    /// The stage cost remembered from the previous tick.
+    pub fn last_cost(&self) -> T {
+        self.last_cost
+    }
+
+    /// One learning step from the remembered `z_{k-1}` to the current state `s_k`.
+    ///
+    /// `enabled` false computes everything and commits nothing. `critic_scale` and `actor_scale`
+    /// multiply the configured rates (1 nominally).
+    pub(crate) fn learn(
+        &mut self,
+        settings: &LearningSettings<T>,
+        flags: LoopFlags,
+        s: &SVector<T, S>,
+        enabled: bool,
+        critic_scale: T,
+        actor_scale: T,
+    ) -> LearnOutcome<T> {
+        let next_action = self.actor.act(s);
+        let z_next: SVector<T, D> = stack(s, &next_action);
+        let step = self.critic.step(&settings.critic, critic_scale, &self.last_z, &z_next, self.last_cost);
+
+        let candidate = QuadraticCritic::new(step.matrix);
+        let guard_holds = candidate.control_block_ok::<S, M>(settings.control_guard);
+        let critic_healthy = all_finite(&step.matrix)
+            & all_within(&step.matrix, settings.critic_limit)
+            & (guard_holds | !settings.reject_guard_failure);
+        let commit_critic = enabled & critic_healthy;
+        self.critic.set_matrix(pick(commit_critic, step.matrix, *self.critic.matrix()));
+
+        let (target, guard_ok) = self.critic.greedy_gain::<S, M>(settings.control_guard);
+        let new_gain = self.actor.step(&target, s, settings.actor_rate * actor_scale);
+        let actor_healthy = all_finite(&new_gain) & all_within(&new_gain, settings.gain_limit);
+        let commit_actor = enabled & guard_ok & actor_healthy;
+        self.actor.set_gain(pick(commit_actor, new_gain, *self.actor.gain()));
+
+        let mut status = Status::NONE;
+        status.set_if(flags.critic_rejected, enabled & !critic_healthy);
+        status.set_if(flags.guard, enabled & !guard_ok);
+        status.set_if(flags.actor_rejected, enabled & guard_ok & !actor_healthy);
+        LearnOutcome { td_error: pick(enabled, step.td_error, T::zero()), status }
+    }
+
+    /// The action `K s` of the current gain.
+    pub fn act(&self, s: &SVector<T, S>) -> SVector<T, M> {
+        self.actor.act(s)
+    }
+
+    /// Remembers the state–action vector applied this tick and its stage cost.
+    pub(crate) fn remember(&mut self, s: &SVector<T, S>, applied: &SVector<T, M>, cost: T) {
+        self.last_z = stack(s, applied);
+        self.last_cost = cost;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::critic::{Algorithm, Regressor};
+    use nalgebra::{Matrix2, RowVector1, Vector1};
+
+    const FLAGS: LoopFlags = LoopFlags {
+        guard: Status::TRACKER_GUARD,
+        critic_rejected: Status::TRACKER_CRITIC_REJECTED,
+        actor_rejected: Status::TRACKER_ACTOR_REJECTED,
+    };
+
+    fn settings() -> LearningSettings<f64> {
+        LearningSettings {
+            critic: CriticSettings {
+                algorithm: Algorithm::Direct,
+                regressor: Regressor::DifferenceOfBases,
+                rate: 0.1,
+                normalized: false,
+                discount: 1.0,
+            },
+            actor_rate: 0.5,
+            control_guard: 1e-8,
+            reject_guard_failure: false,
+            critic_limit: 1e12,
+            gain_limit: 1e6,
+        }
+    }
+
+    #[test]
+    fn one_learning_step_by_hand() {
+        // H = [[1, 0.5], [0.5, 1]], K = 0, z_{k-1} = [1, 1], cost 0.5, s_k = 2.
+        // z' = [2, 0]: V(z) = 1/2 (1 + 1 + 1) = 1.5, V(z') = 2, target = 2.5, delta = -1.
+        // H' = H + 0.1 [[1, 1], [1, 1]] = [[1.1, 0.6], [0.6, 1.1]]; G = -0.6 / 1.1.
+        // K' = 0 - 0.5 (0 - G) 2 * 2 = 2 G.
+        let mut pair =
+            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.5, 0.5, 1.0), RowVector1::new(0.0));
+        pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
+        let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
+        assert!((out.td_error + 1.0).abs() < 1e-15);
+        assert!(out.status.is_empty());
+        assert!((pair.critic().matrix() - Matrix2::new(1.1, 0.6, 0.6, 1.1)).abs().max() < 1e-15);
+        let g = -0.6 / 1.1;
+        assert!((pair.actor().gain()[0] - 2.0 * g).abs() < 1e-15);
+    }
+
+    #[test]
+    fn guard_skips_the_actor_step() {
+        // H_cc = 1e-9 <= guard: the critic still moves (no rejection), the actor does not.
+        let mut pair =
+            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.0, 0.0, 1e-9), RowVector1::new(0.25));
+        pair.remember(&Vector1::new(0.0), &Vector1::new(0.0), 0.0);
+        let out = pair.learn(&settings(), FLAGS, &Vector1::new(1.0), true, 1.0, 1.0);
+        assert!(out.status.contains(Status::TRACKER_GUARD));
+        assert_eq!(pair.actor().gain()[0], 0.25);
+    }
+
+    #[test]
+    fn disabled_learning_commits_nothing() {
+        let h = Matrix2::new(1.0, 0.5, 0.5, 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1));
+        pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
+        let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), false, 1.0, 1.0);
+        assert_eq!(out.td_error, 0.0);
+        assert_eq!(*pair.critic().matrix(), h);
+        assert_eq!(pair.actor().gain()[0], 0.1);
+    }
+
+    #[test]
+    fn non_finite_update_is_rejected_and_weights_kept() {
+        let h = Matrix2::new(1.0, 0.5, 0.5, 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1));
+        pair.remember(&Vector1::new(1e200), &Vector1::new(1e200), 0.5);
+        let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
+        assert!(out.status.contains(Status::TRACKER_CRITIC_REJECTED));
+        assert_eq!(*pair.critic().matrix(), h);
+    }
+}

@@ -1,0 +1,240 @@
+//! Small fixed-size linear-algebra helpers shared by the learning loops.
+//!
+//! Everything here has a trip count fixed by the const-generic sizes and no early exit, so a tick
+//! that calls it does the same work whatever the data; element access goes through `get`, which
+//! cannot panic (the fallback is unreachable for in-range indices and optimises away).
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+/// Converts an `f64` constant into the scalar type.
+#[inline(always)]
+pub(crate) fn c<T: RealField + Copy>(x: f64) -> T {
+    nalgebra::convert(x)
+}
+
+/// Element `(i, j)` of `m`, or zero if out of range (never, for the loops in this crate).
+#[inline(always)]
+pub(crate) fn at<T: RealField + Copy, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+    i: usize,
+    j: usize,
+) -> T {
+    m.get((i, j)).copied().unwrap_or_else(T::zero)
+}
+
+/// Element `i` of a column vector, or zero if out of range.
+#[inline(always)]
+pub(crate) fn el<T: RealField + Copy, const R: usize>(v: &SVector<T, R>, i: usize) -> T {
+    v.get(i).copied().unwrap_or_else(T::zero)
+}
+
+/// Branch-free selection of a scalar: `a` if `cond`, else `b`.
+#[inline(always)]
+pub(crate) fn pick<T: Copy>(cond: bool, a: T, b: T) -> T {
+    if cond { a } else { b }
+}
+
+/// True if every entry is finite (all entries are visited; no early exit).
+#[inline]
+pub(crate) fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
+    m.iter().fold(true, |ok, x| ok & x.is_finite())
+}
+
+/// True if every entry has magnitude at most `limit` (false for NaN entries).
+#[inline]
+pub(crate) fn all_within<T: RealField + Copy, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+    limit: T,
+) -> bool {
+    m.iter().fold(true, |ok, x| ok & (x.abs() <= limit))
+}
+
+/// True if every entry lies in `[lo_i, hi_i]` (false for NaN entries).
+#[inline]
+pub(crate) fn within_bounds<T: RealField + Copy, const R: usize>(
+    v: &SVector<T, R>,
+    lo: &SVector<T, R>,
+    hi: &SVector<T, R>,
+) -> bool {
+    v.iter().zip(lo.iter().zip(hi.iter())).fold(true, |ok, (x, (l, h))| ok & (*x >= *l) & (*x <= *h))
+}
+
+/// Clamps `x` into `[lo, hi]` without the panicking `clamp` of the standard library (a NaN `x`
+/// comes out as `lo`).
+#[inline(always)]
+pub(crate) fn clamp<T: RealField + Copy>(x: T, lo: T, hi: T) -> T {
+    let above = pick(x >= lo, x, lo);
+    pick(above <= hi, above, hi)
+}
+
+/// Stacks `s` (length S) over `u` (length M) into `z` (length D = S + M).
+#[inline]
+pub(crate) fn stack<T: RealField + Copy, const S: usize, const M: usize, const D: usize>(
+    s: &SVector<T, S>,
+    u: &SVector<T, M>,
+) -> SVector<T, D> {
+    const { assert!(D == S + M, "stack: D must equal S + M") };
+    SVector::<T, D>::from_fn(|i, _| if i < S { el(s, i) } else { el(u, i - S) })
+}
+
+/// The control block `H_cc` (the last M rows and columns) and the cross block `H_cs` (last M rows,
+/// first S columns) of a D x D critic matrix.
+#[inline]
+pub(crate) fn control_blocks<T: RealField + Copy, const S: usize, const M: usize, const D: usize>(
+    h: &SMatrix<T, D, D>,
+) -> (SMatrix<T, M, M>, SMatrix<T, M, S>) {
+    const { assert!(D == S + M, "control_blocks: D must equal S + M") };
+    let cc = SMatrix::<T, M, M>::from_fn(|i, j| at(h, S + i, S + j));
+    let cs = SMatrix::<T, M, S>::from_fn(|i, j| at(h, S + i, j));
+    (cc, cs)
+}
+
+/// Solves `A X = B` for a symmetric `A` (M x M) by an LDL^T factorisation with a fixed trip count.
+///
+/// Returns `(X, ok)`. `ok` is false if any pivot of the factorisation is not above `guard` (which
+/// for M = 1 is the plain test `A > guard`); the pivot is then replaced by one so that the result
+/// stays finite, and the caller must discard it. For a symmetric A, all pivots above a positive
+/// guard means A is positive definite.
+pub(crate) fn guarded_solve<T: RealField + Copy, const M: usize, const S: usize>(
+    a: &SMatrix<T, M, M>,
+    b: &SMatrix<T, M, S>,
+    guard: T,
+) -> (SMatrix<T, M, S>, bool) {
+    let mut l = SMatrix::<T, M, M>::identity();
+    let mut d = SVector::<T, M>::zeros();
+    let mut ok = true;
+    for j in 0..M {
+        let mut dj = at(a, j, j);
+        for k in 0..j {
+            let ljk = at(&l, j, k);
+            dj -= ljk * ljk * el(&d, k);
+        }
+        let good = dj > guard;
+        ok &= good;
+        let dj = pick(good, dj, T::one());
+        if let Some(slot) = d.get_mut(j) {
+            *slot = dj;
+        }
+        for i in (j + 1)..M {
+            let mut lij = at(a, i, j);
+            for k in 0..j {
+                lij -= at(&l, i, k) * at(&l, j, k) * el(&d, k);
+            }
+            if let Some(slot) = l.get_mut((i, j)) {
+                *slot = lij / dj;
+            }
+        }
+    }
+    // Forward substitution (L y = b), diagonal (D w = y), back substitution (L^T x = w).
+    let mut x = *b;
+    for col in 0..S {
+        for i in 0..M {
+            let mut v = at(&x, i, col);
+            for k in 0..i {
+                v -= at(&l, i, k) * at(&x, k, col);
+            }
+            if let Some(slot) = x.get_mut((i, col)) {
+                *slot = v;
+            }
+        }
+        for i in 0..M {
+            if let Some(slot) = x.get_mut((i, col)) {
+                *slot /= el(&d, i);
+            }
+        }
+        for i in (0..M).rev() {
+            let mut v = at(&x, i, col);
+            for k in (i + 1)..M {
+                v -= at(&l, k, i) * at(&x, k, col);
+            }
+            if let Some(slot) = x.get_mut((i, col)) {
+                *slot = v;
+            }
+        }
+    }
+    (x, ok)
+}
+
+/// True if `m` is symmetric to a relative tolerance of 1e-6.
+pub(crate) fn is_symmetric<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
+    let tol: T = c(1e-6);
+    let mut ok = true;
+    for i in 0..D {
+        for j in 0..D {
+            let a = at(m, i, j);
+            let b = at(m, j, i);
+            ok &= (a - b).abs() <= tol * (T::one() + a.abs().max(b.abs()));
+        }
+    }
+    ok
+}
+
+/// True if `m` is symmetric and positive definite (all LDL^T pivots strictly positive).
+pub(crate) fn is_spd<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
+    let (_, ok) = guarded_solve::<T, D, 1>(m, &SMatrix::<T, D, 1>::zeros(), T::zero());
+    ok && is_symmetric(m) && all_finite(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix2, Matrix3, Vector2};
+
+    #[test]
+    fn guarded_solve_one_by_one_is_division() {
+        let a = SMatrix::<f64, 1, 1>::new(4.0);
+        let b = SMatrix::<f64, 1, 3>::new(2.0, -8.0, 1.0);
+        let (x, ok) = guarded_solve(&a, &b, 1e-8);
+        assert!(ok);
+        assert_eq!(x, SMatrix::<f64, 1, 3>::new(0.5, -2.0, 0.25));
+    }
+
+    #[test]
+    fn guarded_solve_flags_small_pivot_and_stays_finite() {
+        let a = SMatrix::<f64, 1, 1>::new(1e-9);
+        let b = SMatrix::<f64, 1, 2>::new(1.0, 1.0);
+        let (x, ok) = guarded_solve(&a, &b, 1e-8);
+        assert!(!ok);
+        assert!(x.iter().all(|v| v.is_finite()));
+        let (_, ok) = guarded_solve(&SMatrix::<f64, 1, 1>::new(f64::NAN), &b, 1e-8);
+        assert!(!ok);
+    }
+
+    #[test]
+    fn guarded_solve_two_by_two_matches_inverse() {
+        let a = Matrix2::new(4.0, 1.0, 1.0, 3.0);
+        let b = SMatrix::<f64, 2, 3>::new(1.0, 2.0, 3.0, -1.0, 0.5, 2.0);
+        let (x, ok) = guarded_solve(&a, &b, 1e-8);
+        assert!(ok);
+        let expected = a.try_inverse().unwrap() * b;
+        assert!((x - expected).norm() < 1e-12);
+    }
+
+    #[test]
+    fn spd_check() {
+        assert!(is_spd(&Matrix3::<f64>::identity()));
+        assert!(!is_spd(&Matrix2::new(1.0, 2.0, 2.0, 1.0)));
+        assert!(!is_spd(&Matrix2::new(1.0, 0.5, 0.0, 1.0)));
+        assert!(!is_spd(&Matrix2::new(1.0, 0.0, 0.0, f64::NAN)));
+    }
+
+    #[test]
+    fn clamp_never_panics() {
+        assert_eq!(clamp(5.0, -1.0, 1.0), 1.0);
+        assert_eq!(clamp(-5.0, -1.0, 1.0), -1.0);
+        assert_eq!(clamp(0.25, -1.0, 1.0), 0.25);
+        assert_eq!(clamp(f64::NAN, -1.0, 1.0), -1.0);
+    }
+
+    #[test]
+    fn stack_and_blocks() {
+        let s = Vector2::new(1.0, 2.0);
+        let u = SVector::<f64, 1>::new(3.0);
+        let z: SVector<f64, 3> = stack(&s, &u);
+        assert_eq!(z, SVector::<f64, 3>::new(1.0, 2.0, 3.0));
+        let h = Matrix3::new(1.0, 2.0, 3.0, 2.0, 5.0, 6.0, 3.0, 6.0, 9.0);
+        let (cc, cs) = control_blocks::<f64, 2, 1, 3>(&h);
+        assert_eq!(cc[(0, 0)], 9.0);
+        assert_eq!(cs, SMatrix::<f64, 1, 2>::new(3.0, 6.0));
+    }
+}

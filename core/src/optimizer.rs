@@ -1,0 +1,99 @@
+//! The optimizer loop: the state critic `Upsilon_c` / `Delta_c` over `z_X = [X_k; U_k]` and the
+//! state-feedback actor `U_k = Upsilon_a X_k`, which shapes the closed loop toward the
+//! minimum-energy path while the tracker follows the reference.
+//!
+//! Sizes are const generics: N measured states, M controls and D = N + M critic entries (the
+//! paper's 6 x 6 critic for the wing's 5 states and one control bar; up to 8 x 8 is supported and
+//! tested). The stage cost is the paper's `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::learner::{ActorCritic, LearningSettings};
+use crate::linalg::c;
+
+/// Which command the state critic sees as its action `U` in `z_X = [X_k; U]` and in the cost
+/// `O(X_k, U)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum CriticAction {
+    /// The optimizer's own command `U_k = Upsilon_a X_k`, as printed (`Z_X = [X_k; U_k]`). With a
+    /// zero initial gain this is zero forever, so the critic's cross terms, and the gain, never
+    /// move.
+    OwnCommand,
+    /// The whole command the plant received, `U_T = U_k + C_k` (after saturation). The tracker's
+    /// share then acts as exploration and the critic learns the plant's Q-function off-policy;
+    /// its greedy gain is the regulator for the applied command.
+    AppliedCommand,
+}
+
+/// Configuration of the optimizer loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize> {
+    /// The state weight Q (N x N, symmetric positive definite).
+    pub state_weight: SMatrix<T, N, N>,
+    /// The control weight R (M x M, symmetric positive definite).
+    pub control_weight: SMatrix<T, M, M>,
+    /// How the critic and actor learn.
+    pub learning: LearningSettings<T>,
+    /// The action the critic sees (the optimizer's own command or the whole applied command).
+    pub critic_action: CriticAction,
+    /// The initial critic matrix `Upsilon_c^0` (D x D, symmetric positive definite).
+    pub initial_critic: SMatrix<T, D, D>,
+    /// The initial actor gain `Upsilon_a^0` (M x N).
+    pub initial_gain: SMatrix<T, M, N>,
+}
+
+/// The optimizer loop's learned and remembered state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Optimizer<T, const N: usize, const M: usize, const D: usize> {
+    pub(crate) pair: ActorCritic<T, N, M, D>,
+}
+
+impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize> Optimizer<T, N, M, D> {
+    /// An optimizer at its initial weights.
+    pub fn new(config: &OptimizerConfig<T, N, M, D>) -> Self {
+        const {
+            assert!(N >= 1 && M >= 1, "Optimizer: at least one state and one control");
+            assert!(D == N + M, "Optimizer: D must equal N + M");
+        };
+        Self { pair: ActorCritic::new(config.initial_critic, config.initial_gain) }
+    }
+
+    /// The actor–critic pair (`Upsilon_a`, `Upsilon_c`).
+    pub fn actor_critic(&self) -> &ActorCritic<T, N, M, D> {
+        &self.pair
+    }
+
+    /// The current optimizer gain `Upsilon_a` (M x N).
+    pub fn gain(&self) -> &SMatrix<T, M, N> {
+        self.pair.actor().gain()
+    }
+
+    /// The current state critic matrix `Upsilon_c` (D x D).
+    pub fn critic_matrix(&self) -> &SMatrix<T, D, D> {
+        self.pair.critic().matrix()
+    }
+
+    /// The stage cost `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
+    pub(crate) fn cost(config: &OptimizerConfig<T, N, M, D>, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
+        let half: T = c(0.5);
+        half * (x.dot(&(config.state_weight * x)) + u.dot(&(config.control_weight * u)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cost_by_hand() {
+        // Q = diag(0.0625, 25, 25, 100, 100), R = 907, X = [4, 0.2, 0, 0.1, 0], U = 0.01:
+        // X^T Q X = 1 + 1 + 0 + 1 + 0 = 3; U R U = 0.0907 -> cost = 1.54535.
+        let config =
+            crate::presets::wing_paper::<f64>(crate::Mode::TrackerAndOptimizer, crate::Algorithm::Direct)
+                .optimizer;
+        let x = SVector::<f64, 5>::from([4.0, 0.2, 0.0, 0.1, 0.0]);
+        let cost = Optimizer::cost(&config, &x, &SVector::<f64, 1>::new(0.01));
+        assert!((cost - 1.54535).abs() < 1e-12, "{cost}");
+    }
+}

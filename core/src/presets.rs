@@ -1,0 +1,149 @@
+//! The two presets of DESIGN.md for the paper's flexible-wing example, and the pieces they are
+//! built from (so that other plants can reuse them).
+//!
+//! | # | choice | `robust` | `paper` |
+//! |---|---|---|---|
+//! | 1 | tracking-error units | degrees (scale 180/pi) | degrees |
+//! | 2 | Algorithm 2 regressor | `basis(z) - basis(z')` | `basis(z - z')` |
+//! | 3 | initial critics, actors | tracker critic `[[I + g g^T, -g^T], [-g, 1]]`, g = [1, 0, 0]; state critic I; actors 0 | identity critics, zero actors |
+//! | 4 | critic step | normalised by `1 + abs(phi)^2`, rate 0.1 | rate 1e-4, not normalised |
+//! | 5 | Algorithm 1 | `H -= lr delta z z^T`, target from the current H | same |
+//! | 6 | actor step | `K -= lr_a ((K - G) s) s^T`, lr_a = 1e-4 | same |
+//! | 7 | control-entry guard | skip the actor step when `H_cc <= 1e-8` | same |
+//! | 8 | probing noise, saturation | off | off |
+//!
+//! Beyond the table, `robust` refuses a critic update whose control entry would fail the guard
+//! (the last good critic is kept); `paper` lets the critic go where its update takes it. Both
+//! refuse non-finite updates, critic entries beyond 1e12 and gain entries beyond 1e6.
+//! The weights are the paper's: `Q = diag(0.0625, 25, 25, 100, 100)`, `R = 907`,
+//! `S = 1e-4 I_3`, `M = 1e-4`.
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+use crate::config::{ControllerConfig, Mode};
+use crate::critic::{Algorithm, CriticSettings, Regressor};
+use crate::learner::LearningSettings;
+use crate::linalg::c;
+use crate::optimizer::{CriticAction, OptimizerConfig};
+use crate::safety::{ActuatorConfig, SafetyConfig};
+use crate::tracker::TrackerConfig;
+
+/// Configuration of the paper's wing: 5 states, 1 control bar, a 6 x 6 state critic, 3 error
+/// samples, no command memory, a 4 x 4 tracker critic.
+pub type WingConfig<T> = ControllerConfig<T, 5, 1, 6, 3, 0, 3, 4>;
+
+/// Index of the roll angle phi in the wing's state `X = [v_l, p, r, phi, psi]`.
+pub const WING_ROLL_INDEX: usize = 3;
+
+/// Degrees per radian, the wing's tracking-error scale.
+pub const DEGREES_PER_RADIAN: f64 = 180.0 / core::f64::consts::PI;
+
+/// Learning settings of the `paper()` preset: rate 1e-4 for critic and actor, not normalised,
+/// the literal Algorithm 2 regressor, guard 1e-8.
+pub fn paper_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSettings<T> {
+    LearningSettings {
+        critic: CriticSettings {
+            algorithm,
+            regressor: Regressor::BasisOfDifference,
+            rate: c(1e-4),
+            normalized: false,
+            discount: T::one(),
+        },
+        actor_rate: c(1e-4),
+        control_guard: c(1e-8),
+        reject_guard_failure: false,
+        critic_limit: c(1e12),
+        gain_limit: c(1e6),
+    }
+}
+
+/// Learning settings of the `robust()` preset: normalised critic step with rate 0.1, the
+/// difference-of-bases regressor, actor rate 1e-4, guard 1e-8 (also refusing critic updates that
+/// would fail it).
+pub fn robust_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSettings<T> {
+    LearningSettings {
+        critic: CriticSettings {
+            algorithm,
+            regressor: Regressor::DifferenceOfBases,
+            rate: c(0.1),
+            normalized: true,
+            discount: T::one(),
+        },
+        reject_guard_failure: true,
+        ..paper_learning(algorithm)
+    }
+}
+
+/// The tracker critic `[[I + g g^T, -g^T], [-g, 1]]`, symmetric positive definite (its Schur
+/// complement is I) with greedy gain exactly g.
+pub fn robust_tracker_critic<T: RealField + Copy, const NS: usize, const DE: usize>(
+    g: &SMatrix<T, 1, NS>,
+) -> SMatrix<T, DE, DE> {
+    const { assert!(DE == NS + 1, "robust_tracker_critic: DE must equal NS + 1") };
+    SMatrix::<T, DE, DE>::from_fn(|i, j| {
+        let gi = if i < NS { g.get(i).copied().unwrap_or_else(T::zero) } else { T::zero() };
+        let gj = if j < NS { g.get(j).copied().unwrap_or_else(T::zero) } else { T::zero() };
+        match (i < NS, j < NS) {
+            (true, true) => gi * gj + if i == j { T::one() } else { T::zero() },
+            (true, false) => -gi,
+            (false, true) => -gj,
+            (false, false) => T::one(),
+        }
+    })
+}
+
+fn wing_base<T: RealField + Copy>(mode: Mode, learning: LearningSettings<T>) -> WingConfig<T> {
+    let q = SVector::<T, 5>::from([c(0.0625), c(25.0), c(25.0), c(100.0), c(100.0)]);
+    ControllerConfig {
+        mode,
+        tracker: TrackerConfig {
+            tracked_state: WING_ROLL_INDEX,
+            error_scale: c(DEGREES_PER_RADIAN),
+            error_weight: SMatrix::identity() * c::<T>(1e-4),
+            command_weight: c(1e-4),
+            learning,
+            initial_critic: SMatrix::identity(),
+            initial_gain: SMatrix::zeros(),
+        },
+        optimizer: OptimizerConfig {
+            state_weight: SMatrix::from_diagonal(&q),
+            control_weight: SMatrix::from_element(c(907.0)),
+            learning,
+            critic_action: CriticAction::OwnCommand,
+            initial_critic: SMatrix::identity(),
+            initial_gain: SMatrix::zeros(),
+        },
+        tracker_allocation: SVector::repeat(T::one()),
+        actuator: ActuatorConfig::unlimited(),
+        safety: SafetyConfig::finite_only(),
+    }
+}
+
+/// The paper as printed (DESIGN.md `paper()`): identity critics, zero actors, rate 1e-4 not
+/// normalised, the literal Algorithm 2 regressor.
+///
+/// Read literally, nothing learns: with zero actors every basis term that contains C or U is
+/// zero, so the critics' cross terms, and with them the greedy gains, never move.
+pub fn wing_paper<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> {
+    wing_base(mode, paper_learning(algorithm))
+}
+
+/// The working variant (DESIGN.md `robust()`, the default): normalised critic steps, the
+/// difference-of-bases regressor, and a tracker critic whose greedy gain is g = [1, 0, 0] per
+/// degree.
+///
+/// ```
+/// use adaptrack::{presets, Algorithm, Controller, Mode};
+/// use nalgebra::SVector;
+/// let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+/// let mut controller = Controller::try_new(config).unwrap();
+/// let x = SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
+/// let report = controller.tick(&x, 0.0);
+/// assert!(report.command[0].is_finite());
+/// ```
+pub fn wing_robust<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> {
+    let mut config = wing_base(mode, robust_learning(algorithm));
+    let g = SMatrix::<T, 1, 3>::new(T::one(), T::zero(), T::zero());
+    config.tracker.initial_critic = robust_tracker_critic(&g);
+    config
+}

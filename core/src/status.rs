@@ -1,0 +1,194 @@
+//! Status flags of one tick: what the controller saw, what it did instead of learning, which guard
+//! fired. The tick never fails; everything that went wrong during it is reported here.
+
+use core::fmt;
+
+/// A set of status flags, one bit each (see the associated constants).
+///
+/// ```
+/// use adaptrack::Status;
+/// let s = Status::SATURATED | Status::TRACKER_GUARD;
+/// assert!(s.contains(Status::SATURATED));
+/// assert!(!s.is_fault());
+/// assert!((s | Status::MEASUREMENT_FAULT).is_fault());
+/// ```
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Status(u32);
+
+macro_rules! flags {
+    ($( $(#[$doc:meta])* $name:ident = $bit:expr, $label:literal; )*) => {
+        impl Status {
+            $( $(#[$doc])* pub const $name: Status = Status(1 << $bit); )*
+
+            /// Every flag with its short label, in bit order (used by `Display`).
+            pub const ALL: &'static [(Status, &'static str)] = &[ $( (Status::$name, $label), )* ];
+        }
+    };
+}
+
+flags! {
+    /// The measurement X_k had a non-finite entry or an entry outside its configured range.
+    MEASUREMENT_FAULT = 0, "measurement-fault";
+    /// The reference T_k was non-finite or outside its configured range.
+    REFERENCE_FAULT = 1, "reference-fault";
+    /// The learning-rate scale passed to the tick was non-finite or negative; no learning this tick.
+    RATE_FAULT = 2, "rate-fault";
+    /// The command computed from the actors was non-finite; the safe command was applied.
+    COMMAND_FAULT = 3, "command-fault";
+    /// A safe command is applied: the last good command, held.
+    HOLDING = 4, "holding";
+    /// A safe command is applied: the configured neutral command (the hold time ran out).
+    NEUTRAL = 5, "neutral";
+    /// No critic or actor was updated this tick (first tick, a fault this tick or the last).
+    LEARNING_SKIPPED = 6, "learning-skipped";
+    /// The tracker critic's control block failed its guard (Pi_cc <= guard): actor step skipped.
+    TRACKER_GUARD = 7, "tracker-guard";
+    /// The state critic's control block failed its guard (H_uu <= guard): actor step skipped.
+    OPTIMIZER_GUARD = 8, "optimizer-guard";
+    /// The tracker critic update was rejected (non-finite, beyond its limit, or its guard failed
+    /// with rejection enabled); the last good critic was kept.
+    TRACKER_CRITIC_REJECTED = 9, "tracker-critic-rejected";
+    /// The state critic update was rejected; the last good critic was kept.
+    OPTIMIZER_CRITIC_REJECTED = 10, "optimizer-critic-rejected";
+    /// The tracker actor update was rejected (non-finite or beyond the gain limit); gain kept.
+    TRACKER_ACTOR_REJECTED = 11, "tracker-actor-rejected";
+    /// The optimizer actor update was rejected (non-finite or beyond the gain limit); gain kept.
+    OPTIMIZER_ACTOR_REJECTED = 12, "optimizer-actor-rejected";
+    /// The command was clipped to the actuator limits.
+    SATURATED = 13, "saturated";
+    /// The command change was clipped to the actuator rate limit.
+    RATE_LIMITED = 14, "rate-limited";
+}
+
+impl Status {
+    /// No flag set.
+    pub const NONE: Status = Status(0);
+
+    /// The flags that mean the inputs or the command were bad this tick.
+    pub const FAULTS: Status = Status(
+        Status::MEASUREMENT_FAULT.0
+            | Status::REFERENCE_FAULT.0
+            | Status::RATE_FAULT.0
+            | Status::COMMAND_FAULT.0,
+    );
+
+    /// The flags that mean a learned update was refused to protect the weights.
+    pub const REJECTIONS: Status = Status(
+        Status::TRACKER_CRITIC_REJECTED.0
+            | Status::OPTIMIZER_CRITIC_REJECTED.0
+            | Status::TRACKER_ACTOR_REJECTED.0
+            | Status::OPTIMIZER_ACTOR_REJECTED.0,
+    );
+
+    /// The raw bits.
+    pub const fn bits(self) -> u32 {
+        self.0
+    }
+
+    /// Builds a status from raw bits (unknown bits are kept).
+    pub const fn from_bits(bits: u32) -> Self {
+        Status(bits)
+    }
+
+    /// True if every flag of `other` is set in `self`.
+    pub const fn contains(self, other: Status) -> bool {
+        self.0 & other.0 == other.0
+    }
+
+    /// True if any flag of `other` is set in `self`.
+    pub const fn intersects(self, other: Status) -> bool {
+        self.0 & other.0 != 0
+    }
+
+    /// True if an input or command fault was flagged (see [`Status::FAULTS`]).
+    pub const fn is_fault(self) -> bool {
+        self.intersects(Status::FAULTS)
+    }
+
+    /// True if no flag is set.
+    pub const fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// Sets the flags of `other` when `condition` holds (branch-free).
+    #[inline(always)]
+    pub fn set_if(&mut self, other: Status, condition: bool) {
+        self.0 |= other.0 & (condition as u32).wrapping_neg();
+    }
+}
+
+impl core::ops::BitOr for Status {
+    type Output = Status;
+    fn bitor(self, rhs: Status) -> Status {
+        Status(self.0 | rhs.0)
+    }
+}
+
+impl core::ops::BitOrAssign for Status {
+    fn bitor_assign(&mut self, rhs: Status) {
+        self.0 |= rhs.0;
+    }
+}
+
+impl fmt::Display for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.is_empty() {
+            return f.write_str("ok");
+        }
+        let mut first = true;
+        for (flag, label) in Status::ALL {
+            if self.contains(*flag) {
+                if !first {
+                    f.write_str("|")?;
+                }
+                f.write_str(label)?;
+                first = false;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Debug for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Status({self})")
+    }
+}
+
+#[cfg(feature = "defmt")]
+impl defmt::Format for Status {
+    fn format(&self, f: defmt::Formatter<'_>) {
+        defmt::write!(f, "Status({=u32:#x})", self.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_lists_labels_in_bit_order() {
+        let s = Status::NEUTRAL | Status::MEASUREMENT_FAULT;
+        assert_eq!(s.to_string(), "measurement-fault|neutral");
+        assert_eq!(Status::NONE.to_string(), "ok");
+    }
+
+    #[test]
+    fn set_if_is_conditional() {
+        let mut s = Status::NONE;
+        s.set_if(Status::SATURATED, false);
+        assert!(s.is_empty());
+        s.set_if(Status::SATURATED, true);
+        assert_eq!(s, Status::SATURATED);
+    }
+
+    #[test]
+    fn flags_are_distinct_bits() {
+        let mut seen = 0u32;
+        for (flag, _) in Status::ALL {
+            assert_eq!(flag.bits().count_ones(), 1);
+            assert_eq!(seen & flag.bits(), 0);
+            seen |= flag.bits();
+        }
+    }
+}
