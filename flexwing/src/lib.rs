@@ -40,6 +40,46 @@ pub const X0_PAPER: [f64; STATES] = [40.0, 1.6, 0.8, -0.8, 0.2];
 /// Radians per degree.
 pub const RAD_PER_DEG: f64 = core::f64::consts::PI / 180.0;
 
+/// Degrees per radian.
+pub const DEG_PER_RAD: f64 = 180.0 / core::f64::consts::PI;
+
+/// The roll tracking error in degrees, `(phi_d - phi) * 180/pi`, from a reference and a state in
+/// radians: the one definition every report of tracking error uses (host and firmware alike).
+pub fn roll_error_deg(reference_rad: f64, state: &[f64; STATES]) -> f64 {
+    (reference_rad - state[ROLL]) * DEG_PER_RAD
+}
+
+/// Running sum of squared tracking errors: RMS over all samples pushed so far, accumulated in
+/// `f64` in push order and rooted with `libm::sqrt` (bit-identical on every target).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RmsAccumulator {
+    sum_sq: f64,
+    count: u64,
+}
+
+impl RmsAccumulator {
+    /// An empty accumulator.
+    pub const fn new() -> Self {
+        Self { sum_sq: 0.0, count: 0 }
+    }
+
+    /// Adds one sample.
+    pub fn push(&mut self, e: f64) {
+        self.sum_sq += e * e;
+        self.count += 1;
+    }
+
+    /// Number of samples.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Root mean square of the samples (0 if none).
+    pub fn rms(&self) -> f64 {
+        if self.count == 0 { 0.0 } else { libm::sqrt(self.sum_sq / self.count as f64) }
+    }
+}
+
 /// A linear discrete lateral model `X_{k+1} = A X_k + B u`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Wing {
@@ -116,6 +156,16 @@ mod tests {
         let n = step(&A_PAPER, &B_PAPER, &x, 10.0);
         let row1 = -0.0015 + 0.9789 * 2.0 + 0.0074 * 3.0 + 0.036;
         assert!((n[1] - row1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn rms_and_error() {
+        let mut acc = RmsAccumulator::new();
+        acc.push(3.0);
+        acc.push(-4.0);
+        assert!((acc.rms() - 12.5f64.sqrt()).abs() < 1e-15);
+        let x = [0.0, 0.0, 0.0, 0.1, 0.0];
+        assert!((roll_error_deg(0.2, &x) - 0.1 * DEG_PER_RAD).abs() < 1e-12);
     }
 
     #[test]

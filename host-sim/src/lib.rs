@@ -1,0 +1,18 @@
+//! host-sim: the paper's flexible-wing experiments driven through the adaptrack core at 1 kHz.
+//!
+//! Plant models ([`plant`]), references and scenarios ([`scenario`]), the simulation loop
+//! ([`sim`]), metrics ([`metrics`]), poles ([`poles`]), outputs ([`output`], [`plots`],
+//! [`table`]) and the command line ([`cli`]). `cargo run -p host-sim --release` runs the default
+//! comparison.
+pub mod cli;
+pub mod config_file;
+pub mod linalg;
+pub mod metrics;
+pub mod output;
+pub mod plant;
+pub mod plots;
+pub mod poles;
+pub mod policy;
+pub mod scenario;
+pub mod sim;
+pub mod table;

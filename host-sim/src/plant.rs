@@ -1,0 +1,254 @@
+//! Plant models behind one small trait: the paper's discrete flexible-wing model, its continuous
+//! form recovered by matrix logarithm and re-discretised by zero-order hold at any Ts, and the
+//! uncertain plant whose continuous matrices are perturbed every tick.
+
+use nalgebra::{Complex, SMatrix, SVector};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::linalg::{eigenvalues, expm, logm};
+
+/// The wing's state `[v_l, p, r, phi, psi]` (SI units, rad).
+pub type State = SVector<f64, 5>;
+/// A 5 x 5 drift matrix.
+pub type Drift = SMatrix<f64, 5, 5>;
+/// A 5 x 1 input matrix.
+pub type Input = SVector<f64, 5>;
+
+/// A sampled plant driven by one command.
+pub trait Plant {
+    /// The current state.
+    fn state(&self) -> State;
+    /// Advances one sample with the command `u`.
+    fn step(&mut self, u: f64);
+    /// The discrete matrices used by the last step (or, before any step, the nominal ones).
+    fn matrices(&self) -> (Drift, Input);
+}
+
+/// The paper's printed discrete model at Ts = 1 ms.
+pub fn paper_matrices() -> (Drift, Input) {
+    let a = Drift::from_fn(|i, j| flexwing::A_PAPER[i][j]);
+    let b = Input::from_fn(|i, _| flexwing::B_PAPER[i]);
+    (a, b)
+}
+
+/// The paper's initial state.
+pub fn paper_initial_state() -> State {
+    State::from(flexwing::X0_PAPER)
+}
+
+/// The paper's model at Ts = 1 ms, stepped with exactly the arithmetic of [`flexwing::step`]
+/// (the same as the firmware's simulated wing).
+#[derive(Clone, Debug)]
+pub struct PaperWing {
+    wing: flexwing::Wing,
+}
+
+impl PaperWing {
+    /// The model from the initial state `x0`.
+    pub fn new(x0: State) -> Self {
+        let x0 = [x0[0], x0[1], x0[2], x0[3], x0[4]];
+        Self { wing: flexwing::Wing::new(flexwing::A_PAPER, flexwing::B_PAPER, x0) }
+    }
+}
+
+impl Plant for PaperWing {
+    fn state(&self) -> State {
+        State::from(self.wing.state())
+    }
+    fn step(&mut self, u: f64) {
+        self.wing.step(u);
+    }
+    fn matrices(&self) -> (Drift, Input) {
+        paper_matrices()
+    }
+}
+
+/// The continuous-time wing `x' = A_c x + B_c u`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContinuousWing {
+    /// Drift matrix A_c.
+    pub a: Drift,
+    /// Input matrix B_c.
+    pub b: Input,
+}
+
+impl ContinuousWing {
+    /// Recovers the continuous model from a zero-order-hold discretisation at `ts`: the logarithm
+    /// of the augmented matrix `[[A, B], [0, 1]]` is `ts [[A_c, B_c], [0, 0]]`.
+    pub fn from_discrete(a: &Drift, b: &Input, ts: f64) -> Option<Self> {
+        let augmented = augment(a, b, 1.0);
+        let log = logm(&augmented)? / ts;
+        Some(Self { a: Drift::from_fn(|i, j| log[(i, j)]), b: Input::from_fn(|i, _| log[(i, 5)]) })
+    }
+
+    /// The paper's model, recovered from its printed discrete matrices at 1 ms.
+    pub fn paper() -> Self {
+        let (a, b) = paper_matrices();
+        // The printed A is close to I (its logarithm exists): recovery cannot fail.
+        Self::from_discrete(&a, &b, flexwing::TS_PAPER)
+            .unwrap_or(Self { a: (a - Drift::identity()) / 1e-3, b })
+    }
+
+    /// Zero-order-hold discretisation at `ts`: `expm(ts [[A_c, B_c], [0, 0]])`.
+    pub fn discretize(&self, ts: f64) -> (Drift, Input) {
+        let e = expm(&(augment(&self.a, &self.b, 0.0) * ts));
+        (Drift::from_fn(|i, j| e[(i, j)]), Input::from_fn(|i, _| e[(i, 5)]))
+    }
+
+    /// Continuous-time poles (eigenvalues of A_c).
+    pub fn poles(&self) -> Vec<Complex<f64>> {
+        eigenvalues(&self.a)
+    }
+}
+
+fn augment(a: &Drift, b: &Input, corner: f64) -> SMatrix<f64, 6, 6> {
+    SMatrix::<f64, 6, 6>::from_fn(|i, j| match (i < 5, j < 5) {
+        (true, true) => a[(i, j)],
+        (true, false) => b[i],
+        (false, true) => 0.0,
+        (false, false) => corner,
+    })
+}
+
+/// A linear discrete model at any sample time (the continuous wing re-discretised).
+#[derive(Clone, Debug)]
+pub struct DiscreteWing {
+    a: Drift,
+    b: Input,
+    x: State,
+}
+
+impl DiscreteWing {
+    /// The wing discretised at `ts` from the initial state `x0`.
+    pub fn new(model: &ContinuousWing, ts: f64, x0: State) -> Self {
+        let (a, b) = model.discretize(ts);
+        Self { a, b, x: x0 }
+    }
+}
+
+impl Plant for DiscreteWing {
+    fn state(&self) -> State {
+        self.x
+    }
+    fn step(&mut self, u: f64) {
+        self.x = self.a * self.x + self.b * u;
+    }
+    fn matrices(&self) -> (Drift, Input) {
+        (self.a, self.b)
+    }
+}
+
+/// The uncertain plant of DESIGN.md: every tick each non-zero entry of A_c and each entry of B_c
+/// is scaled by `(1 + d)`, `d ~ N(0, 1/6)` clipped to +-0.5, and the result discretised at Ts.
+#[derive(Clone, Debug)]
+pub struct UncertainWing {
+    nominal: ContinuousWing,
+    ts: f64,
+    x: State,
+    rng: ChaCha8Rng,
+    last: (Drift, Input),
+}
+
+/// Entries of A_c smaller than this (relative to its largest) count as structural zeros.
+const STRUCTURAL_ZERO: f64 = 1e-9;
+
+impl UncertainWing {
+    /// The perturbed wing at `ts` from `x0`, its perturbations drawn from `rng`.
+    pub fn new(nominal: ContinuousWing, ts: f64, x0: State, rng: ChaCha8Rng) -> Self {
+        let last = nominal.discretize(ts);
+        Self { nominal, ts, x: x0, rng, last }
+    }
+
+    fn perturbation(rng: &mut ChaCha8Rng) -> f64 {
+        let normal = Normal::new(0.0, 1.0 / 6.0).unwrap_or_else(|_| unreachable!("constant parameters"));
+        let d: f64 = normal.sample(rng);
+        d.clamp(-0.5, 0.5)
+    }
+
+    /// The continuous model with one draw of perturbations.
+    pub fn perturbed(&mut self) -> ContinuousWing {
+        let scale = self.nominal.a.abs().max();
+        let mut a = self.nominal.a;
+        for v in a.iter_mut() {
+            if v.abs() > STRUCTURAL_ZERO * scale {
+                *v *= 1.0 + Self::perturbation(&mut self.rng);
+            }
+        }
+        let mut b = self.nominal.b;
+        for v in b.iter_mut() {
+            *v *= 1.0 + Self::perturbation(&mut self.rng);
+        }
+        ContinuousWing { a, b }
+    }
+}
+
+impl Plant for UncertainWing {
+    fn state(&self) -> State {
+        self.x
+    }
+    fn step(&mut self, u: f64) {
+        let model = self.perturbed();
+        self.last = model.discretize(self.ts);
+        self.x = self.last.0 * self.x + self.last.1 * u;
+    }
+    fn matrices(&self) -> (Drift, Input) {
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn recovered_model_rediscretised_at_1ms_reproduces_the_paper() {
+        let model = ContinuousWing::paper();
+        let (a, b) = model.discretize(1e-3);
+        let (pa, pb) = paper_matrices();
+        let worst = (a - pa).abs().max().max((b - pb).abs().max());
+        assert!(worst < 1e-9, "worst difference {worst:e}");
+    }
+
+    #[test]
+    fn open_loop_poles_match_the_paper_table() {
+        let poles = ContinuousWing::paper().poles();
+        let has = |re: f64, im: f64, tol: f64| {
+            poles.iter().any(|p| (p.re - re).abs() < tol && (p.im - im).abs() < tol)
+        };
+        assert!(has(0.0, 0.0, 1e-6), "{poles:?}");
+        assert!(has(-0.27, 0.91, 0.03) && has(-0.27, -0.91, 0.03), "{poles:?}");
+        assert!(has(-0.50, 0.0, 0.03), "{poles:?}");
+        assert!(has(-22.6, 0.0, 0.1), "{poles:?}");
+    }
+
+    #[test]
+    fn paper_wing_steps_like_the_matrices() {
+        let mut w = PaperWing::new(paper_initial_state());
+        let (a, b) = paper_matrices();
+        let expected = a * paper_initial_state() + b * 2.0;
+        w.step(2.0);
+        assert!((w.state() - expected).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn uncertain_wing_is_seeded_and_perturbs() {
+        let run = |seed| {
+            let mut w = UncertainWing::new(
+                ContinuousWing::paper(),
+                0.005,
+                paper_initial_state(),
+                ChaCha8Rng::seed_from_u64(seed),
+            );
+            for _ in 0..10 {
+                w.step(0.1);
+            }
+            (w.state(), w.matrices())
+        };
+        assert_eq!(run(3), run(3));
+        assert_ne!(run(3).0, run(4).0);
+        let nominal = ContinuousWing::paper().discretize(0.005);
+        assert_ne!(run(3).1.0, nominal.0);
+    }
+}

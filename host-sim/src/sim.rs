@@ -1,0 +1,264 @@
+//! Running one experiment: build the plant, the reference and the controller for a [`RunSpec`],
+//! tick them together sample by sample, and record a [`Trace`].
+//!
+//! The loop is the same for every controller and matches the firmware's bit for bit:
+//! at each sample k = 0..=N (t = k Ts), read the reference `phi_d(t)` (degrees, converted to rad),
+//! tick the controller with the plant's state, record, and step the plant with `U_T`.
+
+use anyhow::{Result, bail};
+use nalgebra::{Complex, RealField};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use adaptrack::{Controller, RateScale, WingConfig, presets};
+
+use crate::config_file::Overrides;
+use crate::plant::{
+    ContinuousWing, DiscreteWing, PaperWing, Plant, State, UncertainWing, paper_initial_state,
+};
+use crate::poles::{closed_loop_poles, discrete_to_continuous};
+use crate::policy::{Output, Policy};
+use crate::scenario::{ModeName, Precision, PresetName, Reference, Scenario, ScenarioName};
+
+/// Seeded random streams, one per purpose, so that every controller sees the same plant for a
+/// seed whatever it does with the other streams.
+#[derive(Clone, Copy, Debug)]
+pub enum Stream {
+    /// Plant perturbations.
+    Plant = 1,
+    /// Learning-rate scales.
+    Rates = 2,
+    /// Probing noise.
+    Probing = 3,
+    /// Injected faults.
+    Faults = 4,
+    /// Random initial conditions.
+    InitialState = 5,
+}
+
+/// The random stream `stream` of `seed`.
+pub fn rng(seed: u64, stream: Stream) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream as u64);
+    r
+}
+
+/// One experiment.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    /// Which controller.
+    pub mode: ModeName,
+    /// Which scenario.
+    pub scenario: ScenarioName,
+    /// Which learning preset.
+    pub preset: PresetName,
+    /// The controller's scalar type.
+    pub precision: Precision,
+    /// Seed of the random streams.
+    pub seed: u64,
+    /// Duration in seconds (the scenario's if None).
+    pub duration: Option<f64>,
+    /// Sample time in seconds (the scenario's if None).
+    pub ts: Option<f64>,
+    /// Reference (the scenario's if None).
+    pub reference: Option<Reference>,
+    /// Initial state (the paper's, or the override file's, if None).
+    pub initial_state: Option<State>,
+    /// Overrides of the preset.
+    pub overrides: Overrides,
+}
+
+impl RunSpec {
+    /// A spec with the scenario's defaults.
+    pub fn new(mode: ModeName, scenario: ScenarioName) -> Self {
+        Self {
+            mode,
+            scenario,
+            preset: PresetName::Robust,
+            precision: Precision::F64,
+            seed: 0,
+            duration: None,
+            ts: None,
+            reference: None,
+            initial_state: None,
+            overrides: Overrides::default(),
+        }
+    }
+}
+
+/// Poles of the loop at one instant.
+#[derive(Clone, Debug)]
+pub struct PoleSample {
+    /// Time, seconds.
+    pub t: f64,
+    /// Continuous-time open-loop poles of the plant model used at that tick.
+    pub open: Vec<Complex<f64>>,
+    /// Continuous-time closed-loop poles of `A + B K` with the optimizer gain at that tick.
+    pub closed: Vec<Complex<f64>>,
+}
+
+/// Everything recorded in one run, one entry per sample.
+#[derive(Clone, Debug, Default)]
+pub struct Trace {
+    /// Sample time.
+    pub ts: f64,
+    /// Time of each sample.
+    pub t: Vec<f64>,
+    /// Roll reference, degrees.
+    pub reference_deg: Vec<f64>,
+    /// Plant state at each sample (before the command).
+    pub x: Vec<State>,
+    /// Roll tracking error, degrees.
+    pub error_deg: Vec<f64>,
+    /// What the controller did.
+    pub out: Vec<Output>,
+    /// Tracker gain after each tick.
+    pub tracker_gain: Vec<Vec<f64>>,
+    /// Optimizer gain after each tick.
+    pub optimizer_gain: Vec<[f64; 5]>,
+    /// Tracker critic weights after each tick (if recorded).
+    pub tracker_critic: Vec<Vec<f64>>,
+    /// State critic weights after each tick (if recorded).
+    pub state_critic: Vec<Vec<f64>>,
+    /// State critic value at the last state-action pair after each tick (NaN if none).
+    pub state_value: Vec<f64>,
+    /// Poles every 100 ms.
+    pub poles: Vec<PoleSample>,
+    /// Open-loop poles of the nominal model at this Ts.
+    pub nominal_open_loop: Vec<Complex<f64>>,
+    /// The nominal discrete model at this Ts (for closed-loop poles of the final gains).
+    pub nominal_model: (crate::plant::Drift, crate::plant::Input),
+}
+
+/// What to record.
+#[derive(Clone, Copy, Debug)]
+pub struct Record {
+    /// Critic weights every tick.
+    pub critics: bool,
+    /// Poles every this many seconds (None: never).
+    pub poles_every_s: Option<f64>,
+}
+
+impl Record {
+    /// Everything (for `run` and the figures).
+    pub const ALL: Record = Record { critics: true, poles_every_s: Some(0.1) };
+    /// Only what the metrics need (for sweeps).
+    pub const METRICS: Record = Record { critics: false, poles_every_s: None };
+}
+
+/// The learned controller's configuration for a spec, in precision T.
+pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<T>> {
+    let (mode, algorithm) = spec.mode.learned();
+    let mut cfg = match spec.preset {
+        PresetName::Robust => presets::wing_robust::<T>(mode, algorithm),
+        PresetName::Paper => presets::wing_paper::<T>(mode, algorithm),
+    };
+    spec.overrides.apply(&mut cfg)?;
+    Ok(cfg)
+}
+
+fn build_learned<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+    let cfg = learned_config::<T>(spec)?;
+    let controller = Controller::try_new(cfg).map_err(|e| anyhow::anyhow!("invalid configuration: {e}"))?;
+    Ok(Box::new(controller))
+}
+
+/// The controller of a spec.
+pub fn build_policy(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+    match spec.precision {
+        Precision::F64 => build_learned::<f64>(spec),
+        Precision::F32 => build_learned::<f32>(spec),
+    }
+}
+
+/// The plant of a spec.
+pub fn build_plant(spec: &RunSpec, scenario: &Scenario, ts: f64, x0: State) -> Box<dyn Plant> {
+    if scenario.perturbed {
+        Box::new(UncertainWing::new(ContinuousWing::paper(), ts, x0, rng(spec.seed, Stream::Plant)))
+    } else if ts == flexwing::TS_PAPER {
+        Box::new(PaperWing::new(x0))
+    } else {
+        Box::new(DiscreteWing::new(&ContinuousWing::paper(), ts, x0))
+    }
+}
+
+/// Runs a spec and records its trace.
+pub fn simulate(spec: &RunSpec, record: Record) -> Result<Trace> {
+    let mut policy = build_policy(spec)?;
+    simulate_with(spec, policy.as_mut(), record)
+}
+
+/// Runs a spec with a given controller.
+pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) -> Result<Trace> {
+    let scenario = Scenario::of(spec.scenario);
+    let ts = spec.ts.unwrap_or(scenario.ts);
+    let duration = spec.duration.unwrap_or(scenario.duration);
+    if !(ts.is_finite() && ts > 0.0) {
+        bail!("sample time must be positive, got {ts}");
+    }
+    if !(duration.is_finite() && duration > 0.0) {
+        bail!("duration must be positive, got {duration}");
+    }
+    let steps = (duration / ts).round() as usize;
+    if steps == 0 || steps > 50_000_000 {
+        bail!("duration {duration} s at Ts {ts} s gives {steps} steps (allowed: 1 to 5e7)");
+    }
+    let x0 = match spec.initial_state {
+        Some(x) => x,
+        None => spec.overrides.initial_state()?.unwrap_or_else(paper_initial_state),
+    };
+    let reference = spec.reference.unwrap_or(scenario.reference);
+    let mut plant = build_plant(spec, &scenario, ts, x0);
+    let mut rates = rng(spec.seed, Stream::Rates);
+    let nominal_model = ContinuousWing::paper().discretize(ts);
+    let pole_every = record.poles_every_s.map(|s| ((s / ts).round() as usize).max(1));
+
+    let mut trace = Trace {
+        ts,
+        nominal_open_loop: discrete_to_continuous(&crate::linalg::eigenvalues(&nominal_model.0), ts),
+        nominal_model,
+        ..Trace::default()
+    };
+    let capacity = steps + 1;
+    trace.t.reserve(capacity);
+    trace.x.reserve(capacity);
+    trace.out.reserve(capacity);
+    for k in 0..=steps {
+        let t = k as f64 * ts;
+        let reference_deg = reference.deg(t);
+        let reference_rad = reference_deg * flexwing::RAD_PER_DEG;
+        let x = plant.state();
+        let scale = if scenario.random_rates {
+            RateScale { critic: rates.random_range(0.0..2.0), actor: rates.random_range(0.0..2.0) }
+        } else {
+            RateScale::nominal()
+        };
+        let out = policy.tick(&x, reference_rad, scale);
+        let xs = [x[0], x[1], x[2], x[3], x[4]];
+        trace.t.push(t);
+        trace.reference_deg.push(reference_deg);
+        trace.x.push(x);
+        trace.error_deg.push(flexwing::roll_error_deg(reference_rad, &xs));
+        trace.out.push(out);
+        trace.tracker_gain.push(policy.tracker_gain());
+        let k_opt = policy.optimizer_gain();
+        trace.optimizer_gain.push(k_opt);
+        trace.state_value.push(policy.state_value().unwrap_or(f64::NAN));
+        if record.critics {
+            trace.tracker_critic.push(policy.tracker_critic());
+            trace.state_critic.push(policy.state_critic());
+        }
+        if let Some(every) = pole_every
+            && k % every == 0
+        {
+            let (a, b) = plant.matrices();
+            trace.poles.push(PoleSample {
+                t,
+                open: discrete_to_continuous(&crate::linalg::eigenvalues(&a), ts),
+                closed: closed_loop_poles(&a, &b, &k_opt, ts),
+            });
+        }
+        plant.step(out.command);
+    }
+    Ok(trace)
+}

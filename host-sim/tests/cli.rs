@@ -1,0 +1,177 @@
+//! The binary's command line: every invalid input gets a one-line error naming the problem and a
+//! non-zero exit, never a panic; the commands that work write what they promise.
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+
+fn host_sim() -> Command {
+    Command::cargo_bin("host-sim").unwrap()
+}
+
+/// Runs with `args`, expects failure, and returns stderr after checking it is short and clean.
+fn fails(args: &[&str], mentions: &str) {
+    let out = host_sim().args(args).assert().failure().get_output().clone();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!stderr.contains("panicked"), "{args:?}: panic: {stderr}");
+    assert!(!stderr.contains("RUST_BACKTRACE"), "{args:?}: backtrace hint: {stderr}");
+    let first = stderr.lines().next().unwrap_or("");
+    assert!(first.starts_with("error"), "{args:?}: first line {first:?}");
+    assert!(first.contains(mentions), "{args:?}: {first:?} does not mention {mentions:?}");
+    assert!(stderr.lines().count() <= 2, "{args:?}: too long: {stderr}");
+}
+
+#[test]
+fn unknown_mode() {
+    fails(&["run", "--mode", "sta9"], "sta9");
+}
+
+#[test]
+fn bad_number() {
+    fails(&["run", "--mode", "sta1", "--seed", "abc"], "abc");
+    fails(&["run", "--mode", "sta1", "--duration", "ten"], "ten");
+    fails(&["poles", "--gains", "1,2,x,4,5"], "x");
+}
+
+#[test]
+fn non_positive_duration_or_ts() {
+    fails(&["run", "--mode", "sta1", "--duration", "0"], "positive");
+    fails(&["run", "--mode", "sta1", "--duration", "-1"], "positive");
+    fails(&["run", "--mode", "sta1", "--ts", "-0.001"], "positive");
+    fails(&["poles", "--gains", "0,0,0,0,0", "--ts", "0"], "positive");
+}
+
+#[test]
+fn unwritable_output_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let inside = file.join("sub");
+    fails(
+        &["run", "--mode", "sta1", "--duration", "0.01", "--out", inside.to_str().unwrap()],
+        "output folder",
+    );
+}
+
+#[test]
+fn malformed_or_unknown_toml() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[tracker\ncritic_rate = ").unwrap();
+    fails(&["run", "--mode", "sta1", "--duration", "0.01", "--config", bad.to_str().unwrap()], "bad.toml");
+    let unknown = dir.path().join("unknown.toml");
+    std::fs::write(&unknown, "[tracker]\nbogus = 1\n").unwrap();
+    fails(&["run", "--mode", "sta1", "--duration", "0.01", "--config", unknown.to_str().unwrap()], "bogus");
+    let invalid = dir.path().join("invalid.toml");
+    std::fs::write(&invalid, "[tracker.learning]\ncritic_rate = 3.0\n").unwrap();
+    fails(
+        &["run", "--mode", "sta1", "--duration", "0.01", "--config", invalid.to_str().unwrap()],
+        "critic.rate",
+    );
+    fails(&["run", "--mode", "sta1", "--config", "/nonexistent/x.toml"], "x.toml");
+}
+
+#[test]
+fn run_writes_timeseries_summary_and_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    host_sim()
+        .args([
+            "run",
+            "--mode",
+            "ota2",
+            "--duration",
+            "0.5",
+            "--precision",
+            "f32",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("ota2"));
+    for f in [
+        "timeseries.csv",
+        "summary.json",
+        "roll.png",
+        "error.png",
+        "actors.png",
+        "critics.png",
+        "states.png",
+        "poles.png",
+    ] {
+        assert!(out.join(f).exists(), "missing {f}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "mode",
+        "scenario",
+        "preset",
+        "precision",
+        "seed",
+        "ts",
+        "ticks",
+        "rms_error_deg",
+        "rms_error_last5s_deg",
+        "naci",
+        "jtrk",
+        "tracker_gains",
+        "optimizer_gains",
+        "tracker_settle_s",
+        "bounded",
+        "open_loop_poles",
+        "closed_loop_poles",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["ticks"], 501);
+    assert_eq!(summary["precision"], "f32");
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "t_s",
+        "reference_deg",
+        "roll_deg",
+        "error_deg",
+        "u",
+        "c",
+        "u_t",
+        "v_l",
+        "psi",
+        "tracker_gain_2",
+        "optimizer_gain_4",
+        "tracker_critic_33",
+        "state_critic_55",
+    ] {
+        assert!(header.split(',').any(|h| h == col), "timeseries.csv lacks {col}");
+    }
+    assert_eq!(csv.lines().count(), 502);
+}
+
+#[test]
+fn poles_prints_open_and_closed_loop() {
+    host_sim()
+        .args(["poles", "--gains", "0,0,0,0,0"])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("-22.6096").and(predicate::str::contains("-0.2712 +- 0.9071i")));
+}
+
+#[test]
+fn help_explains_every_option() {
+    let out = host_sim().args(["run", "--help"]).assert().success().get_output().stdout.clone();
+    let text = String::from_utf8_lossy(&out);
+    for opt in [
+        "--mode",
+        "--scenario",
+        "--preset",
+        "--precision",
+        "--seed",
+        "--duration",
+        "--ts",
+        "--out",
+        "--config",
+    ] {
+        assert!(text.contains(opt), "--help lacks {opt}");
+    }
+}
