@@ -21,6 +21,9 @@ cargo fmt --all --check
 step "cargo clippy (all targets, -D warnings)"
 cargo clippy --workspace --all-targets -- -D warnings
 
+step "firmware: QEMU, thumbv7em build, run, clippy, fmt"
+bash scripts/ci-firmware.sh
+
 step "host tests"
 cargo test --workspace
 

@@ -41,7 +41,7 @@ macro_rules! __adaptrack_log {
     };
 }
 
-#[cfg(feature = "log")]
+#[cfg(all(feature = "log", not(feature = "defmt")))]
 #[doc(hidden)]
 #[macro_export]
 macro_rules! __adaptrack_log {

@@ -1,0 +1,312 @@
+//! The firmware binary for `thumbv7em-none-eabihf` (Cortex-M4F): the bare-metal half of the
+//! template. Everything board-independent is in the library (`adaptrack_firmware`); this file adds
+//! the reset entry, the 1 kHz SysTick task, deadline-overrun counting, logging, and the panic and
+//! fault handlers.
+//!
+//! Out of the box it runs the nominal OTA2 scenario on QEMU's `mps2-an386` board, with the wing
+//! simulated on the MCU: 10 s of simulated time (10 001 ticks), then it prints the final gains,
+//! the RMS tracking error and the timing, and exits through semihosting (status 0, or 1 on a
+//! panic or fault, so `cargo run` fails).
+//!
+//! On the host this file builds to a stub, so that the library's tests can run there.
+#![cfg_attr(target_os = "none", no_std, no_main)]
+#![deny(unsafe_code)]
+
+#[cfg(not(target_os = "none"))]
+fn main() {
+    eprintln!(
+        "adaptrack-firmware runs on thumbv7em-none-eabihf: `cargo run --release` in firmware-template/ \
+         boots it on QEMU; `cargo test --target x86_64-unknown-linux-gnu` tests the library on the host"
+    );
+}
+
+#[cfg(target_os = "none")]
+mod firmware {
+    use core::cell::RefCell;
+    use core::fmt::Write as _;
+    use core::panic::PanicInfo;
+    use core::sync::atomic::{AtomicBool, Ordering};
+
+    use adaptrack::{Algorithm, Mode, WingController, presets};
+    use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
+    use adaptrack_firmware::summary::RunSummary;
+    use adaptrack_firmware::task::{DeadlineMonitor, WingLoop};
+    use adaptrack_firmware::{NOMINAL_TICKS, TICK_HZ};
+    use cortex_m::peripheral::syst::SystClkSource;
+    use cortex_m::peripheral::{SCB, SYST};
+    use cortex_m_rt::{ExceptionFrame, entry, exception};
+    use cortex_m_semihosting::{debug, hio};
+    use critical_section::Mutex;
+    #[cfg(feature = "defmt")]
+    use defmt_rtt as _;
+
+    /// The SysTick clock: the processor clock of QEMU's mps2-an386 (25 MHz). On a real board it
+    /// comes from the HAL's clock configuration.
+    const CORE_CLOCK_HZ: u32 = 25_000_000;
+
+    /// SysTick counts per tick (1 ms).
+    const PERIOD: u32 = CORE_CLOCK_HZ / TICK_HZ;
+
+    /// Everything the control task owns. Built in `main`, then lent to the SysTick handler.
+    struct App {
+        task: WingLoop,
+        wing: SimulatedWing,
+        reference: DegreesProfile,
+        deadline: DeadlineMonitor,
+        /// The true tracking error of the simulated plant (the harness's measurement, not the
+        /// controller's): f64 roll against the f64 reference, as host-sim measures it.
+        truth: flexwing::RmsAccumulator,
+    }
+
+    /// Hands the application from `main` to the SysTick handler (taken on its first run).
+    static HANDOFF: Mutex<RefCell<Option<&'static mut App>>> = Mutex::new(RefCell::new(None));
+
+    /// The run's summary, handed back by the SysTick handler after the last tick.
+    static FINISHED: Mutex<RefCell<Option<RunSummary>>> = Mutex::new(RefCell::new(None));
+
+    #[entry]
+    fn main() -> ! {
+        // cortex-m-rt turns this into a `&'static mut`, safely (`main` runs once).
+        static mut APP: Option<App> = None;
+
+        logger::init();
+        let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let controller = match WingController::<f32>::try_new(config) {
+            Ok(controller) => controller,
+            Err(error) => fail(format_args!("invalid controller configuration: {error}")),
+        };
+        adaptrack::info!(
+            "adaptrack firmware: nominal OTA2, f32 controller, {} ticks at {} Hz",
+            NOMINAL_TICKS,
+            TICK_HZ
+        );
+        let app = APP.insert(App {
+            task: WingLoop::new(controller),
+            wing: SimulatedWing::nominal(),
+            reference: DegreesProfile::nominal(),
+            deadline: DeadlineMonitor::new(PERIOD),
+            truth: flexwing::RmsAccumulator::new(),
+        });
+        critical_section::with(|cs| HANDOFF.borrow_ref_mut(cs).replace(app));
+
+        let Some(mut core) = cortex_m::Peripherals::take() else {
+            fail(format_args!("core peripherals already taken"))
+        };
+        start_tick(&mut core.SYST);
+
+        loop {
+            // Check and sleep with interrupts masked: a tick that becomes pending after the check
+            // still wakes the WFI (and runs when the critical section ends), so no wake-up is lost.
+            let finished = critical_section::with(|cs| {
+                let finished = FINISHED.borrow_ref_mut(cs).take();
+                if finished.is_none() {
+                    cortex_m::asm::wfi();
+                }
+                finished
+            });
+            if let Some(summary) = finished {
+                core.SYST.disable_interrupt();
+                core.SYST.disable_counter();
+                adaptrack::info!(
+                    "done: rms {} deg, {} overruns, max tick {} of {} counts",
+                    summary.rms_error_deg,
+                    summary.overruns,
+                    summary.max_tick_counts,
+                    summary.period_counts
+                );
+                let summary = RunSummary { stack_bytes: stack_high_water(), ..summary };
+                if let Ok(mut out) = hio::hstdout() {
+                    // The output is best effort: a lost line must not turn a good run into a failure.
+                    let _ = summary.write(&mut out);
+                }
+                debug::exit(debug::EXIT_SUCCESS);
+            }
+        }
+    }
+
+    /// SysTick at 1 kHz from the processor clock, interrupt enabled.
+    fn start_tick(syst: &mut SYST) {
+        syst.set_clock_source(SystClkSource::Core);
+        syst.set_reload(PERIOD - 1);
+        syst.clear_current();
+        syst.enable_interrupt();
+        syst.enable_counter();
+    }
+
+    /// The 1 kHz control task: sensor read, controller tick, actuator write, then the deadline
+    /// check. The work of one tick is [`WingLoop::step`]; this handler adds the timing.
+    #[exception]
+    fn SysTick() {
+        static mut APP: Option<&'static mut App> = None;
+
+        if APP.is_none() {
+            *APP = critical_section::with(|cs| HANDOFF.borrow_ref_mut(cs).take());
+        }
+        let Some(app) = APP.as_deref_mut() else { return };
+        if app.task.stats().ticks >= NOMINAL_TICKS {
+            return; // the run is over; `main` stops the timer
+        }
+
+        // The harness measures the true error before the controller acts on this sample.
+        app.truth.push(flexwing::roll_error_deg(app.reference.peek_rad(), &app.wing.state()));
+        let outcome = {
+            let (mut sensor, mut bar) = app.wing.split();
+            app.task.step(&mut sensor, &mut app.reference, &mut bar)
+        };
+
+        // Deadline: read the counter first, then whether it has wrapped again since this period
+        // began (SysTick pending while its handler is active). The other order could miss an
+        // overrun that happens between the two reads.
+        let current = SYST::get_current();
+        let overran = SCB::is_pendst_pending();
+        app.deadline.record(current, overran);
+
+        let stats = *app.task.stats();
+        if overran {
+            adaptrack::warn!(
+                "tick {} overran its deadline ({} so far)",
+                stats.ticks,
+                app.deadline.overruns()
+            );
+        }
+        if let Some(kind) = outcome.sensor_error {
+            adaptrack::warn!("tick {}: sensor error {:?}", stats.ticks, kind);
+        }
+        if let Some(kind) = outcome.actuator_error {
+            adaptrack::warn!("tick {}: actuator error {:?}", stats.ticks, kind);
+        }
+        if let Some(kind) = outcome.reference_error {
+            adaptrack::warn!("tick {}: reference error {:?}", stats.ticks, kind);
+        }
+        if stats.ticks % TICK_HZ == 1 {
+            adaptrack::info!(
+                "t = {} s: e = {} deg, U_T = {}, C = {}, status {}",
+                (stats.ticks - 1) / TICK_HZ,
+                outcome.report.tracking_error,
+                outcome.report.command[0],
+                outcome.report.tracker_command,
+                outcome.report.status
+            );
+        }
+
+        if stats.ticks == NOMINAL_TICKS {
+            let controller = app.task.controller();
+            let mut tracker_gain = [0.0; 3];
+            tracker_gain.iter_mut().zip(controller.tracker_gain().iter()).for_each(|(o, g)| *o = *g);
+            let mut optimizer_gain = [0.0; 5];
+            optimizer_gain.iter_mut().zip(controller.optimizer_gain().iter()).for_each(|(o, g)| *o = *g);
+            let summary = RunSummary {
+                tracker_gain,
+                optimizer_gain,
+                rms_error_deg: app.truth.rms(),
+                rms_error_seen_deg: stats.rms_error_deg(),
+                ticks: stats.ticks,
+                overruns: app.deadline.overruns(),
+                fault_ticks: stats.fault_ticks,
+                io_errors: stats.sensor_errors + stats.reference_errors + stats.actuator_errors,
+                period_counts: app.deadline.period(),
+                max_tick_counts: app.deadline.max_used(),
+                mean_tick_counts: app.deadline.mean_used(),
+                timer_hz: CORE_CLOCK_HZ,
+                stack_bytes: 0, // measured by `main` once the timer is stopped
+            };
+            critical_section::with(|cs| FINISHED.borrow_ref_mut(cs).replace(summary));
+        }
+    }
+
+    /// The deepest the stack has been since reset, in bytes: cortex-m-rt's `paint-stack` filled
+    /// the stack region with `STACK_PAINT_VALUE` before `main`; the lowest word that no longer holds
+    /// it marks the high-water line.
+    #[allow(unsafe_code)]
+    fn stack_high_water() -> u32 {
+        unsafe extern "C" {
+            static _stack_start: u32;
+            static _stack_end: u32;
+        }
+        let top = (&raw const _stack_start) as usize;
+        let bottom = (&raw const _stack_end) as usize;
+        let mut p = bottom;
+        // SAFETY: every word in `_stack_end .. _stack_start` is RAM reserved for the stack (the
+        // linker script says so); reading it, even the part not in use, has no side effect.
+        while p < top
+            && unsafe { core::ptr::read_volatile(p as *const u32) } == cortex_m_rt::STACK_PAINT_VALUE
+        {
+            p += 4;
+        }
+        (top - p) as u32
+    }
+
+    /// Set by the first call of [`fail`], so that a failure while reporting a failure exits at once.
+    static FAILING: AtomicBool = AtomicBool::new(false);
+
+    /// Reports `message` on the semihosting stderr (and through the log shim) and exits with failure.
+    fn fail(message: core::fmt::Arguments<'_>) -> ! {
+        cortex_m::interrupt::disable();
+        if !FAILING.swap(true, Ordering::Relaxed) {
+            adaptrack::error!("fatal error; exiting with failure");
+            if let Ok(mut err) = hio::hstderr() {
+                let _ = writeln!(err, "adaptrack-firmware: {message}");
+            }
+        }
+        debug::exit(debug::EXIT_FAILURE);
+        loop {
+            cortex_m::asm::wfi();
+        }
+    }
+
+    #[panic_handler]
+    fn panic(info: &PanicInfo<'_>) -> ! {
+        fail(format_args!("panic: {info}"))
+    }
+
+    // cortex-m-rt requires these two handlers to be `unsafe fn`; neither does anything unsafe.
+    #[allow(unsafe_code)]
+    #[exception]
+    unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
+        fail(format_args!("HardFault at pc {:#010x}: {:?}", frame.pc(), frame))
+    }
+
+    #[allow(unsafe_code)]
+    #[exception]
+    unsafe fn DefaultHandler(irqn: i16) {
+        fail(format_args!("unexpected exception or interrupt {irqn}"))
+    }
+
+    /// The `log` back end of adaptrack's logging shim: each record becomes one semihosting line,
+    /// readable under QEMU (or a debugger) without a decoder.
+    #[cfg(feature = "log")]
+    mod logger {
+        use cortex_m_semihosting::hprintln;
+
+        struct Semihosting;
+
+        impl log::Log for Semihosting {
+            fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+                metadata.level() <= log::max_level()
+            }
+
+            fn log(&self, record: &log::Record<'_>) {
+                if self.enabled(record.metadata()) {
+                    hprintln!("[{:<5}] {}", record.level(), record.args());
+                }
+            }
+
+            fn flush(&self) {}
+        }
+
+        static LOGGER: Semihosting = Semihosting;
+
+        /// Installs the semihosting logger at level Info.
+        pub fn init() {
+            if log::set_logger(&LOGGER).is_ok() {
+                log::set_max_level(log::LevelFilter::Info);
+            }
+        }
+    }
+
+    /// Without the `log` feature there is nothing to install (defmt-rtt, or no logging).
+    #[cfg(not(feature = "log"))]
+    mod logger {
+        pub fn init() {}
+    }
+}

@@ -1,0 +1,260 @@
+//! The firmware on an emulated MCU agrees with the host bit for bit.
+//!
+//! Builds `firmware-template/` (its own workspace, `thumbv7em-none-eabihf`), runs the nominal OTA2
+//! scenario on QEMU's `mps2-an386` (Cortex-M4F) with the wing simulated on the MCU, parses the
+//! machine-readable lines it prints, runs the same scenario in host-sim (`--precision f32`: f32
+//! controller, f64 plant), and requires the final tracker and optimizer gains and the RMS tracking
+//! error (the plant's roll against the reference, both in f64) to be equal.
+//!
+//! Tolerance: none. Both sides do IEEE-754 binary32/binary64 arithmetic in the same order with
+//! round-to-nearest (the M4F's single-precision FPU, soft-float f64 on the target; SSE on the
+//! host; Rust never contracts to FMA or reassociates), and every transcendental function (the
+//! reference's `sin`, the RMS's `sqrt`) comes from `libm` on both sides, so the bit patterns must
+//! match exactly. A mismatch is reported with its size in ulps and as a relative difference.
+//!
+//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci-firmware.sh`
+//! installs both). Fails with a clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
+
+use std::collections::BTreeMap;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Instant;
+
+use host_sim::metrics::summarize;
+use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::sim::{Record, RunSpec, simulate};
+
+/// Upper bound for building the firmware (a cold release build with fat LTO takes about a minute).
+const BUILD_TIMEOUT_S: u32 = 1200;
+/// Upper bound for the QEMU run (it takes about a second with `-icount`).
+const RUN_TIMEOUT_S: u32 = 120;
+
+fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("firmware-template")
+}
+
+/// The cargo that runs this test (same toolchain), or `cargo` from PATH.
+fn cargo() -> OsString {
+    std::env::var_os("CARGO")
+        .or_else(|| option_env!("CARGO").map(OsString::from))
+        .unwrap_or_else(|| "cargo".into())
+}
+
+/// True for variables of the outer cargo run that must not leak into the firmware's own build:
+/// target dir, target triple, flags, wrappers, profiles and the per-crate variables cargo sets for
+/// this test. Registry, network, home and terminal settings are kept.
+fn is_outer_build_var(name: &str) -> bool {
+    const KEEP: &[&str] =
+        &["CARGO_HOME", "CARGO_NET_", "CARGO_HTTP_", "CARGO_REGISTRIES_", "CARGO_REGISTRY_", "CARGO_TERM_"];
+    const DROP: &[&str] = &[
+        "RUSTFLAGS",
+        "RUSTDOCFLAGS",
+        "RUSTC_WORKSPACE_WRAPPER",
+        "CARGO",
+        "CARGO_MAKEFLAGS",
+        "MAKEFLAGS",
+        "MFLAGS",
+    ];
+    if DROP.contains(&name) || name.starts_with("__CARGO") {
+        return true;
+    }
+    name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
+}
+
+/// `timeout <secs> cargo <args>` in `firmware-template/`, with the outer build's variables removed.
+fn firmware_cargo(secs: u32, args: &[&str]) -> Output {
+    let mut cmd = Command::new("timeout");
+    cmd.arg("--kill-after=10").arg(secs.to_string()).arg(cargo()).args(args);
+    cmd.current_dir(firmware_dir()).stdin(Stdio::null());
+    for (name, _) in std::env::vars_os() {
+        if name.to_str().is_some_and(is_outer_build_var) {
+            cmd.env_remove(&name);
+        }
+    }
+    cmd.output().unwrap_or_else(|e| panic!("could not start `timeout cargo {}`: {e}", args.join(" ")))
+}
+
+fn describe(what: &str, out: &Output) -> String {
+    let code = match out.status.code() {
+        Some(124) => "124 (timed out)".to_string(),
+        Some(c) => c.to_string(),
+        None => "killed by a signal".to_string(),
+    };
+    format!(
+        "{what} failed with status {code}\n--- stdout ---\n{}\n--- stderr ---\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn qemu_available() -> bool {
+    Command::new("qemu-system-arm")
+        .arg("--version")
+        .stdin(Stdio::null())
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// `key -> [value, bits...]` for every `key value [0xbits]` line.
+fn parse(stdout: &str) -> BTreeMap<String, Vec<String>> {
+    stdout
+        .lines()
+        .filter_map(|line| {
+            let mut words = line.split_whitespace();
+            let key = words.next()?;
+            let rest: Vec<String> = words.map(str::to_owned).collect();
+            let machine = key.chars().all(|c| c.is_ascii_alphanumeric() || "_[]".contains(c));
+            (machine && !rest.is_empty()).then(|| (key.to_owned(), rest))
+        })
+        .collect()
+}
+
+fn hex_bits(s: &str) -> u64 {
+    let digits = s.strip_prefix("0x").unwrap_or_else(|| panic!("{s:?} is not 0x-prefixed hex"));
+    u64::from_str_radix(digits, 16).unwrap_or_else(|e| panic!("{s:?}: {e}"))
+}
+
+fn lookup<'a>(values: &'a BTreeMap<String, Vec<String>>, key: &str, stdout: &str) -> &'a [String] {
+    values.get(key).unwrap_or_else(|| panic!("the firmware printed no `{key}` line:\n{stdout}"))
+}
+
+/// A float line's value, checking that its decimal and its hex agree.
+fn f32_value(values: &BTreeMap<String, Vec<String>>, key: &str, stdout: &str) -> f32 {
+    let v = lookup(values, key, stdout);
+    assert_eq!(v.len(), 2, "`{key}` line should be `{key} value 0xbits`: {v:?}");
+    let bits = hex_bits(&v[1]);
+    let value = f32::from_bits(u32::try_from(bits).unwrap_or_else(|_| panic!("{key}: f32 bits too wide")));
+    assert_eq!(
+        v[0].parse::<f32>().ok().map(f32::to_bits),
+        Some(value.to_bits()),
+        "{key}: decimal and hex disagree"
+    );
+    value
+}
+
+fn f64_value(values: &BTreeMap<String, Vec<String>>, key: &str, stdout: &str) -> f64 {
+    let v = lookup(values, key, stdout);
+    assert_eq!(v.len(), 2, "`{key}` line should be `{key} value 0xbits`: {v:?}");
+    let value = f64::from_bits(hex_bits(&v[1]));
+    assert_eq!(
+        v[0].parse::<f64>().ok().map(f64::to_bits),
+        Some(value.to_bits()),
+        "{key}: decimal and hex disagree"
+    );
+    value
+}
+
+fn count(values: &BTreeMap<String, Vec<String>>, key: &str, stdout: &str) -> u64 {
+    let v = lookup(values, key, stdout);
+    v[0].parse().unwrap_or_else(|e| panic!("{key}: {:?} is not a count: {e}", v[0]))
+}
+
+/// host-sim's own run of the nominal OTA2 scenario in f32 (robust preset, f64 plant, 10 s at
+/// Ts = 1 ms): the final gains and the RMS tracking error its summary reports.
+fn host_run() -> ([f32; 3], [f32; 5], f64) {
+    let spec = RunSpec { precision: Precision::F32, ..RunSpec::new(ModeName::Ota2, ScenarioName::Nominal) };
+    let trace = simulate(&spec, Record::METRICS).expect("host-sim runs the nominal scenario");
+    let summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
+    assert_eq!(summary.ticks, 10_001);
+    // The gains are f32 in the controller; host-sim widens them to f64 exactly, so narrowing back
+    // is exact too.
+    let mut tracker = [0.0f32; 3];
+    tracker.iter_mut().zip(&summary.tracker_gains).for_each(|(o, g)| *o = *g as f32);
+    let mut optimizer = [0.0f32; 5];
+    optimizer.iter_mut().zip(&summary.optimizer_gains).for_each(|(o, g)| *o = *g as f32);
+    (tracker, optimizer, summary.rms_error_deg)
+}
+
+/// Distance in ulps between two finite floats of the same sign convention (via ordered bits).
+fn ulps_f32(a: f32, b: f32) -> u64 {
+    let key = |x: f32| {
+        let i = x.to_bits() as i32;
+        i64::from(if i < 0 { i32::MIN - i } else { i })
+    };
+    key(a).abs_diff(key(b))
+}
+
+fn ulps_f64(a: f64, b: f64) -> u64 {
+    let key = |x: f64| {
+        let i = x.to_bits() as i64;
+        i128::from(if i < 0 { i64::MIN - i } else { i })
+    };
+    u64::try_from(key(a).abs_diff(key(b))).unwrap_or(u64::MAX)
+}
+
+#[test]
+fn firmware_on_qemu_matches_the_host_bit_for_bit() {
+    if std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1") {
+        eprintln!("firmware_qemu: skipped (ADAPTRACK_SKIP_QEMU=1)");
+        return;
+    }
+    assert!(
+        qemu_available(),
+        "qemu-system-arm is not installed (or does not run). Install it with \
+         `apt-get update && apt-get install -y --no-install-recommends qemu-system-arm` \
+         (scripts/ci-firmware.sh does this), or set ADAPTRACK_SKIP_QEMU=1 to skip this test."
+    );
+
+    let started = Instant::now();
+    let build = firmware_cargo(BUILD_TIMEOUT_S, &["build", "--release"]);
+    assert!(
+        build.status.success(),
+        "{}\n(is the target installed? `rustup target add thumbv7em-none-eabihf`)",
+        describe("`cargo build --release` in firmware-template/", &build)
+    );
+    let built = started.elapsed();
+    let run = firmware_cargo(RUN_TIMEOUT_S, &["run", "--release"]);
+    assert!(run.status.success(), "{}", describe("`cargo run --release` (QEMU) in firmware-template/", &run));
+    let ran = started.elapsed() - built;
+    eprintln!("firmware_qemu: build {:.1} s, QEMU run {:.1} s", built.as_secs_f64(), ran.as_secs_f64());
+
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    let values = parse(&stdout);
+    let fw_tracker: [f32; 3] =
+        std::array::from_fn(|i| f32_value(&values, &format!("tracker_gain[{i}]"), &stdout));
+    let fw_optimizer: [f32; 5] =
+        std::array::from_fn(|i| f32_value(&values, &format!("optimizer_gain[{i}]"), &stdout));
+    let fw_rms = f64_value(&values, "rms_error_deg", &stdout);
+    assert_eq!(count(&values, "ticks", &stdout), 10_001, "the firmware ran the wrong number of ticks");
+    assert_eq!(count(&values, "overruns", &stdout), 0, "deadline overruns on the emulated MCU:\n{stdout}");
+    assert_eq!(count(&values, "fault_ticks", &stdout), 0, "the controller flagged faults:\n{stdout}");
+
+    let (host_tracker, host_optimizer, host_rms) = host_run();
+    let mut mismatches = Vec::new();
+    for (name, fw, host) in fw_tracker
+        .iter()
+        .zip(&host_tracker)
+        .enumerate()
+        .map(|(i, (f, h))| (format!("tracker_gain[{i}]"), *f, *h))
+        .chain(
+            fw_optimizer
+                .iter()
+                .zip(&host_optimizer)
+                .enumerate()
+                .map(|(i, (f, h))| (format!("optimizer_gain[{i}]"), *f, *h)),
+        )
+    {
+        if fw.to_bits() != host.to_bits() {
+            let rel = f64::from((fw - host).abs()) / f64::from(host.abs()).max(f64::MIN_POSITIVE);
+            mismatches
+                .push(format!("{name}: firmware {fw} host {host} ({} ulp, rel {rel:e})", ulps_f32(fw, host)));
+        }
+    }
+    if fw_rms.to_bits() != host_rms.to_bits() {
+        let rel = (fw_rms - host_rms).abs() / host_rms.abs();
+        mismatches.push(format!(
+            "rms_error_deg: firmware {fw_rms} host {host_rms} ({} ulp, rel {rel:e})",
+            ulps_f64(fw_rms, host_rms)
+        ));
+    }
+    assert!(
+        mismatches.is_empty(),
+        "firmware (QEMU) and host differ; they must be bit-identical:\n  {}\nfirmware output:\n{stdout}",
+        mismatches.join("\n  ")
+    );
+    assert!(
+        host_tracker.iter().any(|g| *g != 0.0),
+        "the tracker learned nothing: the comparison would be vacuous"
+    );
+}
