@@ -13,7 +13,7 @@ use crate::plant::ContinuousWing;
 use crate::poles::{closed_loop_poles, describe, discrete_to_continuous};
 use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
 use crate::sim::{Record, RunSpec, Trace, simulate};
-use crate::{linalg, plots, table};
+use crate::{experiments, linalg, plots, table};
 
 /// Reproduces the experiments of Abouheaf, Gueaieb and Spinello (2019) on the flexible-wing
 /// aircraft's lateral model with the adaptrack controller: standalone tracker (STA1/STA2) and
@@ -38,6 +38,78 @@ pub enum Command {
     Run(RunArgs),
     /// Print the open-loop and closed-loop continuous-time poles for optimizer gains K (u = +K x).
     Poles(PolesArgs),
+    /// Run the four learned modes and the four baselines (lqt, pid, fixed3, pi-ls) side by side,
+    /// with ratios to the model-based LQT.
+    Compare(CompareArgs),
+    /// Monte Carlo over seeds (in parallel): fraction bounded and median / p90 / worst metrics.
+    Sweep(SweepArgs),
+    /// The paper's value-function figure: Gamma^r along the run for five random initial
+    /// conditions, Algorithm 1 (OTA1) dashed and Algorithm 2 (OTA2) solid.
+    ValueFunction(ValueFunctionArgs),
+    /// Print the documented search that tunes the pid and fixed3 baselines, and its result.
+    Tune,
+}
+
+/// Options of the multi-run commands.
+#[derive(Args, Debug, Clone)]
+pub struct BatchArgs {
+    /// Learning preset of the learned modes.
+    #[arg(long, value_enum, default_value_t = PresetName::Robust)]
+    pub preset: PresetName,
+    /// Precision of the learned modes (baselines run in f64).
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    pub precision: Precision,
+    /// Duration in seconds (default: the scenario's, 10 s).
+    #[arg(long, value_name = "SECONDS", value_parser = positive_seconds, allow_hyphen_values = true)]
+    pub duration: Option<f64>,
+    /// Also write the result as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// Arguments of `compare`.
+#[derive(Args, Debug, Clone)]
+pub struct CompareArgs {
+    /// Scenario.
+    #[arg(long, value_enum, default_value_t = ScenarioName::Nominal)]
+    pub scenario: ScenarioName,
+    /// Seed of the random streams.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Shared options.
+    #[command(flatten)]
+    pub batch: BatchArgs,
+}
+
+/// Arguments of `sweep`.
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    /// Scenario.
+    #[arg(long, value_enum, default_value_t = ScenarioName::Uncertain)]
+    pub scenario: ScenarioName,
+    /// Number of seeds (0 .. N-1).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub seeds: u64,
+    /// Modes to run (repeatable; default: the four learned modes).
+    #[arg(long = "mode", value_enum)]
+    pub modes: Vec<ModeName>,
+    /// Shared options.
+    #[command(flatten)]
+    pub batch: BatchArgs,
+}
+
+/// Arguments of `value-function`.
+#[derive(Args, Debug, Clone)]
+pub struct ValueFunctionArgs {
+    /// Seed of the five random initial conditions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Learning preset.
+    #[arg(long, value_enum, default_value_t = PresetName::Robust)]
+    pub preset: PresetName,
+    /// Output PNG.
+    #[arg(long, value_name = "FILE.png", default_value = "out/value_function.png")]
+    pub out: PathBuf,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -226,5 +298,94 @@ pub fn execute(cli: Cli) -> Result<()> {
         Some(Command::Reproduce(a)) => reproduce(&a).map(|_| ()),
         Some(Command::Run(a)) => run(&a).map(|_| ()),
         Some(Command::Poles(a)) => poles(&a),
+        Some(Command::Compare(a)) => compare(&a),
+        Some(Command::Sweep(a)) => sweep(&a),
+        Some(Command::ValueFunction(a)) => value_function(&a),
+        Some(Command::Tune) => tune(),
     }
+}
+
+fn batch_spec(scenario: ScenarioName, seed: u64, batch: &BatchArgs) -> RunSpec {
+    RunSpec {
+        duration: batch.duration,
+        ..experiments::base_spec(scenario, batch.preset, batch.precision, seed)
+    }
+}
+
+fn check_json_target(path: &Option<PathBuf>) -> Result<()> {
+    if let Some(dir) = path.as_ref().and_then(|p| p.parent()).filter(|d| !d.as_os_str().is_empty()) {
+        ensure_dir(dir)?;
+    }
+    Ok(())
+}
+
+/// `compare`: every controller on one scenario and seed.
+pub fn compare(args: &CompareArgs) -> Result<()> {
+    check_json_target(&args.batch.json)?;
+    let spec = batch_spec(args.scenario, args.seed, &args.batch);
+    let rows = experiments::compare(&spec)?;
+    println!(
+        "{} scenario, seed {}, {} preset, {} precision (learned modes); ratios are to lqt",
+        args.scenario.label(),
+        args.seed,
+        args.batch.preset.label(),
+        args.batch.precision.label()
+    );
+    println!("{}", table::compare(&rows));
+    if let Some(path) = &args.batch.json {
+        write_json(&rows, path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `sweep`: Monte Carlo over seeds.
+pub fn sweep(args: &SweepArgs) -> Result<()> {
+    check_json_target(&args.batch.json)?;
+    let modes = if args.modes.is_empty() { ModeName::LEARNED.to_vec() } else { args.modes.clone() };
+    let spec = batch_spec(args.scenario, 0, &args.batch);
+    let result = experiments::sweep(&spec, &modes, args.seeds as usize)?;
+    println!(
+        "{} scenario, seeds 0..{}, {} preset, {} precision: {:.1} s on {} threads",
+        result.scenario,
+        result.seeds,
+        result.preset,
+        result.precision,
+        result.elapsed_s,
+        rayon::current_num_threads()
+    );
+    println!("{}", table::sweep(&result));
+    if let Some(path) = &args.batch.json {
+        write_json(&result, path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `value-function`: the paper's figure of Gamma^r for five random initial conditions.
+pub fn value_function(args: &ValueFunctionArgs) -> Result<()> {
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        ensure_dir(dir)?;
+    }
+    let spec = experiments::base_spec(ScenarioName::Nominal, args.preset, Precision::F64, args.seed);
+    experiments::value_function(&spec, &args.out)?;
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// `tune`: the baselines' search and its result.
+pub fn tune() -> Result<()> {
+    let start = std::time::Instant::now();
+    let (pid, fixed3) = crate::baselines::tuning::tuned();
+    println!("search: see host-sim/src/baselines/tuning.rs (nominal scenario, minimising jtrk)");
+    println!(
+        "pid    [Kp, Ki, Kd] = [{:.6}, {:.6}, {:.6}]  jtrk {:.6}  ({} runs)",
+        pid.gains[0], pid.gains[1], pid.gains[2], pid.jtrk, pid.evaluations
+    );
+    println!(
+        "fixed3 K = [{:.6}, {:.6}, {:.6}]  jtrk {:.6}  ({} runs)",
+        fixed3.gains[0], fixed3.gains[1], fixed3.gains[2], fixed3.jtrk, fixed3.evaluations
+    );
+    println!("took {:.2} s", start.elapsed().as_secs_f64());
+    Ok(())
 }

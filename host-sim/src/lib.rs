@@ -4,8 +4,10 @@
 //! ([`sim`]), metrics ([`metrics`]), poles ([`poles`]), outputs ([`output`], [`plots`],
 //! [`table`]) and the command line ([`cli`]). `cargo run -p host-sim --release` runs the default
 //! comparison.
+pub mod baselines;
 pub mod cli;
 pub mod config_file;
+pub mod experiments;
 pub mod linalg;
 pub mod metrics;
 pub mod output;

@@ -111,3 +111,96 @@ mod tests {
         assert!((ev[0].im + 1.0).abs() < 1e-12 && (ev[1].im - 1.0).abs() < 1e-12);
     }
 }
+
+/// Solves the discounted discrete algebraic Riccati equation
+/// `P = Q + g A^T P A - g^2 A^T P B (R + g B^T P B)^{-1} B^T P A` (g the discount) by the
+/// structure-preserving doubling algorithm on `sqrt(g) A`, `sqrt(g) B`. Returns P, or None if the
+/// iteration does not converge in 200 doublings or meets a singular matrix.
+pub fn dare(
+    a: &nalgebra::DMatrix<f64>,
+    b: &nalgebra::DMatrix<f64>,
+    q: &nalgebra::DMatrix<f64>,
+    r: &nalgebra::DMatrix<f64>,
+    discount: f64,
+) -> Option<nalgebra::DMatrix<f64>> {
+    let n = a.nrows();
+    let s = discount.sqrt();
+    let mut ak = a * s;
+    let bs = b * s;
+    let mut gk = &bs * r.clone().try_inverse()? * bs.transpose();
+    let mut hk = q.clone();
+    let identity = nalgebra::DMatrix::<f64>::identity(n, n);
+    for _ in 0..200 {
+        let w = (&identity + &gk * &hk).try_inverse()?;
+        let a_next = &ak * &w * &ak;
+        let g_next = &gk + &ak * &w * &gk * ak.transpose();
+        let h_next = &hk + ak.transpose() * &hk * &w * &ak;
+        let change = (&h_next - &hk).abs().max() / (1.0 + h_next.abs().max());
+        ak = a_next;
+        gk = g_next;
+        hk = h_next;
+        if change < 1e-14 {
+            let p = (&hk + hk.transpose()) * 0.5;
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// The gain of the discounted LQR for P from [`dare`]: `u = K x`,
+/// `K = -(R + g B^T P B)^{-1} g B^T P A`.
+pub fn lqr_gain(
+    a: &nalgebra::DMatrix<f64>,
+    b: &nalgebra::DMatrix<f64>,
+    r: &nalgebra::DMatrix<f64>,
+    p: &nalgebra::DMatrix<f64>,
+    discount: f64,
+) -> Option<nalgebra::DMatrix<f64>> {
+    let s = (r + b.transpose() * p * b * discount).try_inverse()?;
+    Some(-(s * b.transpose() * p * a * discount))
+}
+
+/// The residual of [`dare`]'s equation for P, relative to the largest entry of P.
+pub fn dare_residual(
+    a: &nalgebra::DMatrix<f64>,
+    b: &nalgebra::DMatrix<f64>,
+    q: &nalgebra::DMatrix<f64>,
+    r: &nalgebra::DMatrix<f64>,
+    p: &nalgebra::DMatrix<f64>,
+    discount: f64,
+) -> f64 {
+    let g = discount;
+    let inner = (r + b.transpose() * p * b * g).try_inverse().unwrap_or_else(|| r.clone() * f64::NAN);
+    let rhs = q + a.transpose() * p * a * g - a.transpose() * p * b * inner * b.transpose() * p * a * (g * g);
+    (rhs - p).abs().max() / (1.0 + p.abs().max())
+}
+
+#[cfg(test)]
+mod dare_tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    #[test]
+    fn scalar_dare_matches_the_analytic_solution() {
+        // b^2 P^2 + (r - q b^2 - a^2 r) P - q r = 0 (undiscounted).
+        let (a, b, q, r): (f64, f64, f64, f64) = (1.2, 0.5, 2.0, 0.3);
+        let c = r - q * b * b - a * a * r;
+        let analytic = (-c + (c * c + 4.0 * b * b * q * r).sqrt()) / (2.0 * b * b);
+        let m = |x: f64| DMatrix::from_element(1, 1, x);
+        let p = dare(&m(a), &m(b), &m(q), &m(r), 1.0).unwrap();
+        assert!((p[(0, 0)] - analytic).abs() < 1e-10 * analytic, "{} vs {analytic}", p[(0, 0)]);
+        // And the gain stabilises the unstable plant.
+        let k = lqr_gain(&m(a), &m(b), &m(r), &p, 1.0).unwrap()[(0, 0)];
+        assert!((a + b * k).abs() < 1.0);
+    }
+
+    #[test]
+    fn discounted_dare_has_a_small_residual() {
+        let a = DMatrix::from_row_slice(3, 3, &[1.0, 0.01, 0.0, 0.0, 1.0, 0.01, 0.0, 0.0, 0.99]);
+        let b = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 0.01]);
+        let q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 0.0, 0.0]));
+        let r = DMatrix::from_element(1, 1, 0.1);
+        let p = dare(&a, &b, &q, &r, 0.999).unwrap();
+        assert!(dare_residual(&a, &b, &q, &r, &p, 0.999) < 1e-10);
+    }
+}

@@ -66,6 +66,8 @@ pub struct Summary {
     pub tracker_settle_s: Option<f64>,
     /// States and command stayed finite and bounded.
     pub bounded: bool,
+    /// Time of the first sample outside the bounds (null if bounded).
+    pub first_unbounded_s: Option<f64>,
     /// Continuous-time open-loop poles of the nominal model, [re, im].
     pub open_loop_poles: Vec<[f64; 2]>,
     /// Continuous-time poles of A + B K with the final optimizer gain, [re, im].
@@ -139,10 +141,20 @@ pub fn settle_time(t: &[f64], gains: &[Vec<f64>]) -> Option<f64> {
     }
 }
 
+/// The time of the first sample whose state or command is non-finite or beyond [`BOUND`].
+pub fn first_unbounded(trace: &Trace) -> Option<f64> {
+    let inside = |v: f64| v.is_finite() && v.abs() <= BOUND;
+    let k = trace
+        .x
+        .iter()
+        .zip(&trace.out)
+        .position(|(x, o)| !(x.iter().all(|v| inside(*v)) && inside(o.command)))?;
+    trace.t.get(k).copied()
+}
+
 /// True if the trace stayed finite and within [`BOUND`].
 pub fn bounded(trace: &Trace) -> bool {
-    trace.x.iter().all(|x| x.iter().all(|v| v.is_finite() && v.abs() <= BOUND))
-        && trace.out.iter().all(|o| o.command.is_finite() && o.command.abs() <= BOUND)
+    first_unbounded(trace).is_none()
 }
 
 /// Builds the summary of a run.
@@ -181,6 +193,7 @@ pub fn summarize(
         optimizer_gains: optimizer_gains.to_vec(),
         tracker_settle_s: settle_time(&trace.t, &trace.tracker_gain),
         bounded: bounded(trace),
+        first_unbounded_s: first_unbounded(trace),
         open_loop_poles: as_pairs(&trace.nominal_open_loop),
         closed_loop_poles: as_pairs(&closed_loop_poles(a, b, &optimizer_gains, trace.ts)),
         fault_ticks: count(adaptrack::Status::FAULTS.bits()),

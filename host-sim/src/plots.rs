@@ -115,7 +115,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         .caption(&panel.title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(42)
-        .y_label_area_size(70)
+        .y_label_area_size(95)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| err(&e))?;
     chart
@@ -155,10 +155,14 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
     Ok(())
 }
 
-/// Draws panels on a grid of `rows` x `cols` into a PNG.
+/// Draws panels on a grid of `rows` x `cols` into a PNG (640 x 400 pixels a panel).
 pub fn figure(path: &Path, rows: usize, cols: usize, panels: &[Panel]) -> Result<()> {
+    figure_sized(path, (640 * cols as u32, 400 * rows as u32), rows, cols, panels)
+}
+
+/// Draws panels on a grid of `rows` x `cols` into a PNG of `size` pixels.
+pub fn figure_sized(path: &Path, size: (u32, u32), rows: usize, cols: usize, panels: &[Panel]) -> Result<()> {
     init_font();
-    let size = (640 * cols as u32, 400 * rows as u32);
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let areas = root.split_evenly((rows, cols));

@@ -17,19 +17,31 @@ pub enum ModeName {
     Ota1,
     /// Tracker plus optimizer, Algorithm 2.
     Ota2,
+    /// Baseline: the model-based optimal linear quadratic tracker (knows A, B and the reference).
+    Lqt,
+    /// Baseline: a discrete PID on the roll error, tuned on the nominal scenario, then frozen.
+    Pid,
+    /// Baseline: the best frozen 3-tap tracker C = K [e_k, e_{k-1}, e_{k-2}], tuned likewise.
+    Fixed3,
+    /// Baseline: model-free policy iteration with batch least squares (the paper's comparison).
+    PiLs,
 }
 
 impl ModeName {
     /// The four learned modes of the paper, in table order.
     pub const LEARNED: [ModeName; 4] = [ModeName::Sta1, ModeName::Sta2, ModeName::Ota1, ModeName::Ota2];
 
-    /// The core's mode and algorithm of a learned mode.
-    pub fn learned(self) -> (Mode, Algorithm) {
+    /// The four baselines, in table order.
+    pub const BASELINES: [ModeName; 4] = [ModeName::Lqt, ModeName::Pid, ModeName::Fixed3, ModeName::PiLs];
+
+    /// The core's mode and algorithm of a learned mode (None for a baseline).
+    pub fn learned(self) -> Option<(Mode, Algorithm)> {
         match self {
-            ModeName::Sta1 => (Mode::TrackerOnly, Algorithm::Direct),
-            ModeName::Sta2 => (Mode::TrackerOnly, Algorithm::Modified),
-            ModeName::Ota1 => (Mode::TrackerAndOptimizer, Algorithm::Direct),
-            ModeName::Ota2 => (Mode::TrackerAndOptimizer, Algorithm::Modified),
+            ModeName::Sta1 => Some((Mode::TrackerOnly, Algorithm::Direct)),
+            ModeName::Sta2 => Some((Mode::TrackerOnly, Algorithm::Modified)),
+            ModeName::Ota1 => Some((Mode::TrackerAndOptimizer, Algorithm::Direct)),
+            ModeName::Ota2 => Some((Mode::TrackerAndOptimizer, Algorithm::Modified)),
+            _ => None,
         }
     }
 
@@ -40,6 +52,10 @@ impl ModeName {
             ModeName::Sta2 => "sta2",
             ModeName::Ota1 => "ota1",
             ModeName::Ota2 => "ota2",
+            ModeName::Lqt => "lqt",
+            ModeName::Pid => "pid",
+            ModeName::Fixed3 => "fixed3",
+            ModeName::PiLs => "pi-ls",
         }
     }
 }

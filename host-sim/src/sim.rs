@@ -148,7 +148,9 @@ impl Record {
 
 /// The learned controller's configuration for a spec, in precision T.
 pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<T>> {
-    let (mode, algorithm) = spec.mode.learned();
+    let Some((mode, algorithm)) = spec.mode.learned() else {
+        bail!("{} is a baseline, not a learned mode", spec.mode.label());
+    };
     let mut cfg = match spec.preset {
         PresetName::Robust => presets::wing_robust::<T>(mode, algorithm),
         PresetName::Paper => presets::wing_paper::<T>(mode, algorithm),
@@ -163,12 +165,25 @@ fn build_learned<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>>
     Ok(Box::new(controller))
 }
 
-/// The controller of a spec.
+/// The controller of a spec: a learned mode in the spec's precision, or a baseline (always f64).
 pub fn build_policy(spec: &RunSpec) -> Result<Box<dyn Policy>> {
-    match spec.precision {
-        Precision::F64 => build_learned::<f64>(spec),
-        Precision::F32 => build_learned::<f32>(spec),
+    if spec.mode.learned().is_some() {
+        return match spec.precision {
+            Precision::F64 => build_learned::<f64>(spec),
+            Precision::F32 => build_learned::<f32>(spec),
+        };
     }
+    let (_, ts, _, _, reference) = timing(spec)?;
+    let (pid, fixed3) = crate::baselines::tuning::tuned();
+    Ok(match spec.mode {
+        ModeName::Lqt => {
+            let (a, b) = ContinuousWing::paper().discretize(ts);
+            Box::new(crate::baselines::lqt::Lqt::design(&a, &b, ts, &reference)?)
+        }
+        ModeName::Pid => Box::new(crate::baselines::pid::Pid::new(pid.gains, ts)),
+        ModeName::Fixed3 => Box::new(crate::baselines::pid::FixedTaps::new(fixed3.gains)),
+        _ => Box::new(crate::baselines::pi_ls::PolicyIterationLs::default()),
+    })
 }
 
 /// The plant of a spec.
@@ -188,8 +203,25 @@ pub fn simulate(spec: &RunSpec, record: Record) -> Result<Trace> {
     simulate_with(spec, policy.as_mut(), record)
 }
 
-/// Runs a spec with a given controller.
-pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) -> Result<Trace> {
+/// One sample as the loop saw it, handed to an observer.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    /// Sample index k.
+    pub k: usize,
+    /// Time k Ts.
+    pub t: f64,
+    /// Reference, degrees.
+    pub reference_deg: f64,
+    /// Plant state before the command.
+    pub x: State,
+    /// Roll tracking error, degrees.
+    pub error_deg: f64,
+    /// What the controller did.
+    pub out: Output,
+}
+
+/// The sample time, number of steps, initial state and reference of a spec, checked.
+pub fn timing(spec: &RunSpec) -> Result<(Scenario, f64, usize, State, Reference)> {
     let scenario = Scenario::of(spec.scenario);
     let ts = spec.ts.unwrap_or(scenario.ts);
     let duration = spec.duration.unwrap_or(scenario.duration);
@@ -207,22 +239,19 @@ pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) ->
         Some(x) => x,
         None => spec.overrides.initial_state()?.unwrap_or_else(paper_initial_state),
     };
-    let reference = spec.reference.unwrap_or(scenario.reference);
+    Ok((scenario, ts, steps, x0, spec.reference.unwrap_or(scenario.reference)))
+}
+
+/// The simulation loop: at each sample k = 0..=N, read the reference, tick the controller with
+/// the plant's state, hand the sample to `observe`, and step the plant with U_T.
+pub fn drive(
+    spec: &RunSpec,
+    policy: &mut dyn Policy,
+    mut observe: impl FnMut(&Sample, &dyn Policy, &dyn Plant),
+) -> Result<()> {
+    let (scenario, ts, steps, x0, reference) = timing(spec)?;
     let mut plant = build_plant(spec, &scenario, ts, x0);
     let mut rates = rng(spec.seed, Stream::Rates);
-    let nominal_model = ContinuousWing::paper().discretize(ts);
-    let pole_every = record.poles_every_s.map(|s| ((s / ts).round() as usize).max(1));
-
-    let mut trace = Trace {
-        ts,
-        nominal_open_loop: discrete_to_continuous(&crate::linalg::eigenvalues(&nominal_model.0), ts),
-        nominal_model,
-        ..Trace::default()
-    };
-    let capacity = steps + 1;
-    trace.t.reserve(capacity);
-    trace.x.reserve(capacity);
-    trace.out.reserve(capacity);
     for k in 0..=steps {
         let t = k as f64 * ts;
         let reference_deg = reference.deg(t);
@@ -234,12 +263,33 @@ pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) ->
             RateScale::nominal()
         };
         let out = policy.tick(&x, reference_rad, scale);
-        let xs = [x[0], x[1], x[2], x[3], x[4]];
-        trace.t.push(t);
-        trace.reference_deg.push(reference_deg);
-        trace.x.push(x);
-        trace.error_deg.push(flexwing::roll_error_deg(reference_rad, &xs));
-        trace.out.push(out);
+        let error_deg = flexwing::roll_error_deg(reference_rad, &[x[0], x[1], x[2], x[3], x[4]]);
+        observe(&Sample { k, t, reference_deg, x, error_deg, out }, &*policy, plant.as_ref());
+        plant.step(out.command);
+    }
+    Ok(())
+}
+
+/// Runs a spec with a given controller and records its trace.
+pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) -> Result<Trace> {
+    let (_, ts, steps, _, _) = timing(spec)?;
+    let nominal_model = ContinuousWing::paper().discretize(ts);
+    let pole_every = record.poles_every_s.map(|s| ((s / ts).round() as usize).max(1));
+    let mut trace = Trace {
+        ts,
+        nominal_open_loop: discrete_to_continuous(&crate::linalg::eigenvalues(&nominal_model.0), ts),
+        nominal_model,
+        ..Trace::default()
+    };
+    trace.t.reserve(steps + 1);
+    trace.x.reserve(steps + 1);
+    trace.out.reserve(steps + 1);
+    drive(spec, policy, |s, policy, plant| {
+        trace.t.push(s.t);
+        trace.reference_deg.push(s.reference_deg);
+        trace.x.push(s.x);
+        trace.error_deg.push(s.error_deg);
+        trace.out.push(s.out);
         trace.tracker_gain.push(policy.tracker_gain());
         let k_opt = policy.optimizer_gain();
         trace.optimizer_gain.push(k_opt);
@@ -249,16 +299,15 @@ pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) ->
             trace.state_critic.push(policy.state_critic());
         }
         if let Some(every) = pole_every
-            && k % every == 0
+            && s.k % every == 0
         {
             let (a, b) = plant.matrices();
             trace.poles.push(PoleSample {
-                t,
+                t: s.t,
                 open: discrete_to_continuous(&crate::linalg::eigenvalues(&a), ts),
                 closed: closed_loop_poles(&a, &b, &k_opt, ts),
             });
         }
-        plant.step(out.command);
-    }
+    })?;
     Ok(trace)
 }

@@ -175,3 +175,84 @@ fn help_explains_every_option() {
         assert!(text.contains(opt), "--help lacks {opt}");
     }
 }
+
+fn json_file(dir: &tempfile::TempDir, name: &str) -> (String, std::path::PathBuf) {
+    let path = dir.path().join(name);
+    (path.to_str().unwrap().to_string(), path)
+}
+
+#[test]
+fn compare_prints_every_controller_and_writes_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let (arg, path) = json_file(&dir, "compare.json");
+    host_sim().args(["compare", "--duration", "0.5", "--json", &arg]).assert().success().stdout(
+        predicate::str::contains("lqt")
+            .and(predicate::str::contains("pi-ls"))
+            .and(predicate::str::contains("jtrk / lqt")),
+    );
+    let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let rows = rows.as_array().unwrap();
+    let modes: Vec<&str> = rows.iter().map(|r| r["mode"].as_str().unwrap()).collect();
+    assert_eq!(modes, ["sta1", "sta2", "ota1", "ota2", "lqt", "pid", "fixed3", "pi-ls"]);
+    for r in rows {
+        for key in [
+            "rms_error_deg",
+            "rms_error_last5s_deg",
+            "naci",
+            "jtrk",
+            "bounded",
+            "rms_ratio_to_lqt",
+            "rms_last5s_ratio_to_lqt",
+            "jtrk_ratio_to_lqt",
+        ] {
+            assert!(r.get(key).is_some(), "compare JSON row lacks {key}");
+        }
+    }
+    assert_eq!(rows[4]["jtrk_ratio_to_lqt"], 1.0);
+}
+
+#[test]
+fn sweep_runs_seeds_and_writes_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let (arg, path) = json_file(&dir, "sweep.json");
+    host_sim()
+        .args([
+            "sweep",
+            "--seeds",
+            "3",
+            "--duration",
+            "0.5",
+            "--mode",
+            "sta2",
+            "--mode",
+            "ota2",
+            "--json",
+            &arg,
+        ])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("sta2").and(predicate::str::contains("bounded")));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    for key in ["scenario", "preset", "precision", "seeds", "elapsed_s", "modes"] {
+        assert!(v.get(key).is_some(), "sweep JSON lacks {key}");
+    }
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 2);
+    for m in modes {
+        assert_eq!(m["seeds"], 3);
+        for key in ["fraction_bounded", "rms_error_deg", "rms_error_last5s_deg", "naci"] {
+            assert!(m.get(key).is_some(), "sweep mode lacks {key}");
+        }
+        for stat in ["median", "p90", "worst"] {
+            assert!(m["rms_error_deg"].get(stat).is_some(), "spread lacks {stat}");
+        }
+    }
+}
+
+#[test]
+fn value_function_figure_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("vf.png");
+    host_sim().args(["value-function", "--out", out.to_str().unwrap()]).assert().success();
+    assert!(std::fs::metadata(&out).unwrap().len() > 10_000);
+}
