@@ -20,7 +20,7 @@ use crate::config::{ConfigError, ControllerConfig, Mode};
 use crate::learner::{LearnOutcome, LoopFlags};
 use crate::linalg::{all_finite, el, pick};
 use crate::optimizer::{CriticAction, Optimizer};
-use crate::safety::{applied_ratio, check_inputs, shape_command};
+use crate::safety::{LimitedLearning, applied_ratio, check_inputs, shape_command};
 use crate::status::Status;
 use crate::tracker::Tracker;
 
@@ -102,23 +102,46 @@ pub struct Controller<
     const NS: usize,
     const DE: usize,
 > {
-    config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
-    tracker: Tracker<T, NE, NC, NS, DE>,
-    optimizer: Optimizer<T, N, M, D>,
-    /// The command applied on the previous tick (the rate limit's reference).
-    last_command: SVector<T, M>,
-    /// The parts of the last command applied on a good tick (what a fault holds).
-    held_optimizer_command: SVector<T, M>,
-    held_tracker_command: T,
-    /// The last good inputs, used in place of bad ones so that arithmetic stays finite.
-    last_measurement: SVector<T, N>,
-    last_reference: T,
-    /// The error memory holds an unbroken history up to the previous tick.
-    memory_valid: bool,
-    /// The previous tick was good, so the transition from it may be learned from.
-    transition_valid: bool,
-    fault_ticks: u32,
+    pub(crate) config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
+    pub(crate) tracker: Tracker<T, NE, NC, NS, DE>,
+    pub(crate) optimizer: Optimizer<T, N, M, D>,
+    pub(crate) run: RunState<T, N, M>,
     ticks: u64,
+}
+
+/// What the controller remembers between ticks besides the loops' weights and memories.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RunState<T, const N: usize, const M: usize> {
+    /// The command applied on the previous tick (the rate limit's reference).
+    pub last_command: SVector<T, M>,
+    /// The parts of the last command applied on a good tick (what a fault holds).
+    pub held_optimizer_command: SVector<T, M>,
+    pub held_tracker_command: T,
+    /// The last good inputs, used in place of bad ones so that arithmetic stays finite.
+    pub last_measurement: SVector<T, N>,
+    pub last_reference: T,
+    /// The error memory holds an unbroken history up to the previous tick.
+    pub memory_valid: bool,
+    /// The previous tick was good, so the transition from it may be learned from.
+    pub transition_valid: bool,
+    /// Consecutive faulty ticks so far.
+    pub fault_ticks: u32,
+}
+
+impl<T: RealField + Copy, const N: usize, const M: usize> RunState<T, N, M> {
+    /// The state before the first tick (or after a restart).
+    pub fn start(neutral: SVector<T, M>) -> Self {
+        Self {
+            last_command: neutral,
+            held_optimizer_command: SVector::zeros(),
+            held_tracker_command: T::zero(),
+            last_measurement: SVector::zeros(),
+            last_reference: T::zero(),
+            memory_valid: false,
+            transition_valid: false,
+            fault_ticks: 0,
+        }
+    }
 }
 
 impl<
@@ -138,14 +161,7 @@ impl<
         Ok(Self {
             tracker: Tracker::new(&config.tracker),
             optimizer: Optimizer::new(&config.optimizer),
-            last_command: config.safety.neutral_command,
-            held_optimizer_command: SVector::zeros(),
-            held_tracker_command: T::zero(),
-            last_measurement: SVector::zeros(),
-            last_reference: T::zero(),
-            memory_valid: false,
-            transition_valid: false,
-            fault_ticks: 0,
+            run: RunState::start(config.safety.neutral_command),
             ticks: 0,
             config,
         })
@@ -183,7 +199,7 @@ impl<
 
     /// The command applied on the last tick.
     pub fn last_command(&self) -> &SVector<T, M> {
-        &self.last_command
+        &self.run.last_command
     }
 
     /// One sample with the nominal learning rates: see [`Controller::tick_scaled`].
@@ -210,18 +226,18 @@ impl<
             & (rates.critic >= T::zero())
             & (rates.actor >= T::zero());
         status.set_if(Status::RATE_FAULT, !rates_ok);
-        let x = pick(inputs_ok, *measurement, self.last_measurement);
-        let reference = pick(inputs_ok, reference, self.last_reference);
+        let x = pick(inputs_ok, *measurement, self.run.last_measurement);
+        let reference = pick(inputs_ok, reference, self.run.last_reference);
         let critic_scale = pick(rates_ok, rates.critic, T::zero());
         let actor_scale = pick(rates_ok, rates.actor, T::zero());
 
         // 2. Error and tracker state.
         let error = cfg.tracker.error_scale * (reference - el(&x, cfg.tracker.tracked_state));
-        let errors = self.tracker.errors_after(error, !self.memory_valid);
+        let errors = self.tracker.errors_after(error, !self.run.memory_valid);
         let s = self.tracker.state_with(&errors);
 
         // 3. Learn from the transition k-1 -> k.
-        let learn = inputs_ok & rates_ok & self.transition_valid;
+        let learn = inputs_ok & rates_ok & self.run.transition_valid;
         status.set_if(Status::LEARNING_SKIPPED, !learn);
         let tracker_out = self.tracker.pair.learn(
             &cfg.tracker.learning,
@@ -253,20 +269,20 @@ impl<
         let command_ok = all_finite(&(optimizer_request + cfg.tracker_allocation * tracker_request));
         let fault = !inputs_ok | !command_ok;
         status.set_if(Status::COMMAND_FAULT, inputs_ok & !command_ok);
-        let fault_ticks = pick(fault, self.fault_ticks.saturating_add(1), 0);
+        let fault_ticks = pick(fault, self.run.fault_ticks.saturating_add(1), 0);
         let holding = fault & (fault_ticks <= cfg.safety.hold_ticks);
         let neutral = fault & !holding;
         status.set_if(Status::HOLDING, holding);
         status.set_if(Status::NEUTRAL, neutral);
         let optimizer_part = pick(
             holding,
-            self.held_optimizer_command,
+            self.run.held_optimizer_command,
             pick(neutral, cfg.safety.neutral_command, optimizer_request),
         );
         let tracker_part =
-            pick(holding, self.held_tracker_command, pick(neutral, T::zero(), tracker_request));
+            pick(holding, self.run.held_tracker_command, pick(neutral, T::zero(), tracker_request));
         let requested = optimizer_part + cfg.tracker_allocation * tracker_part;
-        let (command, shaping) = shape_command(&cfg.actuator, &requested, &self.last_command);
+        let (command, shaping) = shape_command(&cfg.actuator, &requested, &self.run.last_command);
         status |= shaping;
         let ratio = applied_ratio(&requested, &command);
         let optimizer_applied = optimizer_part.component_mul(&ratio);
@@ -289,14 +305,16 @@ impl<
             let optimizer_cost = Optimizer::cost(&cfg.optimizer, &x, &action);
             self.optimizer.pair.remember(&x, &action, optimizer_cost);
         }
-        self.memory_valid = inputs_ok;
-        self.transition_valid = !fault;
-        self.fault_ticks = fault_ticks;
-        self.last_command = command;
-        self.held_optimizer_command = pick(fault, self.held_optimizer_command, optimizer_applied);
-        self.held_tracker_command = pick(fault, self.held_tracker_command, tracker_applied);
-        self.last_measurement = x;
-        self.last_reference = reference;
+        self.run.memory_valid = inputs_ok;
+        let limited = shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);
+        let learn_limited = cfg.actuator.limited_learning == LimitedLearning::LearnApplied;
+        self.run.transition_valid = !fault & (learn_limited | !limited);
+        self.run.fault_ticks = fault_ticks;
+        self.run.last_command = command;
+        self.run.held_optimizer_command = pick(fault, self.run.held_optimizer_command, optimizer_applied);
+        self.run.held_tracker_command = pick(fault, self.run.held_tracker_command, tracker_applied);
+        self.run.last_measurement = x;
+        self.run.last_reference = reference;
         self.ticks = self.ticks.wrapping_add(1);
 
         TickReport {
@@ -315,12 +333,7 @@ impl<
     pub fn restart(&mut self) {
         self.tracker.set_errors(SVector::zeros());
         self.tracker.set_past_commands(SVector::zeros());
-        self.last_command = self.config.safety.neutral_command;
-        self.held_optimizer_command = SVector::zeros();
-        self.held_tracker_command = T::zero();
-        self.memory_valid = false;
-        self.transition_valid = false;
-        self.fault_ticks = 0;
+        self.run = RunState::start(self.config.safety.neutral_command);
     }
 }
 
@@ -463,6 +476,25 @@ mod tests {
         assert_eq!(r.command[0], 2.0);
         assert!((r.tracker_command - 2.0).abs() < 1e-12);
         assert!((c.tracker().actor_critic().last_state_action()[3] - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn saturated_transitions_are_not_learned_from_unless_asked() {
+        for (policy, learns) in [(LimitedLearning::Freeze, false), (LimitedLearning::LearnApplied, true)] {
+            let mut config = wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+            config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(1.0, 0.0, 0.0);
+            config.actuator.limits = Some(CommandRange {
+                lower: SVector::<f64, 1>::new(-2.0),
+                upper: SVector::<f64, 1>::new(2.0),
+            });
+            config.actuator.limited_learning = policy;
+            let mut c = WingController::try_new(config).unwrap();
+            assert!(c.tick(&x0(), 0.0).status.contains(Status::SATURATED));
+            let before = *c.tracker().critic_matrix();
+            let r = c.tick(&plant_step(&x0(), 2.0), 0.0);
+            assert_eq!(!r.status.contains(Status::LEARNING_SKIPPED), learns, "{policy:?}");
+            assert_eq!(*c.tracker().critic_matrix() != before, learns, "{policy:?}");
+        }
     }
 
     #[test]

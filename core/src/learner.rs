@@ -98,6 +98,18 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize> ActorC
         self.last_cost
     }
 
+    /// Overwrites the learned weights (used by snapshot restore, after its checks).
+    pub(crate) fn set_weights(&mut self, critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>) {
+        self.critic.set_matrix(critic);
+        self.actor.set_gain(gain);
+    }
+
+    /// Overwrites the remembered transition start (used by snapshot restore).
+    pub(crate) fn set_memory(&mut self, z: SVector<T, D>, cost: T) {
+        self.last_z = z;
+        self.last_cost = cost;
+    }
+
     /// One learning step from the remembered `z_{k-1}` to the current state `s_k`.
     ///
     /// `enabled` false computes everything and commits nothing. `critic_scale` and `actor_scale`

@@ -53,6 +53,7 @@ mod linalg;
 pub mod optimizer;
 pub mod presets;
 pub mod safety;
+pub mod snapshot;
 pub mod status;
 pub mod tracker;
 
@@ -60,6 +61,7 @@ pub use config::{ConfigError, ControllerConfig, Mode};
 pub use controller::{Controller, RateScale, TickReport};
 pub use critic::{Algorithm, Regressor};
 pub use learner::LearningSettings;
+pub use snapshot::{SnapshotError, SnapshotScalar};
 pub use status::Status;
 
 /// The controller for the paper's flexible wing: 5 states, 1 control, a 6 x 6 state critic,

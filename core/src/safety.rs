@@ -52,6 +52,19 @@ pub struct CommandRange<T, const M: usize> {
     pub upper: SVector<T, M>,
 }
 
+/// What the learners do with a sample whose command the actuator protection changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum LimitedLearning {
+    /// Learn nothing from a transition that starts with a saturated or rate-limited command
+    /// (the default): such samples do not follow the linear policies the critics evaluate. In
+    /// host-sim's `saturation` fault (limit +-5) learning from them drove the tracker gain of STA1
+    /// to about -8e5 per degree and lost the roll; freezing keeps it near 0.33 and recovers.
+    Freeze,
+    /// Learn from them, the critics seeing the command as applied (not as requested).
+    LearnApplied,
+}
+
 /// Actuator protection applied to every command.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ActuatorConfig<T, const M: usize> {
@@ -59,12 +72,14 @@ pub struct ActuatorConfig<T, const M: usize> {
     pub limits: Option<CommandRange<T, M>>,
     /// Largest change of each channel per tick (None: no rate limit; both presets).
     pub rate_limit: Option<SVector<T, M>>,
+    /// Learning from samples the protection changed (only matters with limits).
+    pub limited_learning: LimitedLearning,
 }
 
 impl<T, const M: usize> ActuatorConfig<T, M> {
     /// No saturation and no rate limit.
     pub const fn unlimited() -> Self {
-        Self { limits: None, rate_limit: None }
+        Self { limits: None, rate_limit: None, limited_learning: LimitedLearning::Freeze }
     }
 }
 
@@ -147,6 +162,7 @@ mod tests {
         let cfg = ActuatorConfig {
             limits: Some(CommandRange { lower: Vector2::new(-1.0, -1.0), upper: Vector2::new(1.0, 1.0) }),
             rate_limit: Some(Vector2::new(0.5, 10.0)),
+            limited_learning: LimitedLearning::Freeze,
         };
         let (cmd, status) = shape_command(&cfg, &Vector2::new(2.0, -3.0), &Vector2::new(0.0, 0.0));
         assert_eq!(cmd, Vector2::new(0.5, -1.0));

@@ -15,6 +15,8 @@
 //!   actuator traits, and the scenario's reference, so that the whole closed loop runs on the MCU.
 //! - [`task`]: the body of the 1 kHz task (read, tick, write) and the run's statistics.
 //! - [`summary`]: the end-of-run report, readable and machine-readable (exact bit patterns).
+//! - [`store`]: persisting the learned weights across resets ([`store::WeightStore`], and a RAM
+//!   store for QEMU).
 //!
 //! A real board replaces [`sim`] with drivers implementing the [`hal`] traits; [`task`] and the
 //! binary's timing code stay as they are.
@@ -27,6 +29,7 @@
 pub mod hal;
 pub mod pwm;
 pub mod sim;
+pub mod store;
 pub mod summary;
 pub mod task;
 

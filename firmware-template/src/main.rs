@@ -29,6 +29,7 @@ mod firmware {
 
     use adaptrack::{Algorithm, Mode, WingController, presets};
     use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
+    use adaptrack_firmware::store::{RamStore, WeightStore};
     use adaptrack_firmware::summary::RunSummary;
     use adaptrack_firmware::task::{DeadlineMonitor, WingLoop};
     use adaptrack_firmware::{NOMINAL_TICKS, TICK_HZ};
@@ -47,6 +48,15 @@ mod firmware {
     /// SysTick counts per tick (1 ms).
     const PERIOD: u32 = CORE_CLOCK_HZ / TICK_HZ;
 
+    /// Length of a snapshot of the wing controller (f32).
+    const IMAGE_LEN: usize = WingController::<f32>::SNAPSHOT_LEN;
+
+    /// A snapshot image of the wing controller.
+    type Image = [u8; IMAGE_LEN];
+
+    /// Ticks between snapshots of the learned weights (1 s).
+    const SNAPSHOT_EVERY: u32 = TICK_HZ;
+
     /// Everything the control task owns. Built in `main`, then lent to the SysTick handler.
     struct App {
         task: WingLoop,
@@ -61,20 +71,41 @@ mod firmware {
     /// Hands the application from `main` to the SysTick handler (taken on its first run).
     static HANDOFF: Mutex<RefCell<Option<&'static mut App>>> = Mutex::new(RefCell::new(None));
 
-    /// The run's summary, handed back by the SysTick handler after the last tick.
-    static FINISHED: Mutex<RefCell<Option<RunSummary>>> = Mutex::new(RefCell::new(None));
+    /// The run's summary and the final snapshot, handed back by the SysTick handler after the last
+    /// tick.
+    static FINISHED: Mutex<RefCell<Option<(RunSummary, Image)>>> = Mutex::new(RefCell::new(None));
+
+    /// A periodic snapshot taken by the SysTick handler, for `main` to write to the store in the
+    /// background (on a board, flash writes are far too slow for the 1 kHz task).
+    static PENDING_IMAGE: Mutex<RefCell<Option<Image>>> = Mutex::new(RefCell::new(None));
 
     #[entry]
     fn main() -> ! {
-        // cortex-m-rt turns this into a `&'static mut`, safely (`main` runs once).
+        // cortex-m-rt turns these into `&'static mut`, safely (`main` runs once).
         static mut APP: Option<App> = None;
+        static mut STORE: RamStore<IMAGE_LEN> = RamStore::new();
 
         logger::init();
         let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-        let controller = match WingController::<f32>::try_new(config) {
+        let mut controller = match WingController::<f32>::try_new(config) {
             Ok(controller) => controller,
             Err(error) => fail(format_args!("invalid controller configuration: {error}")),
         };
+        // Come back with what was learned before the reset, if the store holds a valid image.
+        let mut image = [0u8; IMAGE_LEN];
+        match STORE.load(&mut image) {
+            Ok(Some(_)) => match controller.restore(&image) {
+                Ok(()) => {
+                    controller.restart();
+                    adaptrack::info!("restored the learned weights from the store");
+                }
+                Err(error) => {
+                    adaptrack::warn!("stored weights rejected ({}); starting from the preset", error)
+                }
+            },
+            Ok(None) => adaptrack::info!("no stored weights; starting from the preset"),
+            Err(error) => adaptrack::warn!("weight store unreadable ({}); starting from the preset", error),
+        }
         adaptrack::info!(
             "adaptrack firmware: nominal OTA2, f32 controller, {} ticks at {} Hz",
             NOMINAL_TICKS,
@@ -97,14 +128,20 @@ mod firmware {
         loop {
             // Check and sleep with interrupts masked: a tick that becomes pending after the check
             // still wakes the WFI (and runs when the critical section ends), so no wake-up is lost.
-            let finished = critical_section::with(|cs| {
+            let (finished, pending) = critical_section::with(|cs| {
                 let finished = FINISHED.borrow_ref_mut(cs).take();
-                if finished.is_none() {
+                let pending = PENDING_IMAGE.borrow_ref_mut(cs).take();
+                if finished.is_none() && pending.is_none() {
                     cortex_m::asm::wfi();
                 }
-                finished
+                (finished, pending)
             });
-            if let Some(summary) = finished {
+            if let Some(image) = pending
+                && let Err(error) = STORE.save(&image)
+            {
+                adaptrack::warn!("could not store a snapshot: {}", error);
+            }
+            if let Some((summary, final_image)) = finished {
                 core.SYST.disable_interrupt();
                 core.SYST.disable_counter();
                 adaptrack::info!(
@@ -114,14 +151,42 @@ mod firmware {
                     summary.max_tick_counts,
                     summary.period_counts
                 );
-                let summary = RunSummary { stack_bytes: stack_high_water(), ..summary };
+                // On shutdown: store the final weights, then check that they would restore.
+                if let Err(error) = STORE.save(&final_image) {
+                    adaptrack::warn!("could not store the final snapshot: {}", error);
+                }
+                let restore_ok = restore_check(STORE, &summary);
+                adaptrack::info!("{} snapshots stored; restore check {}", STORE.saves(), restore_ok);
+                let summary = RunSummary {
+                    stack_bytes: stack_high_water(),
+                    snapshots_saved: STORE.saves(),
+                    restore_check_ok: restore_ok,
+                    ..summary
+                };
                 if let Ok(mut out) = hio::hstdout() {
                     // The output is best effort: a lost line must not turn a good run into a failure.
                     let _ = summary.write(&mut out);
                 }
-                debug::exit(debug::EXIT_SUCCESS);
+                debug::exit(if restore_ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
             }
         }
+    }
+
+    /// What a reboot would do: load the stored image into a fresh controller, restore it, and
+    /// compare the learned gains with the ones the run ended with.
+    fn restore_check(store: &mut RamStore<IMAGE_LEN>, summary: &RunSummary) -> bool {
+        let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let Ok(mut fresh) = WingController::<f32>::try_new(config) else { return false };
+        let mut image = [0u8; IMAGE_LEN];
+        if !matches!(store.load(&mut image), Ok(Some(IMAGE_LEN))) || fresh.restore(&image).is_err() {
+            return false;
+        }
+        fresh.tracker_gain().iter().zip(&summary.tracker_gain).all(|(a, b)| a.to_bits() == b.to_bits())
+            && fresh
+                .optimizer_gain()
+                .iter()
+                .zip(&summary.optimizer_gain)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
     }
 
     /// SysTick at 1 kHz from the processor clock, interrupt enabled.
@@ -189,6 +254,13 @@ mod firmware {
             );
         }
 
+        if stats.ticks % SNAPSHOT_EVERY == 0 && stats.ticks < NOMINAL_TICKS {
+            let mut image = [0u8; IMAGE_LEN];
+            if app.task.controller().snapshot(&mut image).is_ok() {
+                critical_section::with(|cs| PENDING_IMAGE.borrow_ref_mut(cs).replace(image));
+            }
+        }
+
         if stats.ticks == NOMINAL_TICKS {
             let controller = app.task.controller();
             let mut tracker_gain = [0.0; 3];
@@ -209,8 +281,12 @@ mod firmware {
                 mean_tick_counts: app.deadline.mean_used(),
                 timer_hz: CORE_CLOCK_HZ,
                 stack_bytes: 0, // measured by `main` once the timer is stopped
+                snapshots_saved: 0,
+                restore_check_ok: false,
             };
-            critical_section::with(|cs| FINISHED.borrow_ref_mut(cs).replace(summary));
+            let mut image = [0u8; IMAGE_LEN];
+            let _ = controller.snapshot(&mut image);
+            critical_section::with(|cs| FINISHED.borrow_ref_mut(cs).replace((summary, image)));
         }
     }
 

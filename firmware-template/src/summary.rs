@@ -78,6 +78,10 @@ pub struct RunSummary {
     pub timer_hz: u32,
     /// The stack's high-water mark, bytes (0 if not measured).
     pub stack_bytes: u32,
+    /// Snapshots of the learned weights written to the weight store.
+    pub snapshots_saved: u32,
+    /// The stored final snapshot restored into a fresh controller with identical gains.
+    pub restore_check_ok: bool,
 }
 
 impl RunSummary {
@@ -101,6 +105,12 @@ impl RunSummary {
         )?;
         writeln!(w, "faulty ticks {}, I/O errors {}", self.fault_ticks, self.io_errors)?;
         writeln!(w, "stack high-water mark {} bytes", self.stack_bytes)?;
+        writeln!(
+            w,
+            "{} snapshots of the learned weights stored; final snapshot restores: {}",
+            self.snapshots_saved,
+            if self.restore_check_ok { "yes" } else { "NO" }
+        )?;
         writeln!(w, "-- machine-readable --")?;
         for (i, g) in self.tracker_gain.iter().enumerate() {
             write_f32_line(w, "tracker_gain", Some(i), *g)?;
@@ -118,6 +128,8 @@ impl RunSummary {
         write_count_line(w, "max_tick_counts", self.max_tick_counts.into())?;
         write_count_line(w, "mean_tick_counts", self.mean_tick_counts.into())?;
         write_count_line(w, "stack_bytes", self.stack_bytes.into())?;
+        write_count_line(w, "snapshots_saved", self.snapshots_saved.into())?;
+        write_count_line(w, "restore_check_ok", u64::from(self.restore_check_ok))?;
         writeln!(w, "-- end --")
     }
 }
@@ -157,12 +169,18 @@ mod tests {
             mean_tick_counts: 300,
             timer_hz: 25_000_000,
             stack_bytes: 2048,
+            snapshots_saved: 11,
+            restore_check_ok: true,
         };
         let mut out = String::new();
         s.write(&mut out).unwrap();
-        for key in
-            ["tracker_gain[2] 3 ", "optimizer_gain[4] 0 0x00000000", "rms_error_deg 2.5 ", "ticks 10001"]
-        {
+        for key in [
+            "tracker_gain[2] 3 ",
+            "optimizer_gain[4] 0 0x00000000",
+            "rms_error_deg 2.5 ",
+            "ticks 10001",
+            "restore_check_ok 1",
+        ] {
             assert!(out.contains(key), "{key:?} missing from\n{out}");
         }
         assert!(out.contains("(16.0 us)"), "{out}");

@@ -7,6 +7,7 @@ use clap::{Args, Parser, Subcommand};
 use rayon::prelude::*;
 
 use crate::config_file::Overrides;
+use crate::faults::FaultKind;
 use crate::metrics::{Summary, summarize};
 use crate::output::{ensure_dir, write_json, write_timeseries};
 use crate::plant::ContinuousWing;
@@ -208,6 +209,10 @@ pub struct RunArgs {
     /// Output folder (default: out/run-MODE-SCENARIO).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Inject a fault: `dropout` (NaN bursts on the roll sensor), `stuck` (roll sensor frozen for
+    /// 0.5 s), `spike` (outliers on the roll sensor), `saturation` (actuator clipped to +-5).
+    #[arg(long, value_enum)]
+    pub fault: Option<FaultKind>,
 }
 
 /// Arguments of `poles`.
@@ -265,7 +270,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<Vec<Summary>> {
 
 /// `run`: one experiment.
 pub fn run(args: &RunArgs) -> Result<Summary> {
-    let spec = args.common.spec(args.mode)?;
+    let spec = RunSpec { fault: args.fault, ..args.common.spec(args.mode)? };
     let dir = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("out/run-{}-{}", args.mode.label(), args.common.scenario.label()))
     });
@@ -273,6 +278,17 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
     let (trace, summary) = run_one(&spec)?;
     write_run(&trace, &summary, &dir)?;
     println!("{}", table::comparison(std::slice::from_ref(&summary)));
+    if let Some(f) = &summary.fault {
+        println!(
+            "fault {}: {} corrupted samples, {} flagged as faults; RMS error {:.4} deg during, {:.4} deg after; recovered {}",
+            f.kind,
+            f.injected_ticks,
+            f.ticks_in_fault,
+            f.rms_during_deg,
+            f.rms_after_deg,
+            f.recovery_s.map_or("never".to_string(), |t| format!("{t:.3} s after the last fault")),
+        );
+    }
     println!("wrote {}", dir.display());
     Ok(summary)
 }

@@ -26,7 +26,7 @@ use nalgebra::{RealField, SMatrix};
 use serde::Deserialize;
 
 use adaptrack::optimizer::CriticAction;
-use adaptrack::safety::CommandRange;
+use adaptrack::safety::{CommandRange, LimitedLearning};
 use adaptrack::{LearningSettings, Regressor, WingConfig};
 
 use crate::plant::State;
@@ -204,6 +204,18 @@ pub struct ActuatorOverrides {
     pub upper: Option<f64>,
     /// Largest change per tick.
     pub rate_limit: Option<f64>,
+    /// `freeze` (learn nothing from limited samples, the default) or `learn-applied`.
+    pub limited_learning: Option<LimitedLearningName>,
+}
+
+/// The names of [`LimitedLearning`] accepted in TOML.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum LimitedLearningName {
+    /// Freeze learning on limited samples.
+    Freeze,
+    /// Learn from the applied command.
+    LearnApplied,
 }
 
 /// Overrides of the input checks and the safe command.
@@ -327,6 +339,12 @@ impl Overrides {
             }
             if let Some(r) = a.rate_limit {
                 cfg.actuator.rate_limit = Some(nalgebra::SVector::<T, 1>::new(c(r)));
+            }
+            if let Some(l) = a.limited_learning {
+                cfg.actuator.limited_learning = match l {
+                    LimitedLearningName::Freeze => LimitedLearning::Freeze,
+                    LimitedLearningName::LearnApplied => LimitedLearning::LearnApplied,
+                };
             }
         }
         if let Some(s) = &self.safety {

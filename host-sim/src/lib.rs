@@ -8,6 +8,7 @@ pub mod baselines;
 pub mod cli;
 pub mod config_file;
 pub mod experiments;
+pub mod faults;
 pub mod linalg;
 pub mod metrics;
 pub mod output;

@@ -80,6 +80,70 @@ pub struct Summary {
     pub guard_ticks: usize,
     /// Samples on which the command was saturated or rate limited.
     pub limited_ticks: usize,
+    /// What an injected fault did (null without one).
+    pub fault: Option<FaultSummary>,
+}
+
+/// The effect of an injected fault.
+#[derive(Clone, Debug, Serialize)]
+pub struct FaultSummary {
+    /// The fault.
+    pub kind: String,
+    /// Samples whose measurement was corrupted (for `saturation`: samples the controller found
+    /// saturated).
+    pub injected_ticks: usize,
+    /// Samples the controller flagged as faulty (input or command fault).
+    pub ticks_in_fault: usize,
+    /// Time from the end of the last corrupted (or saturated) sample until the tracking error
+    /// stays within [`RECOVERED_DEG`] for the rest of the run, s (null if it never does).
+    pub recovery_s: Option<f64>,
+    /// RMS tracking error over the corrupted samples and 0.5 s after each window, degrees.
+    pub rms_during_deg: f64,
+    /// RMS tracking error over the samples after the last window (+0.5 s), degrees.
+    pub rms_after_deg: f64,
+}
+
+/// The error band that counts as recovered after a fault, degrees.
+pub const RECOVERED_DEG: f64 = 1.0;
+
+fn fault_summary(trace: &Trace, kind: crate::faults::FaultKind) -> FaultSummary {
+    let saturated = adaptrack::Status::SATURATED.bits();
+    let affected: Vec<bool> = if kind == crate::faults::FaultKind::Saturation {
+        let limit = crate::faults::SATURATION_LIMIT;
+        trace.out.iter().map(|o| o.status & saturated != 0 || o.command.abs() > limit).collect()
+    } else {
+        trace.injected.clone()
+    };
+    let settle = (0.5 / trace.ts).round() as usize;
+    let last = affected.iter().rposition(|a| *a);
+    let mut during = vec![false; affected.len()];
+    for (k, a) in affected.iter().enumerate() {
+        if *a {
+            for d in during.iter_mut().skip(k).take(settle + 1) {
+                *d = true;
+            }
+        }
+    }
+    let after_from = last.map_or(0, |k| k + 1 + settle);
+    let recovery_s = match last {
+        None => Some(0.0),
+        Some(k) => {
+            let outside = trace.error_deg.iter().rposition(|e| e.is_nan() || e.abs() > RECOVERED_DEG);
+            match outside {
+                None => Some(0.0),
+                Some(o) if o + 1 >= trace.error_deg.len() => None,
+                Some(o) => Some(((o + 1).saturating_sub(k + 1)) as f64 * trace.ts),
+            }
+        }
+    };
+    FaultSummary {
+        kind: kind.label().into(),
+        injected_ticks: affected.iter().filter(|a| **a).count(),
+        ticks_in_fault: trace.out.iter().filter(|o| o.status & adaptrack::Status::FAULTS.bits() != 0).count(),
+        recovery_s,
+        rms_during_deg: rms(trace.error_deg.iter().zip(&during).filter(|(_, d)| **d).map(|(e, _)| *e)),
+        rms_after_deg: rms(trace.error_deg.iter().skip(after_from).copied()),
+    }
 }
 
 /// RMS of a slice (0 for an empty one).
@@ -200,6 +264,7 @@ pub fn summarize(
         rejected_update_ticks: count(adaptrack::Status::REJECTIONS.bits()),
         guard_ticks: count((adaptrack::Status::TRACKER_GUARD | adaptrack::Status::OPTIMIZER_GUARD).bits()),
         limited_ticks: count((adaptrack::Status::SATURATED | adaptrack::Status::RATE_LIMITED).bits()),
+        fault: trace.fault.map(|kind| fault_summary(trace, kind)),
     }
 }
 

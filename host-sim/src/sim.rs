@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use adaptrack::{Controller, RateScale, WingConfig, presets};
 
 use crate::config_file::Overrides;
+use crate::faults::{FaultKind, FaultPlan, PLAUSIBLE_LOWER, PLAUSIBLE_REFERENCE, SATURATION_LIMIT};
 use crate::plant::{
     ContinuousWing, DiscreteWing, PaperWing, Plant, State, UncertainWing, paper_initial_state,
 };
@@ -66,6 +67,8 @@ pub struct RunSpec {
     pub initial_state: Option<State>,
     /// Overrides of the preset.
     pub overrides: Overrides,
+    /// A fault to inject (see [`crate::faults`]).
+    pub fault: Option<FaultKind>,
 }
 
 impl RunSpec {
@@ -82,6 +85,7 @@ impl RunSpec {
             reference: None,
             initial_state: None,
             overrides: Overrides::default(),
+            fault: None,
         }
     }
 }
@@ -124,6 +128,10 @@ pub struct Trace {
     pub state_value: Vec<f64>,
     /// Poles every 100 ms.
     pub poles: Vec<PoleSample>,
+    /// Whether a fault was injected into each sample's measurement.
+    pub injected: Vec<bool>,
+    /// The injected fault, if any.
+    pub fault: Option<FaultKind>,
     /// Open-loop poles of the nominal model at this Ts.
     pub nominal_open_loop: Vec<Complex<f64>>,
     /// The nominal discrete model at this Ts (for closed-loop poles of the final gains).
@@ -155,6 +163,19 @@ pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<
         PresetName::Robust => presets::wing_robust::<T>(mode, algorithm),
         PresetName::Paper => presets::wing_paper::<T>(mode, algorithm),
     };
+    if let Some(fault) = spec.fault {
+        let c = |v: f64| -> T { nalgebra::convert(v) };
+        cfg.safety.measurement_lower = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(PLAUSIBLE_LOWER[i]));
+        cfg.safety.measurement_upper = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(-PLAUSIBLE_LOWER[i]));
+        cfg.safety.reference_lower = c(-PLAUSIBLE_REFERENCE);
+        cfg.safety.reference_upper = c(PLAUSIBLE_REFERENCE);
+        if fault == FaultKind::Saturation {
+            cfg.actuator.limits = Some(adaptrack::safety::CommandRange {
+                lower: nalgebra::SVector::<T, 1>::new(c(-SATURATION_LIMIT)),
+                upper: nalgebra::SVector::<T, 1>::new(c(SATURATION_LIMIT)),
+            });
+        }
+    }
     spec.overrides.apply(&mut cfg)?;
     Ok(cfg)
 }
@@ -218,6 +239,8 @@ pub struct Sample {
     pub error_deg: f64,
     /// What the controller did.
     pub out: Output,
+    /// A fault was injected into this sample's measurement.
+    pub injected: bool,
 }
 
 /// The sample time, number of steps, initial state and reference of a spec, checked.
@@ -252,20 +275,29 @@ pub fn drive(
     let (scenario, ts, steps, x0, reference) = timing(spec)?;
     let mut plant = build_plant(spec, &scenario, ts, x0);
     let mut rates = rng(spec.seed, Stream::Rates);
+    let mut faults = spec.fault.map(|f| FaultPlan::new(f, spec.seed, ts, steps));
     for k in 0..=steps {
         let t = k as f64 * ts;
         let reference_deg = reference.deg(t);
         let reference_rad = reference_deg * flexwing::RAD_PER_DEG;
         let x = plant.state();
+        let mut measured = x;
+        let injected = match faults.as_mut() {
+            Some(plan) => {
+                plan.corrupt(k, &mut measured);
+                plan.injected(k)
+            }
+            None => false,
+        };
         let scale = if scenario.random_rates {
             RateScale { critic: rates.random_range(0.0..2.0), actor: rates.random_range(0.0..2.0) }
         } else {
             RateScale::nominal()
         };
-        let out = policy.tick(&x, reference_rad, scale);
+        let out = policy.tick(&measured, reference_rad, scale);
         let error_deg = flexwing::roll_error_deg(reference_rad, &[x[0], x[1], x[2], x[3], x[4]]);
-        observe(&Sample { k, t, reference_deg, x, error_deg, out }, &*policy, plant.as_ref());
-        plant.step(out.command);
+        observe(&Sample { k, t, reference_deg, x, error_deg, out, injected }, &*policy, plant.as_ref());
+        plant.step(faults.as_ref().map_or(out.command, |plan| plan.actuate(out.command)));
     }
     Ok(())
 }
@@ -279,6 +311,7 @@ pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) ->
         ts,
         nominal_open_loop: discrete_to_continuous(&crate::linalg::eigenvalues(&nominal_model.0), ts),
         nominal_model,
+        fault: spec.fault,
         ..Trace::default()
     };
     trace.t.reserve(steps + 1);
@@ -290,6 +323,7 @@ pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) ->
         trace.x.push(s.x);
         trace.error_deg.push(s.error_deg);
         trace.out.push(s.out);
+        trace.injected.push(s.injected);
         trace.tracker_gain.push(policy.tracker_gain());
         let k_opt = policy.optimizer_gain();
         trace.optimizer_gain.push(k_opt);

@@ -219,6 +219,13 @@ fn firmware_on_qemu_matches_the_host_bit_for_bit() {
     assert_eq!(count(&values, "ticks", &stdout), 10_001, "the firmware ran the wrong number of ticks");
     assert_eq!(count(&values, "overruns", &stdout), 0, "deadline overruns on the emulated MCU:\n{stdout}");
     assert_eq!(count(&values, "fault_ticks", &stdout), 0, "the controller flagged faults:\n{stdout}");
+    // The weight store: a snapshot every second plus one on shutdown, and the last one restores.
+    assert_eq!(count(&values, "snapshots_saved", &stdout), 11, "snapshots stored:\n{stdout}");
+    assert_eq!(
+        count(&values, "restore_check_ok", &stdout),
+        1,
+        "the stored snapshot did not restore:\n{stdout}"
+    );
 
     let (host_tracker, host_optimizer, host_rms) = host_run();
     let mut mismatches = Vec::new();

@@ -1,0 +1,145 @@
+//! Persisting learned weights across resets: a [`WeightStore`] trait in the embedded-hal error
+//! style, and [`RamStore`], a store in RAM (what the template uses under QEMU; a board implements
+//! the trait over flash, EEPROM or FRAM).
+//!
+//! The images are `adaptrack` snapshots (`Controller::snapshot`): fixed length, with a magic
+//! number, version, configuration hash and CRC-32, so a store need not check them itself; restore
+//! rejects anything stale or corrupted and leaves the controller as it was.
+//!
+//! ```
+//! use adaptrack_firmware::store::{RamStore, WeightStore};
+//! let mut store = RamStore::<64>::new();
+//! let mut buf = [0u8; 4];
+//! assert_eq!(store.load(&mut buf), Ok(None));
+//! store.save(&[1, 2, 3, 4]).unwrap();
+//! assert_eq!(store.load(&mut buf), Ok(Some(4)));
+//! assert_eq!(buf, [1, 2, 3, 4]);
+//! ```
+
+use core::fmt;
+
+/// A weight store driver's error, mapped onto an [`ErrorKind`].
+pub trait Error: fmt::Debug {
+    /// The generic kind of this error.
+    fn kind(&self) -> ErrorKind;
+}
+
+/// What went wrong while saving or loading an image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum ErrorKind {
+    /// The image does not fit in the store or in the buffer given.
+    TooLarge,
+    /// The storage hardware (flash controller, bus) reported a failure.
+    Hardware,
+    /// Another error; the driver's own error has the details.
+    Other,
+}
+
+impl Error for ErrorKind {
+    fn kind(&self) -> ErrorKind {
+        *self
+    }
+}
+
+impl fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::TooLarge => "image does not fit",
+            Self::Hardware => "storage hardware or driver failure",
+            Self::Other => "other storage error",
+        })
+    }
+}
+
+/// Names the error type of a store driver.
+pub trait ErrorType {
+    /// The driver's error.
+    type Error: Error;
+}
+
+/// Where snapshots of the learned weights are kept between resets.
+pub trait WeightStore: ErrorType {
+    /// Replaces the stored image with `image`.
+    fn save(&mut self, image: &[u8]) -> Result<(), Self::Error>;
+    /// Copies the stored image into `buf`; `Ok(None)` if nothing is stored.
+    fn load(&mut self, buf: &mut [u8]) -> Result<Option<usize>, Self::Error>;
+}
+
+/// A store in RAM of capacity N bytes (survives nothing but shows the flow under QEMU).
+#[derive(Clone, Debug, Default)]
+pub struct RamStore<const N: usize> {
+    image: heapless::Vec<u8, N>,
+    saves: u32,
+}
+
+impl<const N: usize> RamStore<N> {
+    /// An empty store.
+    pub const fn new() -> Self {
+        Self { image: heapless::Vec::new(), saves: 0 }
+    }
+
+    /// How many images have been saved.
+    pub fn saves(&self) -> u32 {
+        self.saves
+    }
+}
+
+impl<const N: usize> ErrorType for RamStore<N> {
+    type Error = ErrorKind;
+}
+
+impl<const N: usize> WeightStore for RamStore<N> {
+    fn save(&mut self, image: &[u8]) -> Result<(), ErrorKind> {
+        self.image.clear();
+        self.image.extend_from_slice(image).map_err(|_| ErrorKind::TooLarge)?;
+        self.saves = self.saves.saturating_add(1);
+        Ok(())
+    }
+
+    fn load(&mut self, buf: &mut [u8]) -> Result<Option<usize>, ErrorKind> {
+        if self.image.is_empty() {
+            return Ok(None);
+        }
+        let dst = buf.get_mut(..self.image.len()).ok_or(ErrorKind::TooLarge)?;
+        dst.copy_from_slice(&self.image);
+        Ok(Some(self.image.len()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use adaptrack::{Algorithm, Mode, WingController, presets};
+
+    #[test]
+    fn too_large_is_reported() {
+        let mut store = RamStore::<2>::new();
+        assert_eq!(store.save(&[1, 2, 3]), Err(ErrorKind::TooLarge));
+        store.save(&[1, 2]).unwrap();
+        assert_eq!(store.load(&mut [0u8; 1]), Err(ErrorKind::TooLarge));
+    }
+
+    #[test]
+    fn a_controller_survives_a_reset_through_the_store() {
+        const LEN: usize = WingController::<f32>::SNAPSHOT_LEN;
+        let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let mut c = WingController::<f32>::try_new(config).unwrap();
+        let x = nalgebra::SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
+        for _ in 0..20 {
+            c.tick(&x, 0.1);
+        }
+        let mut store = RamStore::<LEN>::new();
+        let mut image = [0u8; LEN];
+        c.snapshot(&mut image).unwrap();
+        store.save(&image).unwrap();
+        let mut rebooted = WingController::<f32>::try_new(config).unwrap();
+        let mut loaded = [0u8; LEN];
+        assert_eq!(store.load(&mut loaded), Ok(Some(LEN)));
+        rebooted.restore(&loaded).unwrap();
+        rebooted.restart();
+        assert_eq!(rebooted.tracker_gain(), c.tracker_gain());
+        assert_eq!(rebooted.tracker().critic_matrix(), c.tracker().critic_matrix());
+    }
+}
