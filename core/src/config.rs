@@ -11,6 +11,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 use crate::learner::LearningSettings;
 use crate::linalg::{all_finite, c, is_spd, is_symmetric};
 use crate::optimizer::OptimizerConfig;
+use crate::probing::ProbingConfig;
 use crate::safety::{ActuatorConfig, SafetyConfig};
 use crate::tracker::TrackerConfig;
 
@@ -22,6 +23,8 @@ pub enum Mode {
     TrackerOnly,
     /// Optimized tracker (OTA1 / OTA2): `U_T = U_k + C_k`, both loops learning.
     TrackerAndOptimizer,
+    /// Beyond the paper: the optimizer alone, `U_T = U_k` (a learned regulator; the tracker is idle).
+    OptimizerOnly,
 }
 
 /// The whole configuration of a controller with N states, M controls, a D = N + M state critic,
@@ -66,6 +69,9 @@ pub enum ConfigError {
     OutOfRange(&'static str),
     /// A lower bound is above its upper bound, or a value is outside the bounds it must respect.
     InvalidRange(&'static str),
+    /// A loop learns by recursive least squares but the controller's weight count for it (WX or
+    /// WE) is not D (D + 1) / 2 of its critic.
+    StorageMismatch(&'static str),
 }
 
 impl fmt::Display for ConfigError {
@@ -78,6 +84,12 @@ impl fmt::Display for ConfigError {
             ConfigError::RateOutOfRange(field) => write!(f, "{field}: learning rate must lie in (0, 1)"),
             ConfigError::OutOfRange(field) => write!(f, "{field}: value out of range"),
             ConfigError::InvalidRange(field) => write!(f, "{field}: lower bound above upper bound"),
+            ConfigError::StorageMismatch(field) => {
+                write!(
+                    f,
+                    "{field}: recursive least squares needs the weight count D (D + 1) / 2 as a const generic"
+                )
+            }
         }
     }
 }
@@ -118,6 +130,7 @@ struct LoopFields {
     gain_limit: &'static str,
     initial_critic: &'static str,
     initial_gain: &'static str,
+    rls: &'static str,
 }
 
 fn learning<T: RealField + Copy>(s: &LearningSettings<T>, f: &LoopFields) -> Result<(), ConfigError> {
@@ -138,6 +151,30 @@ fn learning<T: RealField + Copy>(s: &LearningSettings<T>, f: &LoopFields) -> Res
     finite_scalar(s.gain_limit, f.gain_limit)?;
     if s.gain_limit <= T::zero() {
         return Err(ConfigError::OutOfRange(f.gain_limit));
+    }
+    let rls = &s.critic.rls;
+    finite_scalar(rls.forgetting, f.rls)?;
+    finite_scalar(rls.initial_covariance, f.rls)?;
+    finite_scalar(rls.max_covariance_trace, f.rls)?;
+    if !(rls.forgetting > T::zero() && rls.forgetting <= T::one())
+        || rls.initial_covariance <= T::zero()
+        || rls.max_covariance_trace <= rls.initial_covariance
+    {
+        return Err(ConfigError::OutOfRange(f.rls));
+    }
+    Ok(())
+}
+
+fn probing<T: RealField + Copy>(
+    p: &Option<ProbingConfig<T>>,
+    field: &'static str,
+) -> Result<(), ConfigError> {
+    if let Some(p) = p {
+        finite_scalar(p.amplitude, field)?;
+        finite_scalar(p.decay, field)?;
+        if p.amplitude < T::zero() || !(p.decay > T::zero() && p.decay <= T::one()) || p.seed == 0 {
+            return Err(ConfigError::OutOfRange(field));
+        }
     }
     Ok(())
 }
@@ -178,6 +215,7 @@ const TRACKER_FIELDS: LoopFields = LoopFields {
     gain_limit: "tracker.learning.gain_limit",
     initial_critic: "tracker.initial_critic",
     initial_gain: "tracker.initial_gain",
+    rls: "tracker.learning.critic.rls",
 };
 
 const OPTIMIZER_FIELDS: LoopFields = LoopFields {
@@ -189,6 +227,7 @@ const OPTIMIZER_FIELDS: LoopFields = LoopFields {
     gain_limit: "optimizer.learning.gain_limit",
     initial_critic: "optimizer.initial_critic",
     initial_gain: "optimizer.initial_gain",
+    rls: "optimizer.learning.critic.rls",
 };
 
 impl<
@@ -234,6 +273,7 @@ impl<
         learning(&t.learning, &TRACKER_FIELDS)?;
         initial_critic::<T, DE, NS, 1>(&t.initial_critic, &t.learning, &TRACKER_FIELDS)?;
         initial_gain(&t.initial_gain, &t.learning, &TRACKER_FIELDS)?;
+        probing(&t.probing, "tracker.probing")?;
 
         let o = &self.optimizer;
         spd(&o.state_weight, "optimizer.state_weight (Q)")?;
@@ -241,6 +281,7 @@ impl<
         learning(&o.learning, &OPTIMIZER_FIELDS)?;
         initial_critic::<T, D, N, M>(&o.initial_critic, &o.learning, &OPTIMIZER_FIELDS)?;
         initial_gain(&o.initial_gain, &o.learning, &OPTIMIZER_FIELDS)?;
+        probing(&o.probing, "optimizer.probing")?;
 
         finite(&self.tracker_allocation, "tracker_allocation")?;
         if self.tracker_allocation.iter().all(|x| *x == T::zero()) {
@@ -287,6 +328,32 @@ impl<
     }
 }
 
+impl<
+    T: RealField + Copy,
+    const N: usize,
+    const M: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+> ControllerConfig<T, N, M, D, NE, NC, NS, DE>
+{
+    /// Checks that a loop that learns by recursive least squares has its covariance storage: WX
+    /// must be D (D + 1) / 2 and WE must be DE (DE + 1) / 2 for such a loop.
+    pub fn validate_storage<const WX: usize, const WE: usize>(&self) -> Result<(), ConfigError> {
+        let rls =
+            |s: &LearningSettings<T>| s.critic.algorithm == crate::critic::Algorithm::RecursiveLeastSquares;
+        if rls(&self.tracker.learning) && WE != DE * (DE + 1) / 2 {
+            return Err(ConfigError::StorageMismatch("tracker.learning.critic.algorithm"));
+        }
+        if rls(&self.optimizer.learning) && WX != D * (D + 1) / 2 {
+            return Err(ConfigError::StorageMismatch("optimizer.learning.critic.algorithm"));
+        }
+        Ok(())
+    }
+}
+
 /// The identity matrix scaled by `x`, for building weights in configuration code.
 pub fn scaled_identity<T: RealField + Copy, const D: usize>(x: f64) -> SMatrix<T, D, D> {
     SMatrix::<T, D, D>::identity() * c::<T>(x)
@@ -308,7 +375,7 @@ mod tests {
         let mut config = good();
         edit(&mut config);
         assert_eq!(config.validate(), Err(expected));
-        assert!(crate::Controller::try_new(config).is_err());
+        assert!(crate::WingController::try_new(config).is_err());
     }
 
     #[test]
@@ -441,6 +508,24 @@ mod tests {
             },
             ConfigError::InvalidRange("safety.reference"),
         );
+    }
+
+    #[test]
+    fn rls_needs_its_storage_and_valid_settings() {
+        use crate::presets::{WingRlsController, wing_rls};
+        let config = wing_rls::<f64>(Mode::TrackerAndOptimizer);
+        assert!(WingRlsController::try_new(config).is_ok());
+        // The same configuration without covariance storage (WX = WE = 1) is refused.
+        let plain: Result<crate::Controller<f64, 5, 1, 6, 2, 1, 3, 4>, _> =
+            crate::Controller::try_new(config);
+        assert_eq!(plain.err(), Some(ConfigError::StorageMismatch("tracker.learning.critic.algorithm")));
+        let mut bad = config;
+        bad.optimizer.learning.critic.rls.forgetting = 1.5;
+        assert_eq!(bad.validate(), Err(ConfigError::OutOfRange("optimizer.learning.critic.rls")));
+        let mut bad = config;
+        bad.optimizer.probing =
+            Some(crate::probing::ProbingConfig { amplitude: 1.0, decay: 2.0, duration_ticks: 1, seed: 1 });
+        assert_eq!(bad.validate(), Err(ConfigError::OutOfRange("optimizer.probing")));
     }
 
     #[test]

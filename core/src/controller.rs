@@ -78,19 +78,24 @@ const TRACKER_FLAGS: LoopFlags = LoopFlags {
     guard: Status::TRACKER_GUARD,
     critic_rejected: Status::TRACKER_CRITIC_REJECTED,
     actor_rejected: Status::TRACKER_ACTOR_REJECTED,
+    covariance_reset: Status::TRACKER_COVARIANCE_RESET,
 };
 
 const OPTIMIZER_FLAGS: LoopFlags = LoopFlags {
     guard: Status::OPTIMIZER_GUARD,
     critic_rejected: Status::OPTIMIZER_CRITIC_REJECTED,
     actor_rejected: Status::OPTIMIZER_ACTOR_REJECTED,
+    covariance_reset: Status::OPTIMIZER_COVARIANCE_RESET,
 };
 
 /// The adaptive tracking controller (see the [module docs](self) for the tick).
 ///
 /// Const generics: N states, M controls, D = N + M (state critic), NE error samples, NC past
-/// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic). The relations
-/// are checked at compile time. [`crate::WingController`] names the paper's sizes.
+/// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic); WX and WE are
+/// the weight counts D (D + 1) / 2 and DE (DE + 1) / 2 of a critic that learns by recursive least
+/// squares (they size its covariance), 1 when neither does. The relations are checked at compile
+/// time (and WX, WE when the configuration is validated). [`crate::WingController`] names the
+/// paper's sizes.
 #[derive(Clone, Debug)]
 pub struct Controller<
     T,
@@ -101,10 +106,12 @@ pub struct Controller<
     const NC: usize,
     const NS: usize,
     const DE: usize,
+    const WX: usize = 1,
+    const WE: usize = 1,
 > {
     pub(crate) config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
-    pub(crate) tracker: Tracker<T, NE, NC, NS, DE>,
-    pub(crate) optimizer: Optimizer<T, N, M, D>,
+    pub(crate) tracker: Tracker<T, NE, NC, NS, DE, WE>,
+    pub(crate) optimizer: Optimizer<T, N, M, D, WX>,
     pub(crate) run: RunState<T, N, M>,
     ticks: u64,
 }
@@ -153,11 +160,14 @@ impl<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-> Controller<T, N, M, D, NE, NC, NS, DE>
+    const WX: usize,
+    const WE: usize,
+> Controller<T, N, M, D, NE, NC, NS, DE, WX, WE>
 {
     /// Validates the configuration and builds a controller at its initial weights.
     pub fn try_new(config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>) -> Result<Self, ConfigError> {
         config.validate()?;
+        config.validate_storage::<WX, WE>()?;
         Ok(Self {
             tracker: Tracker::new(&config.tracker),
             optimizer: Optimizer::new(&config.optimizer),
@@ -173,12 +183,12 @@ impl<
     }
 
     /// The tracker loop (gain `Omega_a`, critic `Omega_c`, error memory).
-    pub fn tracker(&self) -> &Tracker<T, NE, NC, NS, DE> {
+    pub fn tracker(&self) -> &Tracker<T, NE, NC, NS, DE, WE> {
         &self.tracker
     }
 
     /// The optimizer loop (gain `Upsilon_a`, critic `Upsilon_c`).
-    pub fn optimizer(&self) -> &Optimizer<T, N, M, D> {
+    pub fn optimizer(&self) -> &Optimizer<T, N, M, D, WX> {
         &self.optimizer
     }
 
@@ -237,35 +247,44 @@ impl<
         let s = self.tracker.state_with(&errors);
 
         // 3. Learn from the transition k-1 -> k.
+        let tracker_on = cfg.mode != Mode::OptimizerOnly;
+        let optimizer_on = cfg.mode != Mode::TrackerOnly;
         let learn = inputs_ok & rates_ok & self.run.transition_valid;
         status.set_if(Status::LEARNING_SKIPPED, !learn);
-        let tracker_out = self.tracker.pair.learn(
-            &cfg.tracker.learning,
-            TRACKER_FLAGS,
-            &s,
-            learn,
-            critic_scale,
-            actor_scale,
-        );
-        let optimizer_out = match cfg.mode {
-            Mode::TrackerAndOptimizer => self.optimizer.pair.learn(
+        let idle = LearnOutcome { td_error: T::zero(), status: Status::NONE };
+        let tracker_out = if tracker_on {
+            self.tracker.pair.learn(
+                &cfg.tracker.learning,
+                TRACKER_FLAGS,
+                &s,
+                learn,
+                critic_scale,
+                actor_scale,
+            )
+        } else {
+            idle
+        };
+        let optimizer_out = if optimizer_on {
+            self.optimizer.pair.learn(
                 &cfg.optimizer.learning,
                 OPTIMIZER_FLAGS,
                 &x,
                 learn,
                 critic_scale,
                 actor_scale,
-            ),
-            Mode::TrackerOnly => LearnOutcome { td_error: T::zero(), status: Status::NONE },
+            )
+        } else {
+            idle
         };
         status |= tracker_out.status | optimizer_out.status;
 
-        // 4. Act.
-        let tracker_request = el(&self.tracker.pair.act(&s), 0);
-        let optimizer_request = match cfg.mode {
-            Mode::TrackerAndOptimizer => self.optimizer.pair.act(&x),
-            Mode::TrackerOnly => SVector::zeros(),
-        };
+        // 4. Act (with probing noise while it lasts, on good samples only).
+        let tracker_noise = el(&self.tracker.probe.sample::<1>(&cfg.tracker.probing, inputs_ok), 0);
+        let optimizer_noise = self.optimizer.probe.sample::<M>(&cfg.optimizer.probing, inputs_ok);
+        let tracker_request =
+            if tracker_on { el(&self.tracker.pair.act(&s), 0) + tracker_noise } else { T::zero() };
+        let optimizer_request =
+            if optimizer_on { self.optimizer.pair.act(&x) + optimizer_noise } else { SVector::zeros() };
         let command_ok = all_finite(&(optimizer_request + cfg.tracker_allocation * tracker_request));
         let fault = !inputs_ok | !command_ok;
         status.set_if(Status::COMMAND_FAULT, inputs_ok & !command_ok);
@@ -294,15 +313,15 @@ impl<
 
         // 5. Remember.
         self.tracker.set_errors(pick(inputs_ok, errors, *self.tracker.errors()));
-        let tracker_cost = Tracker::cost(&cfg.tracker, &errors, tracker_applied);
+        let tracker_cost = cfg.tracker.stage_cost(&errors, tracker_applied);
         self.tracker.pair.remember(&s, &SVector::<T, 1>::new(tracker_applied), tracker_cost);
         self.tracker.push_command(tracker_applied);
-        if cfg.mode == Mode::TrackerAndOptimizer {
+        if optimizer_on {
             let action = match cfg.optimizer.critic_action {
                 CriticAction::OwnCommand => optimizer_applied,
                 CriticAction::AppliedCommand => command,
             };
-            let optimizer_cost = Optimizer::cost(&cfg.optimizer, &x, &action);
+            let optimizer_cost = cfg.optimizer.stage_cost(&x, &action);
             self.optimizer.pair.remember(&x, &action, optimizer_cost);
         }
         self.run.memory_valid = inputs_ok;
@@ -498,6 +517,23 @@ mod tests {
     }
 
     #[test]
+    fn optimizer_only_mode_leaves_the_tracker_idle() {
+        let mut config = wing_robust::<f64>(Mode::OptimizerOnly, Algorithm::Modified);
+        config.optimizer.initial_gain = SMatrix::<f64, 1, 5>::new(0.0, 0.0, 0.0, -0.1, 0.0);
+        let mut c = WingController::try_new(config).unwrap();
+        let before = *c.tracker();
+        let mut x = x0();
+        for _ in 0..20 {
+            let r = c.tick(&x, 0.3);
+            assert_eq!(r.tracker_command, 0.0);
+            assert_eq!(r.command, r.optimizer_command);
+            x = plant_step(&x, r.command[0]);
+        }
+        assert_eq!(c.tracker().critic_matrix(), before.critic_matrix());
+        assert_ne!(c.optimizer().critic_matrix(), &SMatrix::<f64, 6, 6>::identity());
+    }
+
+    #[test]
     fn invalid_rate_scale_skips_learning_but_still_controls() {
         let mut c =
             WingController::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Direct)).unwrap();
@@ -523,12 +559,13 @@ mod tests {
                 critic_action: base.optimizer.critic_action,
                 initial_critic: SMatrix::identity(),
                 initial_gain: SMatrix::zeros(),
+                probing: None,
             },
             tracker_allocation: SVector::repeat(1.0),
             actuator: crate::safety::ActuatorConfig::unlimited(),
             safety: crate::safety::SafetyConfig::finite_only(),
         };
-        let mut c = Controller::try_new(config).unwrap();
+        let mut c: Controller<f32, N, M, 8, 3, 0, 3, 4> = Controller::try_new(config).unwrap();
         let mut x = SVector::<f32, N>::repeat(0.1);
         for k in 0..200 {
             let r = c.tick(&x, 0.05 * (k as f32 * 0.01).sin());

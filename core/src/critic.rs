@@ -16,6 +16,14 @@
 //!   `tau = z - sqrt(gamma) z'`, for the paper's literal [`Regressor::BasisOfDifference`].
 //!
 //! Normalisation divides the step by `1 + |phi|^2` (for Algorithm 1, `|phi|^2 = |z|^4`).
+//!
+//! # Recursive least squares (beyond the paper)
+//! [`Algorithm::RecursiveLeastSquares`] fits the same Bellman equation as Algorithm 2 with the
+//! difference-of-bases regressor, `1/2 w . phi = D_k`, `phi = basis(z) - gamma basis(z')`, by
+//! recursive least squares with forgetting factor lambda over the W = D (D + 1) / 2 weights:
+//! `k = P phi / (lambda + phi^T P phi)`, `w <- w + k (2 D_k - w . phi)`,
+//! `P <- (P - k phi^T P) / lambda`, with P symmetrised and reset to `p0 I` whenever its trace
+//! leaves `(0, max_trace]` (covariance resetting), so it can neither blow up nor collapse.
 
 use nalgebra::{RealField, SMatrix, SVector};
 
@@ -30,6 +38,32 @@ pub enum Algorithm {
     /// Algorithm 2, modified value iteration on `Gamma(z_k) - Gamma(z_{k+1}) = O_k`
     /// (eq. `val_bell2`, critic update eq. `critic2`).
     Modified,
+    /// Beyond the paper: the Bellman equation of Algorithm 2 solved by recursive least squares
+    /// with forgetting (see the [module docs](self)); needs the loop's weight count W as a const
+    /// generic of the controller.
+    RecursiveLeastSquares,
+}
+
+/// Settings of the recursive-least-squares critic (unused by Algorithms 1 and 2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RlsSettings<T> {
+    /// Forgetting factor lambda in (0, 1] (1: no forgetting).
+    pub forgetting: T,
+    /// Initial (and reset) covariance `P_0 = p0 I`, p0 > 0.
+    pub initial_covariance: T,
+    /// Bound on trace(P); beyond it (or when not positive or not finite) P is reset to `P_0`.
+    pub max_covariance_trace: T,
+}
+
+impl<T: RealField + Copy> RlsSettings<T> {
+    /// Settings that are valid but unused (for the gradient algorithms).
+    pub fn unused() -> Self {
+        Self {
+            forgetting: T::one(),
+            initial_covariance: T::one(),
+            max_covariance_trace: crate::linalg::c(1e12),
+        }
+    }
 }
 
 /// The regressor of Algorithm 2 (DESIGN decision 2).
@@ -58,6 +92,19 @@ pub struct CriticSettings<T> {
     pub normalized: bool,
     /// Discount `gamma` in (0, 1] on the next-state value of the Bellman target; 1 in the paper.
     pub discount: T,
+    /// Recursive least squares (only with [`Algorithm::RecursiveLeastSquares`]).
+    pub rls: RlsSettings<T>,
+}
+
+/// The result of one recursive-least-squares step, not yet committed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RlsStep<T, const D: usize, const W: usize> {
+    /// The updated critic matrix and the TD error (before the update).
+    pub critic: CriticStep<T, D>,
+    /// The updated covariance.
+    pub covariance: SMatrix<T, W, W>,
+    /// The covariance was reset to `P_0`.
+    pub covariance_reset: bool,
 }
 
 /// The result of one critic step, not yet committed: the caller checks it before keeping it.
@@ -103,8 +150,10 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
         half::<T>() * z.dot(&(self.matrix * z))
     }
 
-    /// One temporal-difference step from the transition `z -> z_next` with stage cost `cost`,
-    /// with the learning rate scaled by `rate_scale` (1 in the nominal case).
+    /// One temporal-difference step of Algorithm 1 or 2 (use [`Self::rls_step`] for recursive
+    /// least squares; given that algorithm, this falls back to Algorithm 2's gradient step) from the
+    /// transition `z -> z_next` with stage cost `cost`, the learning rate scaled by `rate_scale`
+    /// (1 in the nominal case).
     ///
     /// `z` is what was applied at k-1 and `z_next` is `[s_k; K s_k]` built with the actor gains as
     /// they were. Returns the candidate matrix and the TD error; nothing is committed.
@@ -124,7 +173,7 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
                 let zz = z.dot(z);
                 (z * z.transpose(), td, zz * zz)
             }
-            Algorithm::Modified => {
+            Algorithm::Modified | Algorithm::RecursiveLeastSquares => {
                 let p = match settings.regressor {
                     Regressor::DifferenceOfBases => {
                         z * z.transpose() - z_next * z_next.transpose() * settings.discount
@@ -148,6 +197,45 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
             eta /= T::one() + norm2;
         }
         CriticStep { matrix: self.matrix - direction * (eta * td_error), td_error }
+    }
+
+    /// One recursive-least-squares step (see the [module docs](self)) with covariance `p` over the
+    /// W weights. `rate_scale` in [0, 1] blends between no update (0) and the full one (1); larger
+    /// values count as 1. W must be D (D + 1) / 2 (the configuration checks it); nothing is
+    /// committed.
+    pub fn rls_step<const W: usize>(
+        &self,
+        settings: &CriticSettings<T>,
+        rate_scale: T,
+        p: &SMatrix<T, W, W>,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> RlsStep<T, D, W> {
+        let half = half::<T>();
+        let rls = &settings.rls;
+        let phi = basis_unchecked::<T, D, W>(z) - basis_unchecked::<T, D, W>(z_next) * settings.discount;
+        let w = weights_unchecked::<T, D, W>(&self.matrix);
+        let predicted = w.dot(&phi);
+        let td_error = half * predicted - cost;
+        let p_phi = p * phi;
+        let denominator = rls.forgetting + phi.dot(&p_phi);
+        let safe = denominator > T::zero();
+        let gain = p_phi / crate::linalg::pick(safe, denominator, T::one());
+        let s = crate::linalg::clamp(rate_scale, T::zero(), T::one());
+        let w_next = w + gain * ((cost + cost - predicted) * s);
+        let inflate = T::one() + s * (T::one() / rls.forgetting - T::one());
+        let updated = (p - gain * p_phi.transpose() * s) * inflate;
+        let symmetric = (updated + updated.transpose()) * half;
+        let trace = symmetric.trace();
+        let in_bounds = (trace > T::zero()) & (trace <= rls.max_covariance_trace);
+        let reset = !in_bounds | !safe;
+        let p0 = SMatrix::<T, W, W>::identity() * rls.initial_covariance;
+        RlsStep {
+            critic: CriticStep { matrix: from_weights_unchecked::<T, D, W>(&w_next), td_error },
+            covariance: crate::linalg::pick(reset, p0, symmetric),
+            covariance_reset: reset,
+        }
     }
 
     /// The greedy gain of the control block, `G = -H_cc^{-1} H_cs` (eqs. `op1`/`op2`), for S state
@@ -195,6 +283,12 @@ pub fn quadratic_basis<T: RealField + Copy, const D: usize, const W: usize>(
     z: &SVector<T, D>,
 ) -> SVector<T, W> {
     const { assert!(W == D * (D + 1) / 2, "quadratic_basis: W must be D (D + 1) / 2") };
+    basis_unchecked(z)
+}
+
+/// [`quadratic_basis`] without the compile-time size check (entries beyond W are dropped, missing
+/// ones are zero): the RLS path is compiled for every controller, also those without RLS storage.
+fn basis_unchecked<T: RealField + Copy, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
     let outer = z * z.transpose();
     let mut phi = SVector::<T, W>::zeros();
     let mut entries = phi.iter_mut();
@@ -212,6 +306,12 @@ pub fn quadratic_basis<T: RealField + Copy, const D: usize, const W: usize>(
 /// The weight vector of a symmetric matrix: its upper triangle, row-major (length D (D + 1) / 2).
 pub fn weights<T: RealField + Copy, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
     const { assert!(W == D * (D + 1) / 2, "weights: W must be D (D + 1) / 2") };
+    weights_unchecked(h)
+}
+
+fn weights_unchecked<T: RealField + Copy, const D: usize, const W: usize>(
+    h: &SMatrix<T, D, D>,
+) -> SVector<T, W> {
     let mut w = SVector::<T, W>::zeros();
     let mut entries = w.iter_mut();
     for i in 0..D {
@@ -229,6 +329,12 @@ pub fn from_weights<T: RealField + Copy, const D: usize, const W: usize>(
     w: &SVector<T, W>,
 ) -> SMatrix<T, D, D> {
     const { assert!(W == D * (D + 1) / 2, "from_weights: W must be D (D + 1) / 2") };
+    from_weights_unchecked(w)
+}
+
+fn from_weights_unchecked<T: RealField + Copy, const D: usize, const W: usize>(
+    w: &SVector<T, W>,
+) -> SMatrix<T, D, D> {
     let mut h = SMatrix::<T, D, D>::zeros();
     let mut entries = w.iter();
     for i in 0..D {
@@ -264,7 +370,14 @@ mod tests {
     use proptest::prelude::*;
 
     fn settings(algorithm: Algorithm, regressor: Regressor, normalized: bool) -> CriticSettings<f64> {
-        CriticSettings { algorithm, regressor, rate: 0.1, normalized, discount: 1.0 }
+        CriticSettings {
+            algorithm,
+            regressor,
+            rate: 0.1,
+            normalized,
+            discount: 1.0,
+            rls: RlsSettings::unused(),
+        }
     }
 
     #[test]
@@ -366,6 +479,44 @@ mod tests {
         assert!(!QuadraticCritic::new(h2).control_block_ok::<2, 1>(1e-8));
         h2[(2, 2)] = -1.0;
         assert!(!QuadraticCritic::new(h2).control_block_ok::<2, 1>(1e-8));
+    }
+
+    #[test]
+    fn rls_step_by_arrays() {
+        // D = 2 (W = 3), P = diag(2, 1, 0.5), H = [[2, 0.5], [0.5, 1]], z = [1, 2], z' = [0.5, 1],
+        // gamma = 1, lambda = 0.9, cost 1: phi = [0.75, 3, 3] (as in the Algorithm 2 test).
+        let critic = QuadraticCritic::new(Matrix2::new(2.0, 0.5, 0.5, 1.0));
+        let mut s = settings(Algorithm::RecursiveLeastSquares, Regressor::DifferenceOfBases, false);
+        s.rls = RlsSettings { forgetting: 0.9, initial_covariance: 1.0, max_covariance_trace: 1e6 };
+        let p = SMatrix::<f64, 3, 3>::from_diagonal(&nalgebra::Vector3::new(2.0, 1.0, 0.5));
+        let step = critic.rls_step(&s, 1.0, &p, &Vector2::new(1.0, 2.0), &Vector2::new(0.5, 1.0), 1.0);
+        // By hand with arrays: w = [2, 0.5, 1], w.phi = 6, e = 2 * 1 - 6 = -4;
+        // P phi = [1.5, 3, 1.5], phi.P phi = 1.125 + 9 + 4.5 = 14.625, denominator 15.525.
+        let w = [2.0, 0.5, 1.0];
+        let phi = [0.75, 3.0, 3.0];
+        let pphi = [1.5, 3.0, 1.5];
+        let den = 0.9 + phi.iter().zip(pphi).map(|(a, b)| a * b).sum::<f64>();
+        let k: Vec<f64> = pphi.iter().map(|v| v / den).collect();
+        let e = 2.0 - w.iter().zip(phi).map(|(a, b)| a * b).sum::<f64>();
+        let w2: Vec<f64> = w.iter().zip(&k).map(|(a, b)| a + b * e).collect();
+        assert!((step.critic.td_error - 2.0).abs() < 1e-15);
+        assert!((step.critic.matrix[(0, 0)] - w2[0]).abs() < 1e-14);
+        assert!((step.critic.matrix[(0, 1)] - w2[1]).abs() < 1e-14);
+        assert!((step.critic.matrix[(1, 0)] - w2[1]).abs() < 1e-14);
+        assert!((step.critic.matrix[(1, 1)] - w2[2]).abs() < 1e-14);
+        for (i, ki) in k.iter().enumerate() {
+            for (j, pj) in pphi.iter().enumerate() {
+                let pij = if i == j { [2.0, 1.0, 0.5][i] } else { 0.0 };
+                let want = (pij - ki * pj) / 0.9;
+                assert!((step.covariance[(i, j)] - want).abs() < 1e-14, "P[{i}][{j}]");
+            }
+        }
+        assert!(!step.covariance_reset);
+        // A covariance beyond its bound is reset to p0 I.
+        s.rls.max_covariance_trace = 1.0;
+        let reset = critic.rls_step(&s, 1.0, &p, &Vector2::new(1.0, 2.0), &Vector2::new(0.5, 1.0), 1.0);
+        assert!(reset.covariance_reset);
+        assert_eq!(reset.covariance, SMatrix::<f64, 3, 3>::identity());
     }
 
     proptest! {

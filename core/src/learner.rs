@@ -16,9 +16,21 @@
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::actor::LinearActor;
-use crate::critic::{CriticSettings, QuadraticCritic};
+use crate::critic::{Algorithm, CriticSettings, QuadraticCritic};
 use crate::linalg::{all_finite, all_within, pick, stack};
 use crate::status::Status;
+
+/// How the actor moves toward the critic's greedy gain G.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ActorStep {
+    /// The paper's gradient step (eqs. `actor1`/`actor2`): `K <- K - rate ((K - G) s) s^T`. It
+    /// moves K only along the current state s, at a speed that scales with `|s|^2`.
+    Gradient,
+    /// Beyond the paper: `K <- K + rate (G - K)`, a first-order lag toward the greedy gain that does
+    /// not depend on the data's scale (policy improvement smoothed over about 1/rate ticks).
+    TowardGreedy,
+}
 
 /// How one loop learns: its critic update, its actor rate and the guards on both.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,6 +39,8 @@ pub struct LearningSettings<T> {
     pub critic: CriticSettings<T>,
     /// The actor learning rate `alpha_a` / `eta_a`, in (0, 1).
     pub actor_rate: T,
+    /// The form of the actor step.
+    pub actor_step: ActorStep,
     /// The guard on the critic's control block: the actor step is skipped when `H_cc <= guard`
     /// (DESIGN decision 7; 1e-8 in both presets).
     pub control_guard: T,
@@ -45,6 +59,7 @@ pub(crate) struct LoopFlags {
     pub guard: Status,
     pub critic_rejected: Status,
     pub actor_rejected: Status,
+    pub covariance_reset: Status,
 }
 
 /// What one learning step did.
@@ -57,25 +72,40 @@ pub struct LearnOutcome<T> {
 }
 
 /// A quadratic critic of dimension D over `[s; a]` and a linear actor `a = K s` (M x S), with the
-/// state–action vector and cost of the previous tick.
+/// state–action vector and cost of the previous tick, and (for recursive least squares) the
+/// covariance over the critic's W = D (D + 1) / 2 weights (W = 1, unused, otherwise).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ActorCritic<T, const S: usize, const M: usize, const D: usize> {
+pub struct ActorCritic<T, const S: usize, const M: usize, const D: usize, const W: usize = 1> {
     critic: QuadraticCritic<T, D>,
     actor: LinearActor<T, M, S>,
+    covariance: SMatrix<T, W, W>,
     last_z: SVector<T, D>,
     last_cost: T,
 }
 
-impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize> ActorCritic<T, S, M, D> {
-    /// A pair with the given initial critic matrix and actor gain.
-    pub fn new(critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>) -> Self {
+impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize, const W: usize>
+    ActorCritic<T, S, M, D, W>
+{
+    /// A pair with the given initial critic matrix, actor gain and RLS covariance `p0 I`.
+    pub fn new(critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>, p0: T) -> Self {
         const { assert!(D == S + M, "ActorCritic: D must equal S + M") };
         Self {
             critic: QuadraticCritic::new(critic),
             actor: LinearActor::new(gain),
+            covariance: SMatrix::identity() * p0,
             last_z: SVector::zeros(),
             last_cost: T::zero(),
         }
+    }
+
+    /// The recursive-least-squares covariance P (W x W; unused unless the critic is RLS).
+    pub fn covariance(&self) -> &SMatrix<T, W, W> {
+        &self.covariance
+    }
+
+    /// Overwrites the covariance (used by snapshot restore, after its checks).
+    pub(crate) fn set_covariance(&mut self, p: SMatrix<T, W, W>) {
+        self.covariance = p;
     }
 
     /// The critic.
@@ -125,18 +155,44 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize> ActorC
     ) -> LearnOutcome<T> {
         let next_action = self.actor.act(s);
         let z_next: SVector<T, D> = stack(s, &next_action);
-        let step = self.critic.step(&settings.critic, critic_scale, &self.last_z, &z_next, self.last_cost);
+        let (step, covariance, covariance_reset) = match settings.critic.algorithm {
+            Algorithm::Direct | Algorithm::Modified => (
+                self.critic.step(&settings.critic, critic_scale, &self.last_z, &z_next, self.last_cost),
+                self.covariance,
+                false,
+            ),
+            Algorithm::RecursiveLeastSquares => {
+                let r = self.critic.rls_step(
+                    &settings.critic,
+                    critic_scale,
+                    &self.covariance,
+                    &self.last_z,
+                    &z_next,
+                    self.last_cost,
+                );
+                (r.critic, r.covariance, r.covariance_reset)
+            }
+        };
 
         let candidate = QuadraticCritic::new(step.matrix);
         let guard_holds = candidate.control_block_ok::<S, M>(settings.control_guard);
         let critic_healthy = all_finite(&step.matrix)
             & all_within(&step.matrix, settings.critic_limit)
+            & all_finite(&covariance)
             & (guard_holds | !settings.reject_guard_failure);
         let commit_critic = enabled & critic_healthy;
         self.critic.set_matrix(pick(commit_critic, step.matrix, *self.critic.matrix()));
+        self.covariance = pick(commit_critic, covariance, self.covariance);
 
         let (target, guard_ok) = self.critic.greedy_gain::<S, M>(settings.control_guard);
-        let new_gain = self.actor.step(&target, s, settings.actor_rate * actor_scale);
+        let rate = settings.actor_rate * actor_scale;
+        let new_gain = match settings.actor_step {
+            ActorStep::Gradient => self.actor.step(&target, s, rate),
+            ActorStep::TowardGreedy => {
+                let blend = crate::linalg::clamp(rate, T::zero(), T::one());
+                self.actor.gain() + (target - self.actor.gain()) * blend
+            }
+        };
         let actor_healthy = all_finite(&new_gain) & all_within(&new_gain, settings.gain_limit);
         let commit_actor = enabled & guard_ok & actor_healthy;
         self.actor.set_gain(pick(commit_actor, new_gain, *self.actor.gain()));
@@ -145,6 +201,7 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize> ActorC
         status.set_if(flags.critic_rejected, enabled & !critic_healthy);
         status.set_if(flags.guard, enabled & !guard_ok);
         status.set_if(flags.actor_rejected, enabled & guard_ok & !actor_healthy);
+        status.set_if(flags.covariance_reset, commit_critic & covariance_reset);
         LearnOutcome { td_error: pick(enabled, step.td_error, T::zero()), status }
     }
 
@@ -170,6 +227,7 @@ mod tests {
         guard: Status::TRACKER_GUARD,
         critic_rejected: Status::TRACKER_CRITIC_REJECTED,
         actor_rejected: Status::TRACKER_ACTOR_REJECTED,
+        covariance_reset: Status::TRACKER_COVARIANCE_RESET,
     };
 
     fn settings() -> LearningSettings<f64> {
@@ -180,8 +238,10 @@ mod tests {
                 rate: 0.1,
                 normalized: false,
                 discount: 1.0,
+                rls: crate::critic::RlsSettings::unused(),
             },
             actor_rate: 0.5,
+            actor_step: ActorStep::Gradient,
             control_guard: 1e-8,
             reject_guard_failure: false,
             critic_limit: 1e12,
@@ -196,7 +256,7 @@ mod tests {
         // H' = H + 0.1 [[1, 1], [1, 1]] = [[1.1, 0.6], [0.6, 1.1]]; G = -0.6 / 1.1.
         // K' = 0 - 0.5 (0 - G) 2 * 2 = 2 G.
         let mut pair =
-            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.5, 0.5, 1.0), RowVector1::new(0.0));
+            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.5, 0.5, 1.0), RowVector1::new(0.0), 1.0);
         pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
         assert!((out.td_error + 1.0).abs() < 1e-15);
@@ -207,10 +267,22 @@ mod tests {
     }
 
     #[test]
+    fn toward_greedy_actor_step_by_hand() {
+        // Same transition as above: G = -0.6 / 1.1; K' = 0 + 0.5 (G - 0) = G / 2.
+        let mut pair =
+            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.5, 0.5, 1.0), RowVector1::new(0.0), 1.0);
+        pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
+        let mut s = settings();
+        s.actor_step = ActorStep::TowardGreedy;
+        pair.learn(&s, FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
+        assert!((pair.actor().gain()[0] - 0.5 * (-0.6 / 1.1)).abs() < 1e-15);
+    }
+
+    #[test]
     fn guard_skips_the_actor_step() {
         // H_cc = 1e-9 <= guard: the critic still moves (no rejection), the actor does not.
         let mut pair =
-            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.0, 0.0, 1e-9), RowVector1::new(0.25));
+            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.0, 0.0, 1e-9), RowVector1::new(0.25), 1.0);
         pair.remember(&Vector1::new(0.0), &Vector1::new(0.0), 0.0);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(1.0), true, 1.0, 1.0);
         assert!(out.status.contains(Status::TRACKER_GUARD));
@@ -220,7 +292,7 @@ mod tests {
     #[test]
     fn disabled_learning_commits_nothing() {
         let h = Matrix2::new(1.0, 0.5, 0.5, 1.0);
-        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1));
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1), 1.0);
         pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), false, 1.0, 1.0);
         assert_eq!(out.td_error, 0.0);
@@ -231,7 +303,7 @@ mod tests {
     #[test]
     fn non_finite_update_is_rejected_and_weights_kept() {
         let h = Matrix2::new(1.0, 0.5, 0.5, 1.0);
-        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1));
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1), 1.0);
         pair.remember(&Vector1::new(1e200), &Vector1::new(1e200), 0.5);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
         assert!(out.status.contains(Status::TRACKER_CRITIC_REJECTED));

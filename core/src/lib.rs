@@ -52,6 +52,7 @@ pub mod learner;
 mod linalg;
 pub mod optimizer;
 pub mod presets;
+pub mod probing;
 pub mod safety;
 pub mod snapshot;
 pub mod status;
@@ -60,7 +61,7 @@ pub mod tracker;
 pub use config::{ConfigError, ControllerConfig, Mode};
 pub use controller::{Controller, RateScale, TickReport};
 pub use critic::{Algorithm, Regressor};
-pub use learner::LearningSettings;
+pub use learner::{ActorStep, LearningSettings};
 pub use snapshot::{SnapshotError, SnapshotScalar};
 pub use status::Status;
 

@@ -10,6 +10,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::c;
+use crate::probing::{Probe, ProbingConfig};
 
 /// Which command the state critic sees as its action `U` in `z_X = [X_k; U]` and in the cost
 /// `O(X_k, U)`.
@@ -41,26 +42,39 @@ pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize> {
     pub initial_critic: SMatrix<T, D, D>,
     /// The initial actor gain `Upsilon_a^0` (M x N).
     pub initial_gain: SMatrix<T, M, N>,
+    /// Probing noise added to U while learning (None: off; both paper presets).
+    pub probing: Option<ProbingConfig<T>>,
 }
 
-/// The optimizer loop's learned and remembered state.
+/// The optimizer loop's learned and remembered state (WX: the critic's weight count when it
+/// learns by recursive least squares, else 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Optimizer<T, const N: usize, const M: usize, const D: usize> {
-    pub(crate) pair: ActorCritic<T, N, M, D>,
+pub struct Optimizer<T, const N: usize, const M: usize, const D: usize, const WX: usize = 1> {
+    pub(crate) pair: ActorCritic<T, N, M, D, WX>,
+    pub(crate) probe: Probe<T>,
 }
 
-impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize> Optimizer<T, N, M, D> {
+impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize, const WX: usize>
+    Optimizer<T, N, M, D, WX>
+{
     /// An optimizer at its initial weights.
     pub fn new(config: &OptimizerConfig<T, N, M, D>) -> Self {
         const {
             assert!(N >= 1 && M >= 1, "Optimizer: at least one state and one control");
             assert!(D == N + M, "Optimizer: D must equal N + M");
         };
-        Self { pair: ActorCritic::new(config.initial_critic, config.initial_gain) }
+        Self {
+            pair: ActorCritic::new(
+                config.initial_critic,
+                config.initial_gain,
+                config.learning.critic.rls.initial_covariance,
+            ),
+            probe: Probe::new(&config.probing),
+        }
     }
 
     /// The actor–critic pair (`Upsilon_a`, `Upsilon_c`).
-    pub fn actor_critic(&self) -> &ActorCritic<T, N, M, D> {
+    pub fn actor_critic(&self) -> &ActorCritic<T, N, M, D, WX> {
         &self.pair
     }
 
@@ -73,11 +87,13 @@ impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize> Optimi
     pub fn critic_matrix(&self) -> &SMatrix<T, D, D> {
         self.pair.critic().matrix()
     }
+}
 
+impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize> OptimizerConfig<T, N, M, D> {
     /// The stage cost `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
-    pub(crate) fn cost(config: &OptimizerConfig<T, N, M, D>, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
+    pub fn stage_cost(&self, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
         let half: T = c(0.5);
-        half * (x.dot(&(config.state_weight * x)) + u.dot(&(config.control_weight * u)))
+        half * (x.dot(&(self.state_weight * x)) + u.dot(&(self.control_weight * u)))
     }
 }
 
@@ -93,7 +109,7 @@ mod tests {
             crate::presets::wing_paper::<f64>(crate::Mode::TrackerAndOptimizer, crate::Algorithm::Direct)
                 .optimizer;
         let x = SVector::<f64, 5>::from([4.0, 0.2, 0.0, 0.1, 0.0]);
-        let cost = Optimizer::cost(&config, &x, &SVector::<f64, 1>::new(0.01));
+        let cost = config.stage_cost(&x, &SVector::<f64, 1>::new(0.01));
         assert!((cost - 1.54535).abs() < 1e-12, "{cost}");
     }
 }

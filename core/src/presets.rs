@@ -21,8 +21,8 @@
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::config::{ControllerConfig, Mode};
-use crate::critic::{Algorithm, CriticSettings, Regressor};
-use crate::learner::LearningSettings;
+use crate::critic::{Algorithm, CriticSettings, Regressor, RlsSettings};
+use crate::learner::{ActorStep, LearningSettings};
 use crate::linalg::c;
 use crate::optimizer::{CriticAction, OptimizerConfig};
 use crate::safety::{ActuatorConfig, SafetyConfig};
@@ -48,8 +48,10 @@ pub fn paper_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSett
             rate: c(1e-4),
             normalized: false,
             discount: T::one(),
+            rls: RlsSettings::unused(),
         },
         actor_rate: c(1e-4),
+        actor_step: ActorStep::Gradient,
         control_guard: c(1e-8),
         reject_guard_failure: false,
         critic_limit: c(1e12),
@@ -68,6 +70,7 @@ pub fn robust_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSet
             rate: c(0.1),
             normalized: true,
             discount: T::one(),
+            rls: RlsSettings::unused(),
         },
         reject_guard_failure: true,
         ..paper_learning(algorithm)
@@ -104,6 +107,7 @@ fn wing_base<T: RealField + Copy>(mode: Mode, learning: LearningSettings<T>) -> 
             learning,
             initial_critic: SMatrix::identity(),
             initial_gain: SMatrix::zeros(),
+            probing: None,
         },
         optimizer: OptimizerConfig {
             state_weight: SMatrix::from_diagonal(&q),
@@ -112,6 +116,7 @@ fn wing_base<T: RealField + Copy>(mode: Mode, learning: LearningSettings<T>) -> 
             critic_action: CriticAction::OwnCommand,
             initial_critic: SMatrix::identity(),
             initial_gain: SMatrix::zeros(),
+            probing: None,
         },
         tracker_allocation: SVector::repeat(T::one()),
         actuator: ActuatorConfig::unlimited(),
@@ -133,10 +138,10 @@ pub fn wing_paper<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> Wing
 /// degree.
 ///
 /// ```
-/// use adaptrack::{presets, Algorithm, Controller, Mode};
+/// use adaptrack::{presets, Algorithm, Mode, WingController};
 /// use nalgebra::SVector;
 /// let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-/// let mut controller = Controller::try_new(config).unwrap();
+/// let mut controller = WingController::try_new(config).unwrap();
 /// let x = SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
 /// let report = controller.tick(&x, 0.0);
 /// assert!(report.command[0].is_finite());
@@ -146,4 +151,118 @@ pub fn wing_robust<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> Win
     let g = SMatrix::<T, 1, 3>::new(T::one(), T::zero(), T::zero());
     config.tracker.initial_critic = robust_tracker_critic(&g);
     config
+}
+
+/// Configuration of the wing for the `rls` preset: the tracker's state is
+/// `s_k = [e_k, e_{k-1}, C_{k-1}]` (two errors and the last command: the smallest window from which
+/// the roll channel's state, roll angle and rate, can be reconstructed), a 4 x 4 tracker critic.
+pub type WingRlsConfig<T> = ControllerConfig<T, 5, 1, 6, 2, 1, 3, 4>;
+
+/// The controller of the `rls` preset (both critics by recursive least squares: 21 weights for the
+/// state critic, 10 for the tracker critic).
+pub type WingRlsController<T> = crate::Controller<T, 5, 1, 6, 2, 1, 3, 4, 21, 10>;
+
+/// Learning settings of the `rls` preset for one loop: recursive least squares with forgetting
+/// factor `forgetting`, initial covariance `p0 I`, discount `discount`, and the actor moving
+/// toward the greedy gain with time constant 1/`actor_rate` ticks.
+pub fn rls_learning<T: RealField + Copy>(
+    forgetting: f64,
+    p0: f64,
+    discount: f64,
+    actor_rate: f64,
+) -> LearningSettings<T> {
+    LearningSettings {
+        critic: CriticSettings {
+            algorithm: Algorithm::RecursiveLeastSquares,
+            regressor: Regressor::DifferenceOfBases,
+            rate: c(0.5),
+            normalized: false,
+            discount: c(discount),
+            rls: RlsSettings {
+                forgetting: c(forgetting),
+                initial_covariance: c(p0),
+                max_covariance_trace: c(p0 * 1e6),
+            },
+        },
+        actor_rate: c(actor_rate),
+        actor_step: ActorStep::TowardGreedy,
+        reject_guard_failure: true,
+        ..paper_learning(Algorithm::RecursiveLeastSquares)
+    }
+}
+
+/// Beyond the paper (issue "learners that really learn"), chosen by the measurements in
+/// `docs/REPRODUCTION.md`:
+/// - both critics learn by recursive least squares on the Bellman equation of Algorithm 2;
+/// - the tracker's state holds its last command, `[e_k, e_{k-1}, C_{k-1}]` (the output-feedback
+///   form of data-driven Q-learning, so that C_k, which only reaches the roll angle two samples
+///   later, is credited); discount 0.999, forgetting 0.9995, `P_0 = I`, its actor moving toward
+///   the greedy gain with rate 0.2 per tick, no probing (the reference and the initial error
+///   excite it);
+/// - the state critic sees the whole applied command `U_T` (the tracker's share acts as
+///   exploration, so the plant's Q-function is learned off-policy), starts from a prior built from
+///   the design weights alone (`Q / (1 - gamma)` on the states, R on the command, no cross terms)
+///   with `P_0 = 1e10 I`, discount 0.995, forgetting 0.9999, its actor at rate 0.005, its gains
+///   bounded by 0.1 per SI unit (ten times the largest entry of the discounted DARE gain), and a
+///   probing noise of amplitude 1 decaying with a 2 s time constant over the first 4 s.
+///
+/// The weights Q, R, S, M (S scaled to the two-sample window), the tracking-error units and the
+/// initial tracker gain (g = [1, 0, 0] per degree, as in `robust()`) are the paper's.
+pub fn wing_rls<T: RealField + Copy>(mode: Mode) -> WingRlsConfig<T> {
+    wing_rls_sized(mode)
+}
+
+/// [`wing_rls`] for any tracker state of NE errors and NC past commands (S is scaled by 3/NE so
+/// that `E^T S E` weighs a steady error as in the paper's 3-sample tracker).
+pub fn wing_rls_sized<
+    T: RealField + Copy,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+>(
+    mode: Mode,
+) -> ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE> {
+    let base = wing_robust::<T>(mode, Algorithm::Modified);
+    let g = SMatrix::<T, 1, NS>::from_fn(|_, j| if j == 0 { T::one() } else { T::zero() });
+    let tracker_learning = rls_learning(0.9995, 1.0, 0.999, 0.2);
+    let optimizer_learning =
+        LearningSettings { gain_limit: c(0.1), ..rls_learning(0.9999, 1e10, 0.995, 0.005) };
+    let gamma = optimizer_learning.critic.discount;
+    let q = base.optimizer.state_weight / (T::one() - gamma);
+    let r = base.optimizer.control_weight;
+    ControllerConfig {
+        mode,
+        tracker: TrackerConfig {
+            tracked_state: base.tracker.tracked_state,
+            error_scale: base.tracker.error_scale,
+            error_weight: SMatrix::identity() * c::<T>(1e-4 * 3.0 / NE as f64),
+            command_weight: base.tracker.command_weight,
+            learning: tracker_learning,
+            initial_critic: robust_tracker_critic(&g),
+            initial_gain: g,
+            probing: None,
+        },
+        optimizer: OptimizerConfig {
+            learning: optimizer_learning,
+            critic_action: CriticAction::AppliedCommand,
+            // A prior from the design weights alone (no model): Q / (1 - gamma) on the states, R on
+            // the command, no cross terms (greedy gain 0, the initial policy).
+            initial_critic: SMatrix::from_fn(|i, j| match (i < 5, j < 5) {
+                (true, true) => q.get((i, j)).copied().unwrap_or_else(T::zero),
+                (false, false) => r.get((0, 0)).copied().unwrap_or_else(T::zero),
+                _ => T::zero(),
+            }),
+            probing: Some(crate::probing::ProbingConfig {
+                amplitude: c(1.0),
+                decay: c(0.9995),
+                duration_ticks: 4000,
+                seed: 0x5EED_0002,
+            }),
+            ..base.optimizer
+        },
+        tracker_allocation: base.tracker_allocation,
+        actuator: base.actuator,
+        safety: base.safety,
+    }
 }

@@ -18,7 +18,8 @@
 //! | 11 | flags: bit 0 memory valid, bit 1 transition valid |
 //! | 12..16 | consecutive fault ticks (u32) |
 //! | 16..20 | FNV-1a hash of the configuration ([`Controller::config_hash`]) |
-//! | 20..L-4 | the scalars, in the order of [`Controller::SNAPSHOT_SCALARS`] |
+//! | 20..36 | probing generators: tracker state, tracker ticks, optimizer state, optimizer ticks (u32) |
+//! | 36..L-4 | the scalars, in the order of [`Controller::SNAPSHOT_SCALARS`] |
 //! | L-4..L | CRC-32 (IEEE, as in zlib) of bytes 0..L-4 |
 //!
 //! ```
@@ -48,16 +49,17 @@ use nalgebra::{RealField, SMatrix};
 use crate::config::{ControllerConfig, Mode};
 use crate::controller::{Controller, RunState};
 use crate::critic::{Algorithm, Regressor};
-use crate::learner::LearningSettings;
+use crate::learner::{ActorStep, LearningSettings};
 use crate::linalg::{all_finite, all_within};
 use crate::optimizer::CriticAction;
+use crate::probing::{Probe, ProbingConfig};
 use crate::safety::LimitedLearning;
 
 /// The snapshot format version this crate writes and reads.
 pub const SNAPSHOT_VERSION: u16 = 1;
 
 const MAGIC: [u8; 4] = *b"ADTK";
-const HEADER_LEN: usize = 20;
+const HEADER_LEN: usize = 36;
 const CRC_LEN: usize = 4;
 
 /// A scalar that can be written to and read from a snapshot.
@@ -196,6 +198,7 @@ impl<T: SnapshotScalar> ConfigHasher<T> {
         self.byte(match s.critic.algorithm {
             Algorithm::Direct => 1,
             Algorithm::Modified => 2,
+            Algorithm::RecursiveLeastSquares => 3,
         });
         self.byte(match s.critic.regressor {
             Regressor::DifferenceOfBases => 1,
@@ -209,6 +212,25 @@ impl<T: SnapshotScalar> ConfigHasher<T> {
         self.byte(u8::from(s.reject_guard_failure));
         self.scalar(s.critic_limit);
         self.scalar(s.gain_limit);
+        self.scalar(s.critic.rls.forgetting);
+        self.scalar(s.critic.rls.initial_covariance);
+        self.scalar(s.critic.rls.max_covariance_trace);
+        self.byte(match s.actor_step {
+            ActorStep::Gradient => 1,
+            ActorStep::TowardGreedy => 2,
+        });
+    }
+    fn probing(&mut self, p: &Option<ProbingConfig<T>>) {
+        match p {
+            Some(p) => {
+                self.byte(1);
+                self.scalar(p.amplitude);
+                self.scalar(p.decay);
+                self.u32(p.duration_ticks);
+                self.u32(p.seed);
+            }
+            None => self.byte(0),
+        }
     }
 }
 
@@ -264,15 +286,17 @@ impl<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-> Controller<T, N, M, D, NE, NC, NS, DE>
+    const WX: usize,
+    const WE: usize,
+> Controller<T, N, M, D, NE, NC, NS, DE, WX, WE>
 {
-    /// Number of scalars in a snapshot: tracker critic, gain, errors, past commands, last z and
-    /// cost; state critic, gain, last z and cost; last command, held command parts, last good
-    /// measurement and reference.
+    /// Number of scalars in a snapshot: tracker critic, gain, covariance, errors, past commands,
+    /// last z and cost, probing amplitude; state critic, gain, covariance, last z and cost, probing
+    /// amplitude; last command, held command parts, last good measurement and reference.
     pub const SNAPSHOT_SCALARS: usize =
-        DE * DE + NS + NE + NC + DE + 1 + D * D + M * N + D + 1 + M + M + 1 + N + 1;
+        DE * DE + NS + WE * WE + NE + NC + DE + 2 + D * D + M * N + WX * WX + D + 2 + M + M + 1 + N + 1;
 
-    /// Length of a snapshot in bytes (for the wing in f32: 20 + 84 * 4 + 4 = 360 bytes).
+    /// Length of a snapshot in bytes (for the wing in f32: 36 + 88 * 4 + 4 = 392 bytes).
     pub const SNAPSHOT_LEN: usize = HEADER_LEN + Self::SNAPSHOT_SCALARS * T::BYTES + CRC_LEN;
 
     /// The FNV-1a hash of the configuration (sizes, scalar type and every field) that a snapshot
@@ -294,6 +318,10 @@ impl<
         header[11] = u8::from(self.run.memory_valid) | (u8::from(self.run.transition_valid) << 1);
         header[12..16].copy_from_slice(&self.run.fault_ticks.to_le_bytes());
         header[16..20].copy_from_slice(&self.config_hash().to_le_bytes());
+        header[20..24].copy_from_slice(&self.tracker.probe.rng.to_le_bytes());
+        header[24..28].copy_from_slice(&self.tracker.probe.ticks.to_le_bytes());
+        header[28..32].copy_from_slice(&self.optimizer.probe.rng.to_le_bytes());
+        header[32..36].copy_from_slice(&self.optimizer.probe.ticks.to_le_bytes());
         let Some((head, rest)) = out.split_at_mut_checked(HEADER_LEN) else {
             return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: 0 });
         };
@@ -302,15 +330,19 @@ impl<
         let t = &self.tracker.pair;
         w.matrix(t.critic().matrix());
         w.matrix(t.actor().gain());
+        w.matrix(t.covariance());
         w.matrix(self.tracker.errors());
         w.matrix(self.tracker.past_commands());
         w.matrix(t.last_state_action());
         w.scalar(t.last_cost());
+        w.scalar(self.tracker.probe.amplitude);
         let o = &self.optimizer.pair;
         w.matrix(o.critic().matrix());
         w.matrix(o.actor().gain());
+        w.matrix(o.covariance());
         w.matrix(o.last_state_action());
         w.scalar(o.last_cost());
+        w.scalar(self.optimizer.probe.amplitude);
         w.matrix(&self.run.last_command);
         w.matrix(&self.run.held_optimizer_command);
         w.scalar(self.run.held_tracker_command);
@@ -358,18 +390,25 @@ impl<
             return Err(SnapshotError::InvalidContents);
         }
         let fault_ticks = u32::from_le_bytes([header[12], header[13], header[14], header[15]]);
+        let word = |i: usize| header.get(i..i + 4).and_then(|b| b.try_into().ok()).map_or(0, u32::from_le_bytes);
+        let (tracker_rng, tracker_probe_ticks) = (word(20), word(24));
+        let (optimizer_rng, optimizer_probe_ticks) = (word(28), word(32));
 
         let mut r = Reader { bytes: rest, at: 0, _scalar: core::marker::PhantomData::<T> };
         let tracker_critic: SMatrix<T, DE, DE> = r.matrix();
         let tracker_gain: SMatrix<T, 1, NS> = r.matrix();
+        let tracker_covariance: SMatrix<T, WE, WE> = r.matrix();
         let errors = r.matrix();
         let past_commands = r.matrix();
         let tracker_z = r.matrix();
         let tracker_cost = r.scalar();
+        let tracker_amplitude = r.scalar();
         let state_critic: SMatrix<T, D, D> = r.matrix();
         let state_gain: SMatrix<T, M, N> = r.matrix();
+        let state_covariance: SMatrix<T, WX, WX> = r.matrix();
         let state_z = r.matrix();
         let state_cost = r.scalar();
+        let state_amplitude = r.scalar();
         let run = RunState {
             last_command: r.matrix(),
             held_optimizer_command: r.matrix(),
@@ -391,6 +430,12 @@ impl<
             & all_within(&state_critic, ol.critic_limit)
             & all_finite(&state_gain)
             & all_within(&state_gain, ol.gain_limit)
+            & all_finite(&tracker_covariance)
+            & all_finite(&state_covariance)
+            & tracker_amplitude.is_finite()
+            & state_amplitude.is_finite()
+            & (tracker_rng != 0)
+            & (optimizer_rng != 0)
             & all_finite(&errors)
             & all_finite(&past_commands)
             & all_finite(&tracker_z)
@@ -407,11 +452,17 @@ impl<
         }
 
         self.tracker.pair.set_weights(tracker_critic, tracker_gain);
+        self.tracker.pair.set_covariance(tracker_covariance);
         self.tracker.pair.set_memory(tracker_z, tracker_cost);
         self.tracker.set_errors(errors);
         self.tracker.set_past_commands(past_commands);
+        self.tracker.probe =
+            Probe { rng: tracker_rng, amplitude: tracker_amplitude, ticks: tracker_probe_ticks };
         self.optimizer.pair.set_weights(state_critic, state_gain);
+        self.optimizer.pair.set_covariance(state_covariance);
         self.optimizer.pair.set_memory(state_z, state_cost);
+        self.optimizer.probe =
+            Probe { rng: optimizer_rng, amplitude: state_amplitude, ticks: optimizer_probe_ticks };
         self.run = run;
         Ok(())
     }
@@ -440,6 +491,7 @@ fn hash_config<
     h.byte(match c.mode {
         Mode::TrackerOnly => 1,
         Mode::TrackerAndOptimizer => 2,
+        Mode::OptimizerOnly => 3,
     });
     let t = &c.tracker;
     h.u32(u32::try_from(t.tracked_state).unwrap_or(u32::MAX));
@@ -449,6 +501,7 @@ fn hash_config<
     h.learning(&t.learning);
     h.matrix(&t.initial_critic);
     h.matrix(&t.initial_gain);
+    h.probing(&t.probing);
     let o = &c.optimizer;
     h.matrix(&o.state_weight);
     h.matrix(&o.control_weight);
@@ -459,6 +512,7 @@ fn hash_config<
     });
     h.matrix(&o.initial_critic);
     h.matrix(&o.initial_gain);
+    h.probing(&o.probing);
     h.matrix(&c.tracker_allocation);
     match &c.actuator.limits {
         Some(range) => {
@@ -600,8 +654,28 @@ mod tests {
     }
 
     #[test]
+    fn rls_controller_round_trips_with_its_covariances_and_probes() {
+        use crate::presets::{WingRlsController, wing_rls};
+        let mut a = WingRlsController::<f64>::try_new(wing_rls(Mode::TrackerAndOptimizer)).unwrap();
+        let mut x = SVector::<f64, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
+        for k in 0..100 {
+            let r = a.tick(&x, 0.2 * (k as f64 * 1e-3).sin());
+            x[3] += 1e-3 * x[1];
+            x[1] += 3.6e-3 * r.command[0] - 0.02 * x[1];
+        }
+        let mut image = [0u8; WingRlsController::<f64>::SNAPSHOT_LEN];
+        a.snapshot(&mut image).unwrap();
+        let mut b = WingRlsController::<f64>::try_new(*a.config()).unwrap();
+        b.restore(&image).unwrap();
+        assert_eq!(b.optimizer().actor_critic().covariance(), a.optimizer().actor_critic().covariance());
+        for k in 0..50 {
+            assert_eq!(a.tick(&x, 0.01 * k as f64), b.tick(&x, 0.01 * k as f64));
+        }
+    }
+
+    #[test]
     fn wing_f32_snapshot_length() {
-        assert_eq!(WingController::<f32>::SNAPSHOT_SCALARS, 84);
-        assert_eq!(WingController::<f32>::SNAPSHOT_LEN, 360);
+        assert_eq!(WingController::<f32>::SNAPSHOT_SCALARS, 88);
+        assert_eq!(WingController::<f32>::SNAPSHOT_LEN, 392);
     }
 }

@@ -58,6 +58,10 @@ flags! {
     SATURATED = 13, "saturated";
     /// The command change was clipped to the actuator rate limit.
     RATE_LIMITED = 14, "rate-limited";
+    /// The tracker critic's RLS covariance left its bounds and was reset to `P_0`.
+    TRACKER_COVARIANCE_RESET = 15, "tracker-covariance-reset";
+    /// The state critic's RLS covariance left its bounds and was reset to `P_0`.
+    OPTIMIZER_COVARIANCE_RESET = 16, "optimizer-covariance-reset";
 }
 
 impl Status {

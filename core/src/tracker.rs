@@ -11,6 +11,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::{c, el, pick};
+use crate::probing::{Probe, ProbingConfig};
 
 /// Configuration of the tracker loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,18 +31,23 @@ pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, c
     pub initial_critic: SMatrix<T, DE, DE>,
     /// The initial actor gain `Omega_a^0` (1 x NS).
     pub initial_gain: SMatrix<T, 1, NS>,
+    /// Probing noise added to C while learning (None: off; both paper presets).
+    pub probing: Option<ProbingConfig<T>>,
 }
 
-/// The tracker loop's learned and remembered state.
+/// The tracker loop's learned and remembered state (WE: the critic's weight count when it learns
+/// by recursive least squares, else 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Tracker<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize> {
-    pub(crate) pair: ActorCritic<T, NS, 1, DE>,
+pub struct Tracker<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WE: usize = 1>
+{
+    pub(crate) pair: ActorCritic<T, NS, 1, DE, WE>,
     errors: SVector<T, NE>,
     commands: SVector<T, NC>,
+    pub(crate) probe: Probe<T>,
 }
 
-impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
-    Tracker<T, NE, NC, NS, DE>
+impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WE: usize>
+    Tracker<T, NE, NC, NS, DE, WE>
 {
     /// A tracker at its initial weights with empty (zero) memories.
     pub fn new(config: &TrackerConfig<T, NE, NC, NS, DE>) -> Self {
@@ -51,14 +57,19 @@ impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, con
             assert!(DE == NS + 1, "Tracker: DE must equal NS + 1");
         };
         Self {
-            pair: ActorCritic::new(config.initial_critic, config.initial_gain),
+            pair: ActorCritic::new(
+                config.initial_critic,
+                config.initial_gain,
+                config.learning.critic.rls.initial_covariance,
+            ),
             errors: SVector::zeros(),
             commands: SVector::zeros(),
+            probe: Probe::new(&config.probing),
         }
     }
 
     /// The actor–critic pair (`Omega_a`, `Omega_c`).
-    pub fn actor_critic(&self) -> &ActorCritic<T, NS, 1, DE> {
+    pub fn actor_critic(&self) -> &ActorCritic<T, NS, 1, DE, WE> {
         &self.pair
     }
 
@@ -109,11 +120,15 @@ impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, con
     pub(crate) fn state_with(&self, errors: &SVector<T, NE>) -> SVector<T, NS> {
         SVector::from_fn(|i, _| if i < NE { el(errors, i) } else { el(&self.commands, i - NE) })
     }
+}
 
+impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
+    TrackerConfig<T, NE, NC, NS, DE>
+{
     /// The stage cost `D(E_k, C_k) = 1/2 (E_k^T S E_k + C_k M C_k)`.
-    pub(crate) fn cost(config: &TrackerConfig<T, NE, NC, NS, DE>, errors: &SVector<T, NE>, command: T) -> T {
+    pub fn stage_cost(&self, errors: &SVector<T, NE>, command: T) -> T {
         let half: T = c(0.5);
-        half * (errors.dot(&(config.error_weight * errors)) + command * config.command_weight * command)
+        half * (errors.dot(&(self.error_weight * errors)) + command * self.command_weight * command)
     }
 }
 
@@ -127,7 +142,7 @@ mod tests {
     fn error_memory_shifts_and_reseeds() {
         let config =
             crate::presets::wing_robust::<f64>(crate::Mode::TrackerOnly, crate::Algorithm::Modified).tracker;
-        let mut tracker = Tracker::new(&config);
+        let mut tracker: Tracker<f64, 3, 0, 3, 4> = Tracker::new(&config);
         tracker.set_errors(Vector3::new(1.0, 2.0, 3.0));
         assert_eq!(tracker.errors_after(9.0, false), Vector3::new(9.0, 1.0, 2.0));
         assert_eq!(tracker.errors_after(9.0, true), Vector3::new(9.0, 9.0, 9.0));
@@ -138,7 +153,7 @@ mod tests {
         // S = 1e-4 I, M = 1e-4, E = [1, 2, 3], C = 4: 1/2 (1e-4 * 14 + 1e-4 * 16) = 1.5e-3.
         let config =
             crate::presets::wing_robust::<f64>(crate::Mode::TrackerOnly, crate::Algorithm::Modified).tracker;
-        let cost = Tracker::cost(&config, &Vector3::new(1.0, 2.0, 3.0), 4.0);
+        let cost = config.stage_cost(&Vector3::new(1.0, 2.0, 3.0), 4.0);
         assert!((cost - 1.5e-3).abs() < 1e-18);
     }
 

@@ -12,7 +12,7 @@ use crate::metrics::{Summary, summarize};
 use crate::output::{ensure_dir, write_json, write_timeseries};
 use crate::plant::ContinuousWing;
 use crate::poles::{closed_loop_poles, describe, discrete_to_continuous};
-use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
+use crate::scenario::{ModeName, Precision, PresetName, ReferenceName, ScenarioName};
 use crate::sim::{Record, RunSpec, Trace, simulate};
 use crate::{experiments, linalg, plots, table};
 
@@ -49,6 +49,20 @@ pub enum Command {
     ValueFunction(ValueFunctionArgs),
     /// Print the documented search that tunes the pid and fixed3 baselines, and its result.
     Tune,
+    /// The regulator check: the optimizer alone learning online (tracker off, reference 0) against
+    /// the model-based discounted DARE gain.
+    Regulator(RegulatorArgs),
+}
+
+/// Arguments of `regulator`.
+#[derive(Args, Debug, Clone)]
+pub struct RegulatorArgs {
+    /// Common experiment options (the mode is the regulator and the reference 0).
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Also write the result as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
 }
 
 /// Options of the multi-run commands.
@@ -144,6 +158,10 @@ pub struct CommonArgs {
     /// Sample time in seconds (default: the scenario's; other values re-discretise the plant).
     #[arg(long, value_name = "SECONDS", value_parser = positive_seconds, allow_hyphen_values = true)]
     pub ts: Option<f64>,
+    /// Roll reference (default: the scenario's): `nominal`, `uncertain`, `step` (10 deg at 1 s),
+    /// `zero` (a regulator run).
+    #[arg(long, value_enum)]
+    pub reference: Option<ReferenceName>,
     /// TOML file overriding weights, rates, initial conditions, initial critics and actors, limits
     /// (see host-sim/src/config_file.rs for the keys; unknown keys are an error).
     #[arg(long, value_name = "FILE.toml")]
@@ -162,6 +180,7 @@ impl CommonArgs {
             seed: self.seed,
             duration: self.duration,
             ts: self.ts,
+            reference: self.reference.map(ReferenceName::reference),
             overrides,
             ..RunSpec::new(mode, self.scenario)
         })
@@ -189,6 +208,7 @@ impl Default for ReproduceArgs {
                 seed: 0,
                 duration: None,
                 ts: None,
+                reference: None,
                 config: None,
             },
             out: PathBuf::from("out"),
@@ -200,7 +220,7 @@ impl Default for ReproduceArgs {
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
     /// Controller: `sta1`, `sta2` (tracker only, Algorithm 1 or 2), `ota1`, `ota2` (tracker plus
-    /// optimizer).
+    /// optimizer), `regulator` (optimizer only), or a baseline: `lqt`, `pid`, `fixed3`, `pi-ls`.
     #[arg(long, value_enum)]
     pub mode: ModeName,
     /// Common experiment options.
@@ -318,6 +338,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Some(Command::Sweep(a)) => sweep(&a),
         Some(Command::ValueFunction(a)) => value_function(&a),
         Some(Command::Tune) => tune(),
+        Some(Command::Regulator(a)) => regulator(&a),
     }
 }
 
@@ -403,5 +424,27 @@ pub fn tune() -> Result<()> {
         fixed3.gains[0], fixed3.gains[1], fixed3.gains[2], fixed3.jtrk, fixed3.evaluations
     );
     println!("took {:.2} s", start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// `regulator`: the learned regulator against the discounted DARE.
+pub fn regulator(args: &RegulatorArgs) -> Result<()> {
+    check_json_target(&args.json)?;
+    let spec = args.common.spec(ModeName::Regulator)?;
+    let r = experiments::regulator_check(&spec)?;
+    let fmt = |g: &[f64; 5]| g.iter().map(|v| format!("{v:.5}")).collect::<Vec<_>>().join(", ");
+    println!("regulator check, {} preset, discount {}", r.preset, r.discount);
+    println!("  DARE gain    K = [{}]", fmt(&r.dare_gain));
+    println!("  learned gain K = [{}]", fmt(&r.learned_gain));
+    for (t, e) in &r.relative_error {
+        println!("  |K - K_dare| / |K_dare| at {t:>5.2} s: {:.2}%", 100.0 * e);
+    }
+    match r.within_10pct_from_s {
+        Some(t) => println!("  within 10% from t = {t:.3} s on"),
+        None => println!("  not within 10% at the end of the run"),
+    }
+    if let Some(path) = &args.json {
+        write_json(&r, path)?;
+    }
     Ok(())
 }

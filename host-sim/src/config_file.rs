@@ -26,8 +26,9 @@ use nalgebra::{RealField, SMatrix};
 use serde::Deserialize;
 
 use adaptrack::optimizer::CriticAction;
+use adaptrack::probing::ProbingConfig;
 use adaptrack::safety::{CommandRange, LimitedLearning};
-use adaptrack::{LearningSettings, Regressor, WingConfig};
+use adaptrack::{ActorStep, ControllerConfig, LearningSettings, Regressor};
 
 use crate::plant::State;
 
@@ -120,6 +121,49 @@ pub struct LearningOverrides {
     pub critic_limit: Option<f64>,
     /// Largest gain entry.
     pub gain_limit: Option<f64>,
+    /// `gradient` (the paper's actor step) or `toward-greedy`.
+    pub actor_step: Option<ActorStepName>,
+    /// RLS forgetting factor.
+    pub rls_forgetting: Option<f64>,
+    /// RLS initial covariance p0.
+    pub rls_initial_covariance: Option<f64>,
+    /// RLS covariance trace bound.
+    pub rls_max_covariance_trace: Option<f64>,
+}
+
+/// The actor-step names accepted in TOML.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActorStepName {
+    /// The paper's gradient step.
+    Gradient,
+    /// A first-order lag toward the greedy gain.
+    TowardGreedy,
+}
+
+/// Probing noise of one loop.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ProbingOverrides {
+    /// Initial amplitude (command units); 0 switches the noise off.
+    pub amplitude: f64,
+    /// Per-tick decay factor.
+    pub decay: f64,
+    /// Ticks with noise.
+    pub duration_ticks: u32,
+    /// Seed (non-zero).
+    pub seed: u32,
+}
+
+impl ProbingOverrides {
+    fn to_config<T: RealField + Copy>(self) -> Option<ProbingConfig<T>> {
+        (self.amplitude > 0.0).then(|| ProbingConfig {
+            amplitude: nalgebra::convert(self.amplitude),
+            decay: nalgebra::convert(self.decay),
+            duration_ticks: self.duration_ticks,
+            seed: self.seed,
+        })
+    }
 }
 
 impl LearningOverrides {
@@ -147,6 +191,15 @@ impl LearningOverrides {
         if let Some(r) = self.reject_guard_failure {
             s.reject_guard_failure = r;
         }
+        if let Some(a) = self.actor_step {
+            s.actor_step = match a {
+                ActorStepName::Gradient => ActorStep::Gradient,
+                ActorStepName::TowardGreedy => ActorStep::TowardGreedy,
+            };
+        }
+        set(&mut s.critic.rls.forgetting, self.rls_forgetting);
+        set(&mut s.critic.rls.initial_covariance, self.rls_initial_covariance);
+        set(&mut s.critic.rls.max_covariance_trace, self.rls_max_covariance_trace);
     }
 }
 
@@ -154,18 +207,20 @@ impl LearningOverrides {
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TrackerOverrides {
-    /// S (3 x 3).
+    /// S (3 x 3; 2 x 2 for the rls preset).
     pub error_weight: Option<MatrixSpec>,
     /// M.
     pub command_weight: Option<f64>,
     /// Error scale (degrees per radian by default).
     pub error_scale: Option<f64>,
-    /// Initial critic (4 x 4).
+    /// Initial critic (4 x 4, also for the rls preset).
     pub initial_critic: Option<MatrixSpec>,
-    /// Initial gain (3).
+    /// Initial gain (3, also for the rls preset: taps on e_k, e_{k-1}, C_{k-1}).
     pub initial_gain: Option<MatrixSpec>,
     /// Learning settings.
     pub learning: Option<LearningOverrides>,
+    /// Probing noise.
+    pub probing: Option<ProbingOverrides>,
 }
 
 /// Overrides of the optimizer loop.
@@ -184,6 +239,8 @@ pub struct OptimizerOverrides {
     pub initial_gain: Option<MatrixSpec>,
     /// Learning settings.
     pub learning: Option<LearningOverrides>,
+    /// Probing noise.
+    pub probing: Option<ProbingOverrides>,
 }
 
 /// Overrides of the plant.
@@ -281,11 +338,14 @@ impl Overrides {
     }
 
     /// Applies the overrides to a configuration (validation happens when the controller is built).
-    pub fn apply<T: RealField + Copy>(&self, cfg: &mut WingConfig<T>) -> Result<()> {
+    pub fn apply<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
+        &self,
+        cfg: &mut ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE>,
+    ) -> Result<()> {
         let c = |x: f64| -> T { nalgebra::convert(x) };
         if let Some(t) = &self.tracker {
             if let Some(m) = &t.error_weight {
-                cfg.tracker.error_weight = m.square::<T, 3>("tracker.error_weight")?;
+                cfg.tracker.error_weight = m.square::<T, NE>("tracker.error_weight")?;
             }
             if let Some(v) = t.command_weight {
                 cfg.tracker.command_weight = c(v);
@@ -294,13 +354,16 @@ impl Overrides {
                 cfg.tracker.error_scale = c(v);
             }
             if let Some(m) = &t.initial_critic {
-                cfg.tracker.initial_critic = m.square::<T, 4>("tracker.initial_critic")?;
+                cfg.tracker.initial_critic = m.square::<T, DE>("tracker.initial_critic")?;
             }
             if let Some(m) = &t.initial_gain {
-                cfg.tracker.initial_gain = m.row::<T, 3>("tracker.initial_gain")?;
+                cfg.tracker.initial_gain = m.row::<T, NS>("tracker.initial_gain")?;
             }
             if let Some(l) = &t.learning {
                 l.apply(&mut cfg.tracker.learning);
+            }
+            if let Some(p) = t.probing {
+                cfg.tracker.probing = p.to_config();
             }
         }
         if let Some(o) = &self.optimizer {
@@ -324,6 +387,9 @@ impl Overrides {
             }
             if let Some(l) = &o.learning {
                 l.apply(&mut cfg.optimizer.learning);
+            }
+            if let Some(p) = o.probing {
+                cfg.optimizer.probing = p.to_config();
             }
         }
         if let Some(a) = &self.actuator {
@@ -386,6 +452,10 @@ mod tests {
         let mut cfg = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
         o.apply(&mut cfg).unwrap();
         assert_eq!(cfg.tracker.initial_gain[0], 2.0);
+        let mut rls = presets::wing_rls::<f64>(Mode::TrackerOnly);
+        o.apply(&mut rls).unwrap();
+        let too_big = Overrides::from_toml("[tracker]\nerror_weight = [1, 2, 3]\n").unwrap();
+        assert!(too_big.apply(&mut rls).is_err(), "a 3 x 3 S does not fit the rls tracker");
         assert_eq!(cfg.tracker.learning.critic.rate, 0.05);
         assert_eq!(cfg.optimizer.state_weight[(4, 4)], 3.0);
         assert!(cfg.actuator.limits.is_some());

@@ -227,3 +227,76 @@ mod tests {
         assert_eq!(Spread::of(&[1.0, f64::NAN]).worst, f64::INFINITY);
     }
 }
+
+/// The regulator check: the optimizer alone (tracker off, reference 0) learning online, compared
+/// with the model-based discounted DARE gain for the same Q, R, discount and nominal A, B.
+#[derive(Clone, Debug, Serialize)]
+pub struct RegulatorCheck {
+    /// The preset.
+    pub preset: String,
+    /// The discount gamma of the state critic (and of the DARE).
+    pub discount: f64,
+    /// The DARE gain K (u = K x).
+    pub dare_gain: [f64; 5],
+    /// The learned gain at the end.
+    pub learned_gain: [f64; 5],
+    /// |K_learned - K_dare| / |K_dare| at 1, 2, 5 and 10 s (or the run's end).
+    pub relative_error: Vec<(f64, f64)>,
+    /// The first time after which the relative error stays at or below 10%, s (null if never).
+    pub within_10pct_from_s: Option<f64>,
+}
+
+/// Runs the regulator check for a spec (its mode is replaced by the regulator, its reference by 0).
+pub fn regulator_check(base: &RunSpec) -> Result<RegulatorCheck> {
+    let spec = RunSpec {
+        mode: ModeName::Regulator,
+        reference: Some(crate::scenario::Reference::Zero),
+        ..base.clone()
+    };
+    let (q, r, discount) = match spec.preset {
+        PresetName::Rls => {
+            let c = crate::sim::rls_config::<f64>(&spec)?;
+            (c.optimizer.state_weight, c.optimizer.control_weight, c.optimizer.learning.critic.discount)
+        }
+        _ => {
+            let c = crate::sim::learned_config::<f64>(&spec)?;
+            (c.optimizer.state_weight, c.optimizer.control_weight, c.optimizer.learning.critic.discount)
+        }
+    };
+    let trace = simulate(&spec, Record::METRICS)?;
+    let (a, b) = &trace.nominal_model;
+    let dyn_m = |m: &nalgebra::DMatrix<f64>| m.clone();
+    let ad = nalgebra::DMatrix::from_fn(5, 5, |i, j| a[(i, j)]);
+    let bd = nalgebra::DMatrix::from_fn(5, 1, |i, _| b[i]);
+    let qd = nalgebra::DMatrix::from_fn(5, 5, |i, j| q[(i, j)]);
+    let rd = nalgebra::DMatrix::from_element(1, 1, r[(0, 0)]);
+    let p =
+        crate::linalg::dare(&ad, &bd, &qd, &rd, discount).context("the regulator's DARE did not converge")?;
+    let k = crate::linalg::lqr_gain(&ad, &bd, &dyn_m(&rd), &p, discount).context("singular DARE gain")?;
+    let dare_gain = [k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(0, 3)], k[(0, 4)]];
+    let dare_norm = dare_gain.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let err = |g: &[f64; 5]| {
+        g.iter().zip(&dare_gain).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt() / dare_norm
+    };
+    let errors: Vec<f64> = trace.optimizer_gain.iter().map(err).collect();
+    let end = trace.t.last().copied().unwrap_or(0.0);
+    let relative_error = [1.0f64, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|t| t.min(end))
+        .filter_map(|t| trace.t.iter().position(|x| *x >= t - 1e-9).map(|k| (trace.t[k], errors[k])))
+        .collect();
+    let last_bad = errors.iter().rposition(|e| e.is_nan() || *e > 0.1);
+    let within_10pct_from_s = match last_bad {
+        None => Some(0.0),
+        Some(k) if k + 1 >= errors.len() => None,
+        Some(k) => Some(trace.t[k + 1]),
+    };
+    Ok(RegulatorCheck {
+        preset: spec.preset.label().into(),
+        discount,
+        dare_gain,
+        learned_gain: trace.optimizer_gain.last().copied().unwrap_or([0.0; 5]),
+        relative_error,
+        within_10pct_from_s,
+    })
+}

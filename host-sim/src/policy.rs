@@ -64,8 +64,8 @@ fn upper_triangle<T: RealField + Copy, const D: usize>(h: &nalgebra::SMatrix<T, 
     w
 }
 
-impl<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize> Policy
-    for Controller<T, 5, 1, 6, NE, NC, NS, DE>
+impl<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WX: usize, const WE: usize>
+    Policy for Controller<T, 5, 1, 6, NE, NC, NS, DE, WX, WE>
 where
     T: RealField + Copy,
 {

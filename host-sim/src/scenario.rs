@@ -17,6 +17,9 @@ pub enum ModeName {
     Ota1,
     /// Tracker plus optimizer, Algorithm 2.
     Ota2,
+    /// Beyond the paper: the optimizer alone (a learned regulator, U_T = U; the tracker is idle),
+    /// Algorithm 2 (or RLS with the rls preset). Used with `--reference zero` for the regulator check.
+    Regulator,
     /// Baseline: the model-based optimal linear quadratic tracker (knows A, B and the reference).
     Lqt,
     /// Baseline: a discrete PID on the roll error, tuned on the nominal scenario, then frozen.
@@ -41,6 +44,7 @@ impl ModeName {
             ModeName::Sta2 => Some((Mode::TrackerOnly, Algorithm::Modified)),
             ModeName::Ota1 => Some((Mode::TrackerAndOptimizer, Algorithm::Direct)),
             ModeName::Ota2 => Some((Mode::TrackerAndOptimizer, Algorithm::Modified)),
+            ModeName::Regulator => Some((Mode::OptimizerOnly, Algorithm::Modified)),
             _ => None,
         }
     }
@@ -52,6 +56,7 @@ impl ModeName {
             ModeName::Sta2 => "sta2",
             ModeName::Ota1 => "ota1",
             ModeName::Ota2 => "ota2",
+            ModeName::Regulator => "regulator",
             ModeName::Lqt => "lqt",
             ModeName::Pid => "pid",
             ModeName::Fixed3 => "fixed3",
@@ -69,6 +74,9 @@ pub enum PresetName {
     Robust,
     /// The paper as printed: identity critics, zero actors, rate 1e-4 not normalised.
     Paper,
+    /// Beyond the paper: recursive-least-squares critics, a tracker state with past commands,
+    /// actors lagging toward the greedy gains, decaying probing noise (`adaptrack::presets::wing_rls`).
+    Rls,
 }
 
 impl PresetName {
@@ -77,6 +85,7 @@ impl PresetName {
         match self {
             PresetName::Robust => "robust",
             PresetName::Paper => "paper",
+            PresetName::Rls => "rls",
         }
     }
 }
@@ -119,6 +128,32 @@ impl ScenarioName {
         match self {
             ScenarioName::Nominal => "nominal",
             ScenarioName::Uncertain => "uncertain",
+        }
+    }
+}
+
+/// The references selectable on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReferenceName {
+    /// `25 sin(2 pi t / 10)` degrees.
+    Nominal,
+    /// `(25 sin(6 pi t/10) + 15 cos(16 pi t/10)) e^(-3t/10)` degrees.
+    Uncertain,
+    /// A 10-degree step at t = 1 s.
+    Step,
+    /// Zero (a regulator run).
+    Zero,
+}
+
+impl ReferenceName {
+    /// The trajectory.
+    pub fn reference(self) -> Reference {
+        match self {
+            ReferenceName::Nominal => Reference::Nominal,
+            ReferenceName::Uncertain => Reference::Uncertain,
+            ReferenceName::Step => Reference::Step { at_s: 1.0, amplitude_deg: 10.0 },
+            ReferenceName::Zero => Reference::Zero,
         }
     }
 }

@@ -10,7 +10,7 @@ use nalgebra::{Complex, RealField};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use adaptrack::{Controller, RateScale, WingConfig, presets};
+use adaptrack::{ControllerConfig, RateScale, WingConfig, WingController, presets};
 
 use crate::config_file::Overrides;
 use crate::faults::{FaultKind, FaultPlan, PLAUSIBLE_LOWER, PLAUSIBLE_REFERENCE, SATURATION_LIMIT};
@@ -154,15 +154,11 @@ impl Record {
     pub const METRICS: Record = Record { critics: false, poles_every_s: None };
 }
 
-/// The learned controller's configuration for a spec, in precision T.
-pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<T>> {
-    let Some((mode, algorithm)) = spec.mode.learned() else {
-        bail!("{} is a baseline, not a learned mode", spec.mode.label());
-    };
-    let mut cfg = match spec.preset {
-        PresetName::Robust => presets::wing_robust::<T>(mode, algorithm),
-        PresetName::Paper => presets::wing_paper::<T>(mode, algorithm),
-    };
+/// Applies the spec's fault settings and overrides to a learned controller's configuration.
+fn adjust<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
+    spec: &RunSpec,
+    cfg: &mut ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE>,
+) -> Result<()> {
     if let Some(fault) = spec.fault {
         let c = |v: f64| -> T { nalgebra::convert(v) };
         cfg.safety.measurement_lower = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(PLAUSIBLE_LOWER[i]));
@@ -176,14 +172,48 @@ pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<
             });
         }
     }
-    spec.overrides.apply(&mut cfg)?;
+    spec.overrides.apply(cfg)
+}
+
+/// The core's mode and algorithm of the spec's learned mode.
+fn learned_mode(spec: &RunSpec) -> Result<(adaptrack::Mode, adaptrack::Algorithm)> {
+    match spec.mode.learned() {
+        Some(m) => Ok(m),
+        None => bail!("{} is a baseline, not a learned mode", spec.mode.label()),
+    }
+}
+
+/// The learned controller's configuration for a spec with the `robust` or `paper` preset.
+pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<T>> {
+    let (mode, algorithm) = learned_mode(spec)?;
+    let mut cfg = match spec.preset {
+        PresetName::Paper => presets::wing_paper::<T>(mode, algorithm),
+        _ => presets::wing_robust::<T>(mode, algorithm),
+    };
+    adjust(spec, &mut cfg)?;
     Ok(cfg)
 }
 
+/// The learned controller's configuration for a spec with the `rls` preset (the mode's
+/// algorithm number is ignored: both critics learn by recursive least squares).
+pub fn rls_config<T: RealField + Copy>(spec: &RunSpec) -> Result<presets::WingRlsConfig<T>> {
+    let (mode, _) = learned_mode(spec)?;
+    let mut cfg = presets::wing_rls::<T>(mode);
+    adjust(spec, &mut cfg)?;
+    Ok(cfg)
+}
+
+fn invalid(e: adaptrack::ConfigError) -> anyhow::Error {
+    anyhow::anyhow!("invalid configuration: {e}")
+}
+
 fn build_learned<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
-    let cfg = learned_config::<T>(spec)?;
-    let controller = Controller::try_new(cfg).map_err(|e| anyhow::anyhow!("invalid configuration: {e}"))?;
-    Ok(Box::new(controller))
+    Ok(match spec.preset {
+        PresetName::Rls => {
+            Box::new(presets::WingRlsController::<T>::try_new(rls_config::<T>(spec)?).map_err(invalid)?)
+        }
+        _ => Box::new(WingController::<T>::try_new(learned_config::<T>(spec)?).map_err(invalid)?),
+    })
 }
 
 /// The controller of a spec: a learned mode in the spec's precision, or a baseline (always f64).
