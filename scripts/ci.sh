@@ -24,6 +24,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "firmware: QEMU, thumbv7em build, run, clippy, fmt"
 bash scripts/ci-firmware.sh
 
+step "timing: instructions per tick on the Cortex-M4F (QEMU + plugin), host wall clock"
+bash scripts/ci-timing.sh
+
 step "host tests"
 cargo test --workspace
 

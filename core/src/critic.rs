@@ -27,7 +27,7 @@
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-use crate::linalg::{at, control_blocks, guarded_solve};
+use crate::linalg::{at, control_blocks, el, guarded_solve};
 
 /// Which temporal-difference form trains the critic.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -165,33 +165,121 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
         z_next: &SVector<T, D>,
         cost: T,
     ) -> CriticStep<T, D> {
+        match (settings.algorithm, settings.regressor) {
+            (Algorithm::Direct, _) => self.step_direct(settings, rate_scale, z, z_next, cost),
+            (_, Regressor::DifferenceOfBases) => {
+                self.step_difference_of_bases(settings, rate_scale, z, z_next, cost)
+            }
+            (_, Regressor::BasisOfDifference) => {
+                self.step_basis_of_difference(settings, rate_scale, z, z_next, cost)
+            }
+        }
+    }
+
+    /// `1/2 z^T H z` from the upper triangle of the (symmetric) H.
+    fn value_upper(&self, z: &SVector<T, D>) -> T {
+        let zs = &z.data.0[0];
+        let mut acc = T::zero();
+        for (j, (col, zj)) in self.matrix.data.0.iter().zip(zs).enumerate() {
+            for (i, (hij, zi)) in col.iter().zip(zs).enumerate().take(j + 1) {
+                let p = *zi * *zj;
+                acc += *hij * if i == j { p } else { p + p };
+            }
+        }
+        half::<T>() * acc
+    }
+
+    /// `H - step * G` for the symmetric direction `G_ij = g(i, j)`, computed on the upper triangle
+    /// and mirrored.
+    fn minus_symmetric(&self, step: T, g: impl Fn(usize, usize) -> T) -> SMatrix<T, D, D> {
+        let mut matrix = self.matrix;
+        for j in 0..D {
+            for i in 0..=j {
+                let v = at(&self.matrix, i, j) - g(i, j) * step;
+                if let Some(slot) = matrix.get_mut((i, j)) {
+                    *slot = v;
+                }
+                if let Some(slot) = matrix.get_mut((j, i)) {
+                    *slot = v;
+                }
+            }
+        }
+        matrix
+    }
+
+    /// Algorithm 1: `H <- H - eta delta z z^T`, target from the current H.
+    fn step_direct(
+        &self,
+        settings: &CriticSettings<T>,
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> CriticStep<T, D> {
+        let target = cost + settings.discount * self.value_upper(z_next);
+        let td_error = self.value_upper(z) - target;
+        let zz = z.dot(z);
+        let mut eta = settings.rate * rate_scale;
+        if settings.normalized {
+            eta /= T::one() + zz * zz;
+        }
+        let matrix = self.minus_symmetric(eta * td_error, |i, j| el(z, i) * el(z, j));
+        CriticStep { matrix, td_error }
+    }
+
+    /// Algorithm 2 with the difference-of-bases regressor, on the upper triangle in two passes
+    /// (TD error and `|phi|^2`, then the update) with no temporary matrix.
+    fn step_difference_of_bases(
+        &self,
+        settings: &CriticSettings<T>,
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> CriticStep<T, D> {
+        let g = settings.discount;
+        let zs = &z.data.0[0];
+        let ns = &z_next.data.0[0];
+        let mut weighted = T::zero();
+        let mut norm2 = T::zero();
+        for (j, (col, (zj, nj))) in self.matrix.data.0.iter().zip(zs.iter().zip(ns)).enumerate() {
+            for (i, (hij, (zi, ni))) in col.iter().zip(zs.iter().zip(ns)).enumerate().take(j + 1) {
+                let p = *zi * *zj - *ni * *nj * g;
+                let phi = if i == j { p } else { p + p };
+                weighted += *hij * phi;
+                norm2 += phi * phi;
+            }
+        }
+        let td_error = half::<T>() * weighted - cost;
+        let mut eta = settings.rate * rate_scale;
+        if settings.normalized {
+            eta /= T::one() + norm2;
+        }
+        let matrix = self.minus_symmetric(eta * td_error, |i, j| {
+            let p = el(z, i) * el(z, j) - el(z_next, i) * el(z_next, j) * g;
+            if i == j { p } else { p + p }
+        });
+        CriticStep { matrix, td_error }
+    }
+
+    /// Algorithm 2 with the paper's literal regressor `basis(z - sqrt(gamma) z')`.
+    fn step_basis_of_difference(
+        &self,
+        settings: &CriticSettings<T>,
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> CriticStep<T, D> {
         let half = half::<T>();
-        let (direction, td_error, norm2) = match settings.algorithm {
-            Algorithm::Direct => {
-                let target = cost + settings.discount * self.value(z_next);
-                let td = self.value(z) - target;
-                let zz = z.dot(z);
-                (z * z.transpose(), td, zz * zz)
-            }
-            Algorithm::Modified | Algorithm::RecursiveLeastSquares => {
-                let p = match settings.regressor {
-                    Regressor::DifferenceOfBases => {
-                        z * z.transpose() - z_next * z_next.transpose() * settings.discount
-                    }
-                    Regressor::BasisOfDifference => {
-                        let tau = z - z_next * settings.discount.sqrt();
-                        tau * tau.transpose()
-                    }
-                };
-                let td = half * self.matrix.component_mul(&p).sum() - cost;
-                // phi in matrix form: diagonal P_ii, off-diagonal 2 P_ij.
-                let diag = SMatrix::<T, D, D>::from_diagonal(&p.diagonal());
-                let direction = p * two::<T>() - diag;
-                // |phi|^2 over the upper triangle = (|G|_F^2 + sum G_ii^2) / 2.
-                let norm2 = (direction.norm_squared() + diag.norm_squared()) * half;
-                (direction, td, norm2)
-            }
-        };
+        let tau = z - z_next * settings.discount.sqrt();
+        let p = tau * tau.transpose();
+        let td_error = half * self.matrix.component_mul(&p).sum() - cost;
+        // phi in matrix form: diagonal P_ii, off-diagonal 2 P_ij.
+        let diag = SMatrix::<T, D, D>::from_diagonal(&p.diagonal());
+        let direction = p * two::<T>() - diag;
+        // |phi|^2 over the upper triangle = (|G|_F^2 + sum G_ii^2) / 2.
+        let norm2 = (direction.norm_squared() + diag.norm_squared()) * half;
         let mut eta = settings.rate * rate_scale;
         if settings.normalized {
             eta /= T::one() + norm2;
@@ -255,6 +343,13 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
     /// assert_eq!((gain[(0, 0)], gain[(0, 1)]), (-1.0, 2.0));
     /// ```
     pub fn greedy_gain<const S: usize, const M: usize>(&self, guard: T) -> (SMatrix<T, M, S>, bool) {
+        if M == 1 {
+            // One control: G = -H_cs / H_cc, the same arithmetic as the solve below, without it.
+            let cc = at(&self.matrix, S, S);
+            let ok = cc > guard;
+            let d = if ok { cc } else { T::one() };
+            return (SMatrix::from_fn(|_, j| -(at(&self.matrix, S, j) / d)), ok);
+        }
         let (cc, cs) = control_blocks::<T, S, M, D>(&self.matrix);
         let (x, ok) = guarded_solve(&cc, &cs, guard);
         (-x, ok)

@@ -17,7 +17,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::actor::LinearActor;
 use crate::critic::{Algorithm, CriticSettings, QuadraticCritic};
-use crate::linalg::{all_finite, all_within, pick, stack};
+use crate::linalg::{all_finite, all_within, pick, stack, upper_within};
 use crate::status::Status;
 
 /// How the actor moves toward the critic's greedy gain G.
@@ -176,8 +176,8 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize, const 
 
         let candidate = QuadraticCritic::new(step.matrix);
         let guard_holds = candidate.control_block_ok::<S, M>(settings.control_guard);
-        let critic_healthy = all_finite(&step.matrix)
-            & all_within(&step.matrix, settings.critic_limit)
+        // |x| <= limit is false for NaN and, the limit being finite, for infinities.
+        let critic_healthy = upper_within(&step.matrix, settings.critic_limit)
             & all_finite(&covariance)
             & (guard_holds | !settings.reject_guard_failure);
         let commit_critic = enabled & critic_healthy;
@@ -193,7 +193,7 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize, const 
                 self.actor.gain() + (target - self.actor.gain()) * blend
             }
         };
-        let actor_healthy = all_finite(&new_gain) & all_within(&new_gain, settings.gain_limit);
+        let actor_healthy = all_within(&new_gain, settings.gain_limit);
         let commit_actor = enabled & guard_ok & actor_healthy;
         self.actor.set_gain(pick(commit_actor, new_gain, *self.actor.gain()));
 

@@ -49,6 +49,18 @@ pub(crate) fn all_within<T: RealField + Copy, const R: usize, const C: usize>(
     m.iter().fold(true, |ok, x| ok & (x.abs() <= limit))
 }
 
+/// The magnitude check on the upper triangle of a symmetric matrix (false for NaN or infinite
+/// entries, the limit being finite).
+pub(crate) fn upper_within<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D, D>, limit: T) -> bool {
+    let mut ok = true;
+    for (j, col) in m.data.0.iter().enumerate() {
+        for x in col.iter().take(j + 1) {
+            ok &= x.abs() <= limit;
+        }
+    }
+    ok
+}
+
 /// True if every entry lies in `[lo_i, hi_i]` (false for NaN entries).
 #[inline]
 pub(crate) fn within_bounds<T: RealField + Copy, const R: usize>(

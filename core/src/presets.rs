@@ -197,7 +197,9 @@ pub fn rls_learning<T: RealField + Copy>(
 /// - the tracker's state holds its last command, `[e_k, e_{k-1}, C_{k-1}]` (the output-feedback
 ///   form of data-driven Q-learning, so that C_k, which only reaches the roll angle two samples
 ///   later, is credited); discount 0.999, forgetting 0.9995, `P_0 = I`, its actor moving toward
-///   the greedy gain with rate 0.2 per tick, no probing (the reference and the initial error
+///   the greedy gain with rate 0.1 per tick and its gains bounded by 5 per degree (faster or
+///   less bounded actors lost 1 to 5 of 100 uncertain seeds), no probing (the reference and the
+///   initial error
 ///   excite it);
 /// - the state critic sees the whole applied command `U_T` (the tracker's share acts as
 ///   exploration, so the plant's Q-function is learned off-policy), starts from a prior built from
@@ -225,7 +227,7 @@ pub fn wing_rls_sized<
 ) -> ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE> {
     let base = wing_robust::<T>(mode, Algorithm::Modified);
     let g = SMatrix::<T, 1, NS>::from_fn(|_, j| if j == 0 { T::one() } else { T::zero() });
-    let tracker_learning = rls_learning(0.9995, 1.0, 0.999, 0.2);
+    let tracker_learning = LearningSettings { gain_limit: c(5.0), ..rls_learning(0.9995, 1.0, 0.999, 0.1) };
     let optimizer_learning =
         LearningSettings { gain_limit: c(0.1), ..rls_learning(0.9999, 1e10, 0.995, 0.005) };
     let gamma = optimizer_learning.critic.discount;

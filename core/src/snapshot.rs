@@ -390,7 +390,8 @@ impl<
             return Err(SnapshotError::InvalidContents);
         }
         let fault_ticks = u32::from_le_bytes([header[12], header[13], header[14], header[15]]);
-        let word = |i: usize| header.get(i..i + 4).and_then(|b| b.try_into().ok()).map_or(0, u32::from_le_bytes);
+        let word =
+            |i: usize| header.get(i..i + 4).and_then(|b| b.try_into().ok()).map_or(0, u32::from_le_bytes);
         let (tracker_rng, tracker_probe_ticks) = (word(20), word(24));
         let (optimizer_rng, optimizer_probe_ticks) = (word(28), word(32));
 

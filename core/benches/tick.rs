@@ -1,0 +1,157 @@
+//! Host benchmarks of one controller tick (criterion): STA1, STA2, OTA1 and OTA2 on the paper's
+//! wing (robust preset) in `f32` and `f64`, and an 8 x 8 state critic (7 states, 1 control).
+//!
+//! Each benchmark replays a recorded closed-loop trajectory (the wing's first second from the
+//! paper's initial state, nominal reference) through one controller, one sample per iteration, so
+//! that every tick sees realistic data and learns. The tick's work does not depend on the data
+//! (tests/tests/timing_mcu.rs shows it on the Cortex-M4F), so the figure is that of any tick.
+//!
+//! Run: `cargo bench -p adaptrack --bench tick` (about 40 s); docs/BENCHMARKS.md has the medians.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use adaptrack::presets::{self, WingConfig};
+use adaptrack::{Algorithm, Controller, ControllerConfig, Mode, WingController};
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::{RealField, SMatrix, SVector};
+
+/// The paper's discrete wing at Ts = 1 ms (as in the `flexwing` crate).
+const A: [[f64; 5]; 5] = [
+    [0.9998, -0.0002, -0.0108, 0.0097, -0.0013],
+    [-0.0015, 0.9789, 0.0074, 0.0, 0.0],
+    [0.0003, 0.0037, 0.9979, 0.0, 0.0],
+    [0.0, 0.0010, 0.0, 1.0000, 0.0],
+    [0.0, 0.0, 0.0010, 0.0, 1.0000],
+];
+const B: [f64; 5] = [0.0, 0.0036, 0.0004, 0.0, 0.0];
+const X0: [f64; 5] = [40.0, 1.6, 0.8, -0.8, 0.2];
+
+/// Samples recorded per trajectory (1 s at 1 kHz).
+const SAMPLES: usize = 1_000;
+
+/// The nominal roll reference, rad.
+fn reference(k: usize) -> f64 {
+    let t = k as f64 * 1e-3;
+    25.0 * (2.0 * std::f64::consts::PI * t / 10.0).sin() * std::f64::consts::PI / 180.0
+}
+
+/// The measurements and references a controller built from `config` sees in closed loop with the
+/// wing.
+fn wing_trajectory<T: RealField + Copy>(config: WingConfig<T>) -> Vec<(SVector<T, 5>, T)> {
+    let mut c = WingController::<T>::try_new(config).expect("valid preset");
+    let mut x = X0;
+    (0..SAMPLES)
+        .map(|k| {
+            let xs = SVector::<T, 5>::from_fn(|i, _| nalgebra::convert(x[i]));
+            let r: T = nalgebra::convert(reference(k));
+            let u: f64 = nalgebra::try_convert(c.tick(&xs, r).command[0]).unwrap_or(0.0);
+            let mut next = [0.0; 5];
+            for (i, row) in A.iter().enumerate() {
+                next[i] = row.iter().zip(&x).map(|(a, xj)| a * xj).sum::<f64>() + B[i] * u;
+            }
+            x = next;
+            (xs, r)
+        })
+        .collect()
+}
+
+/// The 8 x 8 instance: 7 states, 1 control, the wing's tracker on state 5 of a damped chain of
+/// integrators, identity weights and critic (as in firmware-timing's 8 x 8 run).
+type Chain<T> = ControllerConfig<T, 7, 1, 8, 3, 0, 3, 4>;
+
+fn chain_config<T: RealField + Copy>() -> Chain<T> {
+    let base = presets::wing_robust::<T>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+    let mut tracker = base.tracker;
+    tracker.tracked_state = 5;
+    ControllerConfig {
+        mode: Mode::TrackerAndOptimizer,
+        tracker,
+        optimizer: adaptrack::optimizer::OptimizerConfig {
+            state_weight: SMatrix::identity(),
+            control_weight: SMatrix::identity(),
+            learning: base.optimizer.learning,
+            critic_action: base.optimizer.critic_action,
+            initial_critic: SMatrix::identity(),
+            initial_gain: SMatrix::zeros(),
+            probing: base.optimizer.probing,
+        },
+        tracker_allocation: SVector::repeat(T::one()),
+        actuator: base.actuator,
+        safety: adaptrack::safety::SafetyConfig::finite_only(),
+    }
+}
+
+fn chain_trajectory<T: RealField + Copy>() -> Vec<(SVector<T, 7>, T)> {
+    let mut c = Controller::<T, 7, 1, 8, 3, 0, 3, 4>::try_new(chain_config::<T>()).expect("valid config");
+    let mut x = SVector::<T, 7>::repeat(nalgebra::convert(0.1));
+    let ts: T = nalgebra::convert(1e-3);
+    let damping: T = nalgebra::convert(0.5);
+    (0..SAMPLES)
+        .map(|k| {
+            let r: T = nalgebra::convert(0.2 * (k as f64 * 2e-3).sin());
+            let u = c.tick(&x, r).command[0];
+            let now = x;
+            x = SVector::from_fn(|i, _| {
+                let next = if i + 1 < 7 { now[i + 1] } else { u };
+                now[i] + ts * (next - damping * now[i])
+            });
+            (now, r)
+        })
+        .collect()
+}
+
+/// Benchmarks one tick of `controller`, replaying `inputs` cyclically.
+fn bench_ticks<T, const N: usize, const D: usize>(
+    c: &mut Criterion,
+    name: &str,
+    mut controller: Controller<T, N, 1, D, 3, 0, 3, 4>,
+    inputs: &[(SVector<T, N>, T)],
+) where
+    T: RealField + Copy,
+{
+    let mut k = 0;
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            let (x, r) = &inputs[k];
+            k = (k + 1) % inputs.len();
+            black_box(controller.tick(black_box(x), black_box(*r)))
+        })
+    });
+}
+
+const MODES: [(&str, Mode, Algorithm); 4] = [
+    ("sta1", Mode::TrackerOnly, Algorithm::Direct),
+    ("sta2", Mode::TrackerOnly, Algorithm::Modified),
+    ("ota1", Mode::TrackerAndOptimizer, Algorithm::Direct),
+    ("ota2", Mode::TrackerAndOptimizer, Algorithm::Modified),
+];
+
+fn wing_ticks(c: &mut Criterion) {
+    for (name, mode, algorithm) in MODES {
+        let config = presets::wing_robust::<f32>(mode, algorithm);
+        let inputs = wing_trajectory(config);
+        let controller = WingController::<f32>::try_new(config).expect("valid preset");
+        bench_ticks(c, &format!("tick/{name}/f32"), controller, &inputs);
+        let config = presets::wing_robust::<f64>(mode, algorithm);
+        let inputs = wing_trajectory(config);
+        let controller = WingController::<f64>::try_new(config).expect("valid preset");
+        bench_ticks(c, &format!("tick/{name}/f64"), controller, &inputs);
+    }
+}
+
+fn critic8x8_ticks(c: &mut Criterion) {
+    let controller =
+        Controller::<f32, 7, 1, 8, 3, 0, 3, 4>::try_new(chain_config::<f32>()).expect("valid config");
+    bench_ticks(c, "tick/critic8x8/f32", controller, &chain_trajectory::<f32>());
+    let controller =
+        Controller::<f64, 7, 1, 8, 3, 0, 3, 4>::try_new(chain_config::<f64>()).expect("valid config");
+    bench_ticks(c, "tick/critic8x8/f64", controller, &chain_trajectory::<f64>());
+}
+
+criterion_group! {
+    name = ticks;
+    config = Criterion::default().warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    targets = wing_ticks, critic8x8_ticks
+}
+criterion_main!(ticks);

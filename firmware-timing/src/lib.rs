@@ -1,0 +1,575 @@
+//! # adaptrack-timing
+//!
+//! The runs whose every tick the timing firmware measures (see `README.md`): board-independent,
+//! `no_std`, safe, and unit-tested on the host as well as built for `thumbv7em-none-eabihf`.
+//!
+//! There are five runs, one per controller shape: STA1, STA2, OTA1 and OTA2 on the paper's flexible
+//! wing (robust preset: 4 x 4 tracker critic, and 6 x 6 state critic for OTA), and an 8 x 8 state
+//! critic (7 states, 1 control) on a damped chain of integrators. Each run is three segments of
+//! [`SEGMENT_TICKS`] ticks, each segment a fresh controller of the run's type (so the same compiled
+//! `tick`), configured so that the segment passes through one condition that could make a tick
+//! cheaper or dearer:
+//! - [`Segment::Steady`]: the robust preset with limits too wide ever to act: the transient, then
+//!   steady learning with both loops learning;
+//! - [`Segment::Saturation`]: tight actuator limits ([`TIGHT_LIMIT`]) that clip the command in the
+//!   transient and at the reference's peaks, and not in between;
+//! - [`Segment::Guard`]: the control-entry guard raised, with `reject_guard_failure` off, so that
+//!   learning pushes `H_cc` below it part-way through the segment (the actor step is skipped from
+//!   then on) — the tracker's guard in every run, the state critic's too in OTA1, OTA2 and 8 x 8.
+//!
+//! Every segment also gets the same bad input ([`fault_at`]): NaN, +inf and -inf in the
+//! measurement, a NaN burst longer than the hold time (held, then neutral), and a NaN reference.
+//!
+//! Why segments: with one controller, a guard that fires part-way through also freezes the actor for
+//! good, and the run then saturates on nearly every tick; separate segments keep each condition
+//! next to plenty of ticks without it. The configurations differ only in numbers (limits, guards,
+//! initial weights), never in which code runs: every segment has `limits: Some(..)`, no rate limit,
+//! the run's mode and algorithm.
+//!
+//! [`drive`] runs one segment, calling the caller's `timed` closure for each tick, so that the
+//! firmware can put its instruction-count markers around exactly the controller's `tick`.
+#![cfg_attr(not(test), no_std)]
+#![deny(unsafe_code)]
+#![deny(missing_docs)]
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
+
+pub mod markers;
+pub mod proto;
+
+use adaptrack::presets;
+use adaptrack::safety::{ActuatorConfig, CommandRange, SafetyConfig};
+use adaptrack::{
+    Algorithm, ConfigError, Controller, ControllerConfig, Mode, Status, TickReport, WingConfig,
+    WingController,
+};
+use nalgebra::{SMatrix, SVector};
+
+/// Ticks per segment (1 s at 1 kHz).
+pub const SEGMENT_TICKS: u32 = 1_000;
+
+/// The actuator limit of the steady and guard segments, `|U_T| <= WIDE_LIMIT`: above any command
+/// the runs produce, so it never acts (but the saturation code runs, as in every segment).
+pub const WIDE_LIMIT: f32 = 1.0e3;
+
+/// The actuator limit of the saturation segment: the wing's commands reach about 45 in the
+/// transient, so this clips most of the segment and leaves a hundred-odd ticks unclipped. (With the
+/// default `LimitedLearning::Freeze` nothing is learned from a saturated transition.)
+pub const TIGHT_LIMIT: f32 = 10.0;
+
+/// The tracker critic's guard in the guard segment: its control entry starts at 1 and falls below
+/// this within the first few hundred ticks of every run.
+pub const TRACKER_GUARD: f32 = 0.99;
+
+/// The state critic's guard in the guard segment, and its control entry at the start (twice the
+/// guard): learning moves an entry this small below the guard within the segment.
+pub const OPTIMIZER_GUARD: f32 = 1.0e-8;
+
+/// The optimizer's initial gain on the tracked state in the guard segment (a weak roll feedback),
+/// so that the state critic's control entries move at all: with a zero gain the optimizer's
+/// command is zero and its critic's control row never changes.
+pub const OPTIMIZER_INITIAL_GAIN: f32 = -0.2;
+
+/// States of the 8 x 8 run's plant.
+pub const CHAIN_STATES: usize = 7;
+
+/// The state the 8 x 8 run's tracker follows: the second from the driven end of the chain.
+pub const CHAIN_TRACKED: usize = 5;
+
+/// The 8 x 8 run's reference step in the guard segment.
+pub const CHAIN_STEP: f32 = 0.2;
+
+/// The state critic's weights Q and R (scaled identities) in the guard segment: small enough that
+/// the Bellman target is dominated by the critic's own values, so that under Algorithm 1 too its
+/// control entry can fall (with the paper's weights the target's cost term keeps it rising).
+pub const GUARD_SEGMENT_WEIGHT: f32 = 1.0e-6;
+
+/// The 8 x 8 run's controller: 7 states, 1 control, an 8 x 8 state critic, the wing's tracker.
+pub type ChainController = Controller<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
+
+/// The 8 x 8 run's configuration.
+pub type ChainConfig = ControllerConfig<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
+
+/// The five measured runs, in the order the firmware runs them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Run {
+    /// Standalone tracker, Algorithm 1 (4 x 4 tracker critic only).
+    Sta1,
+    /// Standalone tracker, Algorithm 2.
+    Sta2,
+    /// Tracker and optimizer, Algorithm 1 (4 x 4 and 6 x 6 critics).
+    Ota1,
+    /// Tracker and optimizer, Algorithm 2.
+    Ota2,
+    /// Tracker and optimizer, Algorithm 2, with an 8 x 8 state critic (7 states + 1 control).
+    Critic8x8,
+}
+
+impl Run {
+    /// Every run, in order.
+    pub const ALL: [Run; 5] = [Run::Sta1, Run::Sta2, Run::Ota1, Run::Ota2, Run::Critic8x8];
+
+    /// The name printed by the firmware and used by the tests.
+    pub fn label(self) -> &'static str {
+        match self {
+            Run::Sta1 => "sta1",
+            Run::Sta2 => "sta2",
+            Run::Ota1 => "ota1",
+            Run::Ota2 => "ota2",
+            Run::Critic8x8 => "critic8x8",
+        }
+    }
+
+    /// The mode and algorithm of the run.
+    pub fn mode(self) -> (Mode, Algorithm) {
+        match self {
+            Run::Sta1 => (Mode::TrackerOnly, Algorithm::Direct),
+            Run::Sta2 => (Mode::TrackerOnly, Algorithm::Modified),
+            Run::Ota1 => (Mode::TrackerAndOptimizer, Algorithm::Direct),
+            Run::Ota2 | Run::Critic8x8 => (Mode::TrackerAndOptimizer, Algorithm::Modified),
+        }
+    }
+
+    /// True if the run's state critic learns (tracker and optimizer).
+    pub fn has_optimizer(self) -> bool {
+        self.mode().0 == Mode::TrackerAndOptimizer
+    }
+}
+
+/// The three segments of every run, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Segment {
+    /// The robust preset, limits that never act: transient and steady learning.
+    Steady,
+    /// Tight limits: saturated ticks and unsaturated ones.
+    Saturation,
+    /// Raised guards: ticks before and after `H_cc` falls below the guard.
+    Guard,
+}
+
+impl Segment {
+    /// Every segment, in order.
+    pub const ALL: [Segment; 3] = [Segment::Steady, Segment::Saturation, Segment::Guard];
+
+    /// The name printed by the firmware and used by the tests.
+    pub fn label(self) -> &'static str {
+        match self {
+            Segment::Steady => "steady",
+            Segment::Saturation => "saturation",
+            Segment::Guard => "guard",
+        }
+    }
+
+    /// The flags this segment of `run` must show on some ticks and not on others (so that the
+    /// measurement is not vacuous), besides the bad-input flags every segment shows.
+    pub fn condition(self, run: Run) -> Status {
+        match (self, run.has_optimizer()) {
+            (Segment::Steady, _) => Status::NONE,
+            (Segment::Saturation, _) => Status::SATURATED,
+            (Segment::Guard, false) => Status::TRACKER_GUARD,
+            (Segment::Guard, true) => {
+                Status::from_bits(Status::TRACKER_GUARD.bits() | Status::OPTIMIZER_GUARD.bits())
+            }
+        }
+    }
+}
+
+/// The bad-input flags every segment must show on some ticks.
+pub const FAULT_FLAGS: [Status; 5] = [
+    Status::MEASUREMENT_FAULT,
+    Status::REFERENCE_FAULT,
+    Status::HOLDING,
+    Status::NEUTRAL,
+    Status::LEARNING_SKIPPED,
+];
+
+/// What the input of a tick is made to be, on top of the plant's measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Fault {
+    /// The plant's measurement and the reference, unchanged.
+    None,
+    /// Entry `index` of the measurement replaced by `value` (NaN or an infinity).
+    Measurement {
+        /// Which state.
+        index: usize,
+        /// The bad value.
+        value: f32,
+    },
+    /// The reference replaced by NaN.
+    Reference,
+}
+
+/// The fault schedule of every segment, by tick within the segment: single bad samples (NaN,
+/// +inf in the tracked state, -inf), a 30-tick NaN burst (the hold time is 20 ticks, so 20 held
+/// and 10 neutral), and one NaN reference.
+pub fn fault_at(k: u32, tracked: usize) -> Fault {
+    match k {
+        600 => Fault::Measurement { index: 1, value: f32::NAN },
+        650 => Fault::Measurement { index: tracked, value: f32::INFINITY },
+        700 => Fault::Measurement { index: 0, value: f32::NEG_INFINITY },
+        750..780 => Fault::Measurement { index: 2, value: f32::NAN },
+        850 => Fault::Reference,
+        _ => Fault::None,
+    }
+}
+
+/// Actuator limits `[-limit, limit]`, no rate limit.
+fn limits(limit: f32) -> ActuatorConfig<f32, 1> {
+    ActuatorConfig {
+        limits: Some(CommandRange {
+            lower: SVector::<f32, 1>::new(-limit),
+            upper: SVector::<f32, 1>::new(limit),
+        }),
+        ..ActuatorConfig::unlimited()
+    }
+}
+
+/// The wing's configuration for one segment of a run (STA1 to OTA2): the robust preset, with the
+/// segment's limits and, in the guard segment, the raised guards (module docs).
+pub fn wing_config(run: Run, segment: Segment) -> WingConfig<f32> {
+    let (mode, algorithm) = run.mode();
+    let mut config = presets::wing_robust::<f32>(mode, algorithm);
+    config.actuator = limits(match segment {
+        Segment::Saturation => TIGHT_LIMIT,
+        Segment::Steady | Segment::Guard => WIDE_LIMIT,
+    });
+    if segment == Segment::Guard {
+        raise_guards(&mut config);
+    }
+    config
+}
+
+/// Raises both loops' guards for the guard segment: the tracker's to [`TRACKER_GUARD`], the state
+/// critic's to [`OPTIMIZER_GUARD`] with its control entry at twice the guard, the optimizer's gain
+/// on the tracked state at [`OPTIMIZER_INITIAL_GAIN`] and its weights at
+/// [`GUARD_SEGMENT_WEIGHT`]; critic updates that fail the guard are committed
+/// (`reject_guard_failure` off), so the guard then fires.
+fn raise_guards<const N: usize, const D: usize>(config: &mut ControllerConfig<f32, N, 1, D, 3, 0, 3, 4>) {
+    config.tracker.learning.control_guard = TRACKER_GUARD;
+    config.tracker.learning.reject_guard_failure = false;
+    let optimizer = &mut config.optimizer;
+    optimizer.learning.control_guard = OPTIMIZER_GUARD;
+    optimizer.learning.reject_guard_failure = false;
+    optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
+    optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
+    if let Some(cc) = optimizer.initial_critic.get_mut((N, N)) {
+        *cc = 2.0 * OPTIMIZER_GUARD;
+    }
+    if let Some(k) = optimizer.initial_gain.get_mut(config.tracker.tracked_state) {
+        *k = OPTIMIZER_INITIAL_GAIN;
+    }
+}
+
+/// The 8 x 8 run's configuration for one segment: the wing's tracker (robust preset, Algorithm 2)
+/// on state [`CHAIN_TRACKED`] of the chain, identity state weight and critic, unit control weight, the segment's
+/// limits and guards.
+pub fn chain_config(segment: Segment) -> ChainConfig {
+    let base = wing_config(Run::Ota2, Segment::Steady);
+    let mut tracker = base.tracker;
+    tracker.tracked_state = CHAIN_TRACKED;
+    let mut config = ControllerConfig {
+        mode: Mode::TrackerAndOptimizer,
+        tracker,
+        optimizer: adaptrack::optimizer::OptimizerConfig {
+            state_weight: SMatrix::identity(),
+            control_weight: SMatrix::identity(),
+            learning: base.optimizer.learning,
+            critic_action: base.optimizer.critic_action,
+            initial_critic: SMatrix::identity(),
+            initial_gain: SMatrix::zeros(),
+            probing: base.optimizer.probing,
+        },
+        tracker_allocation: SVector::repeat(1.0),
+        actuator: limits(match segment {
+            Segment::Saturation => CHAIN_TIGHT_LIMIT,
+            Segment::Steady | Segment::Guard => WIDE_LIMIT,
+        }),
+        safety: SafetyConfig::finite_only(),
+    };
+    if segment == Segment::Guard {
+        raise_guards(&mut config);
+    }
+    config
+}
+
+/// The 8 x 8 run's tight limit (its commands are smaller than the wing's).
+pub const CHAIN_TIGHT_LIMIT: f32 = 2.0;
+
+/// A plant the runs can drive: its measured state, one step with the applied command, and the
+/// reference at each tick.
+pub trait Plant<const N: usize> {
+    /// The state as the controller measures it.
+    fn measure(&self) -> SVector<f32, N>;
+    /// Advances one sample with the applied command.
+    fn step(&mut self, command: f32);
+    /// The reference for the tracked state at tick `k` (the tracked state's units).
+    fn reference(&self, k: u32) -> f32;
+}
+
+/// Tick of the guard segment at which its reference steps (the plant is at rest before it).
+pub const STEP_AT: u32 = 200;
+
+/// The wing's reference step in the guard segment, degrees.
+pub const WING_STEP_DEG: f64 = 20.0;
+
+/// The paper's wing (f64, Ts = 1 ms).
+#[derive(Clone, Copy, Debug)]
+pub struct WingPlant {
+    wing: flexwing::Wing,
+    step: bool,
+}
+
+impl WingPlant {
+    /// From the paper's initial state, tracking the nominal reference `25 sin(2 pi t / 10)` deg.
+    pub fn nominal() -> Self {
+        Self { wing: flexwing::Wing::nominal(), step: false }
+    }
+
+    /// At rest (X = 0) with a zero reference until tick [`STEP_AT`], then a step of
+    /// [`WING_STEP_DEG`]: exact zeros before the step, the critics move after it.
+    pub fn at_rest_then_step() -> Self {
+        let wing = flexwing::Wing::new(flexwing::A_PAPER, flexwing::B_PAPER, [0.0; flexwing::STATES]);
+        Self { wing, step: true }
+    }
+
+    /// The plant of a segment: at rest then a step in the guard segment, nominal otherwise.
+    pub fn for_segment(segment: Segment) -> Self {
+        match segment {
+            Segment::Guard => Self::at_rest_then_step(),
+            Segment::Steady | Segment::Saturation => Self::nominal(),
+        }
+    }
+}
+
+impl Plant<5> for WingPlant {
+    fn measure(&self) -> SVector<f32, 5> {
+        let x = self.wing.state();
+        SVector::from_fn(|i, _| x.get(i).copied().unwrap_or(0.0) as f32)
+    }
+
+    fn step(&mut self, command: f32) {
+        self.wing.step(f64::from(command));
+    }
+
+    fn reference(&self, k: u32) -> f32 {
+        let t = f64::from(k) * flexwing::TS_PAPER;
+        let deg = if self.step {
+            flexwing::reference::step_deg(t, f64::from(STEP_AT) * flexwing::TS_PAPER, WING_STEP_DEG)
+        } else {
+            flexwing::reference::nominal_deg(t)
+        };
+        (deg * flexwing::RAD_PER_DEG) as f32
+    }
+}
+
+/// A damped chain of 7 integrators driven at its end, in f32, Ts = 1 ms:
+/// `x_i += Ts (x_{i+1} - 0.5 x_i)` and `x_6 += Ts (u - 0.5 x_6)`; the reference `0.2 sin(2 t)`
+/// for state [`CHAIN_TRACKED`] (or, in the guard segment, at rest then a step of [`CHAIN_STEP`] at
+/// [`STEP_AT`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ChainPlant {
+    x: SVector<f32, CHAIN_STATES>,
+    step: bool,
+}
+
+impl ChainPlant {
+    /// The chain at `x = 0.1` in every state, tracking the sinusoid.
+    pub fn new() -> Self {
+        Self { x: SVector::repeat(0.1), step: false }
+    }
+
+    /// The plant of a segment: at rest then a step in the guard segment, [`ChainPlant::new`]
+    /// otherwise.
+    pub fn for_segment(segment: Segment) -> Self {
+        match segment {
+            Segment::Guard => Self { x: SVector::zeros(), step: true },
+            Segment::Steady | Segment::Saturation => Self::new(),
+        }
+    }
+}
+
+impl Default for ChainPlant {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Plant<CHAIN_STATES> for ChainPlant {
+    fn measure(&self) -> SVector<f32, CHAIN_STATES> {
+        self.x
+    }
+
+    fn step(&mut self, command: f32) {
+        let x = self.x;
+        self.x = SVector::from_fn(|i, _| {
+            let next = if i + 1 < CHAIN_STATES { x.get(i + 1).copied().unwrap_or(0.0) } else { command };
+            let xi = x.get(i).copied().unwrap_or(0.0);
+            xi + 1e-3 * (next - 0.5 * xi)
+        });
+    }
+
+    fn reference(&self, k: u32) -> f32 {
+        match self.step {
+            true => pick(k >= STEP_AT, CHAIN_STEP, 0.0),
+            false => 0.2 * libm::sinf(k as f32 * 2e-3),
+        }
+    }
+}
+
+fn pick(c: bool, a: f32, b: f32) -> f32 {
+    if c { a } else { b }
+}
+
+/// The `timed` argument of [`drive`]: ticks the controller once with `(x, reference)` and returns
+/// its report.
+pub type Timed<'a, C, const N: usize> =
+    &'a mut dyn FnMut(&mut C, &SVector<f32, N>, f32) -> TickReport<f32, 1>;
+
+/// Drives `controller` against `plant` for one segment ([`SEGMENT_TICKS`] ticks) with the fault
+/// schedule: at each tick, measure, apply [`fault_at`], call `timed(controller, x, reference)`
+/// (which must tick the controller exactly once and return its report), hand the report to
+/// `record`, and step the plant with the applied command.
+pub fn drive<const N: usize, const D: usize, P: Plant<N>>(
+    controller: &mut Controller<f32, N, 1, D, 3, 0, 3, 4>,
+    plant: &mut P,
+    timed: Timed<'_, Controller<f32, N, 1, D, 3, 0, 3, 4>, N>,
+    record: &mut dyn FnMut(u32, &TickReport<f32, 1>),
+) {
+    let tracked = controller.config().tracker.tracked_state;
+    for k in 0..SEGMENT_TICKS {
+        let mut x = plant.measure();
+        let mut reference = plant.reference(k);
+        match fault_at(k, tracked) {
+            Fault::None => {}
+            Fault::Measurement { index, value } => {
+                if let Some(slot) = x.get_mut(index) {
+                    *slot = value;
+                }
+            }
+            Fault::Reference => reference = f32::NAN,
+        }
+        let report = timed(controller, &x, reference);
+        record(k, &report);
+        plant.step(report.command.get(0).copied().unwrap_or(0.0));
+    }
+}
+
+/// Builds the wing controller of one segment of a run (STA1 to OTA2).
+pub fn wing_controller(run: Run, segment: Segment) -> Result<WingController<f32>, ConfigError> {
+    WingController::try_new(wing_config(run, segment))
+}
+
+/// Builds the 8 x 8 run's controller for one segment.
+pub fn chain_controller(segment: Segment) -> Result<ChainController, ConfigError> {
+    ChainController::try_new(chain_config(segment))
+}
+
+/// How many ticks showed each status flag, and how many were steady (no flag at all).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Tally {
+    /// Ticks counted.
+    pub ticks: u32,
+    /// Ticks with no status flag: the nominal learning tick.
+    pub steady: u32,
+    /// For each status bit, the ticks that had it.
+    pub flags: [u32; 16],
+}
+
+impl Tally {
+    /// Adds one tick's status.
+    pub fn add(&mut self, status: Status) {
+        self.ticks += 1;
+        self.steady += u32::from(status.is_empty());
+        for (bit, count) in self.flags.iter_mut().enumerate() {
+            *count += u32::from(status.bits() & (1 << bit) != 0);
+        }
+    }
+
+    /// Ticks that had `flag` (a single flag).
+    pub fn count(&self, flag: Status) -> u32 {
+        let bit = flag.bits().trailing_zeros() as usize;
+        self.flags.get(bit).copied().unwrap_or(0)
+    }
+
+    /// Ticks that learned (did not have [`Status::LEARNING_SKIPPED`]).
+    pub fn learning(&self) -> u32 {
+        self.ticks - self.count(Status::LEARNING_SKIPPED)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tally_of(run: Run, segment: Segment) -> Tally {
+        let mut tally = Tally::default();
+        let limit = match (run, segment) {
+            (_, Segment::Steady | Segment::Guard) => WIDE_LIMIT,
+            (Run::Critic8x8, Segment::Saturation) => CHAIN_TIGHT_LIMIT,
+            (_, Segment::Saturation) => TIGHT_LIMIT,
+        };
+        let mut record = |_k: u32, r: &TickReport<f32, 1>| {
+            assert!(r.command.iter().all(|v| v.is_finite() && v.abs() <= limit), "{}", r.command);
+            tally.add(r.status);
+        };
+        match run {
+            Run::Critic8x8 => {
+                let mut c = chain_controller(segment).unwrap();
+                drive(
+                    &mut c,
+                    &mut ChainPlant::for_segment(segment),
+                    &mut |c, x, r| c.tick(x, r),
+                    &mut record,
+                );
+            }
+            _ => {
+                let mut c = wing_controller(run, segment).unwrap();
+                drive(&mut c, &mut WingPlant::for_segment(segment), &mut |c, x, r| c.tick(x, r), &mut record);
+            }
+        }
+        tally
+    }
+
+    #[test]
+    fn every_segment_passes_through_its_condition_and_the_faults() {
+        let mut problems = Vec::new();
+        for run in Run::ALL {
+            for segment in Segment::ALL {
+                let t = tally_of(run, segment);
+                let name = format!("{}/{}", run.label(), segment.label());
+                let counts: Vec<String> = Status::ALL
+                    .iter()
+                    .filter(|(f, _)| t.count(*f) > 0)
+                    .map(|(f, l)| format!("{l} {}", t.count(*f)))
+                    .collect();
+                eprintln!("{name}: steady {}, {}", t.steady, counts.join(", "));
+                for flag in FAULT_FLAGS {
+                    if t.count(flag) == 0 {
+                        problems.push(format!("{name}: no tick with {flag}"));
+                    }
+                }
+                let condition = segment.condition(run);
+                for (flag, _) in Status::ALL.iter().filter(|(f, _)| condition.contains(*f)) {
+                    let n = t.count(*flag);
+                    // On some ticks and not on others, by a margin (guards only fire on learning ticks).
+                    let pool = if *flag == Status::SATURATED { t.ticks } else { t.learning() };
+                    if n < 50 || pool - n < 50 {
+                        problems.push(format!("{name}: {flag} on {n} of {pool} ticks"));
+                    }
+                }
+                if segment == Segment::Steady && t.steady < 500 {
+                    problems.push(format!("{name}: only {} steady ticks", t.steady));
+                }
+            }
+        }
+        assert!(problems.is_empty(), "{}", problems.join("\n"));
+    }
+
+    #[test]
+    fn fault_schedule() {
+        assert_eq!(fault_at(0, 3), Fault::None);
+        assert_eq!(fault_at(850, 3), Fault::Reference);
+        let burst = (0..SEGMENT_TICKS).filter(|k| (750..780).contains(k)).count();
+        assert_eq!(burst, 30);
+    }
+}
