@@ -27,6 +27,9 @@ bash scripts/ci-firmware.sh
 step "timing: instructions per tick on the Cortex-M4F (QEMU + plugin), host wall clock"
 bash scripts/ci-timing.sh
 
+step "fixed point: M0/M3 firmware under QEMU (microbit, lm3s6965evb), lints, the icount plugin"
+bash scripts/ci-fixed.sh
+
 step "host tests"
 cargo test --workspace
 

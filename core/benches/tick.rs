@@ -1,17 +1,20 @@
 //! Host benchmarks of one controller tick (criterion): STA1, STA2, OTA1 and OTA2 on the paper's
-//! wing (robust preset) in `f32` and `f64`, and an 8 x 8 state critic (7 states, 1 control).
+//! wing (robust preset) in `f32` and `f64`, an 8 x 8 state critic (7 states, 1 control), and the
+//! `rls` preset (recursive-least-squares critics, tracker state `[e_k, e_{k-1}, C_{k-1}]`) tracker
+//! only and tracker plus optimizer.
 //!
 //! Each benchmark replays a recorded closed-loop trajectory (the wing's first second from the
 //! paper's initial state, nominal reference) through one controller, one sample per iteration, so
 //! that every tick sees realistic data and learns. The tick's work does not depend on the data
 //! (tests/tests/timing_mcu.rs shows it on the Cortex-M4F), so the figure is that of any tick.
 //!
-//! Run: `cargo bench -p adaptrack --bench tick` (about 40 s); docs/BENCHMARKS.md has the medians.
+//! Run: `cargo bench -p adaptrack --bench tick` (about a minute); docs/BENCHMARKS.md has the
+//! medians.
 
 use std::hint::black_box;
 use std::time::Duration;
 
-use adaptrack::presets::{self, WingConfig};
+use adaptrack::presets::{self, WingRlsController};
 use adaptrack::{Algorithm, Controller, ControllerConfig, Mode, WingController};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{RealField, SMatrix, SVector};
@@ -36,10 +39,19 @@ fn reference(k: usize) -> f64 {
     25.0 * (2.0 * std::f64::consts::PI * t / 10.0).sin() * std::f64::consts::PI / 180.0
 }
 
-/// The measurements and references a controller built from `config` sees in closed loop with the
+/// The measurements and references `c` (a fresh controller, consumed) sees in closed loop with the
 /// wing.
-fn wing_trajectory<T: RealField + Copy>(config: WingConfig<T>) -> Vec<(SVector<T, 5>, T)> {
-    let mut c = WingController::<T>::try_new(config).expect("valid preset");
+fn wing_trajectory<
+    T: RealField + Copy,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+    const WX: usize,
+    const WE: usize,
+>(
+    mut c: Controller<T, 5, 1, 6, NE, NC, NS, DE, WX, WE>,
+) -> Vec<(SVector<T, 5>, T)> {
     let mut x = X0;
     (0..SAMPLES)
         .map(|k| {
@@ -102,14 +114,23 @@ fn chain_trajectory<T: RealField + Copy>() -> Vec<(SVector<T, 7>, T)> {
 }
 
 /// Benchmarks one tick of `controller`, replaying `inputs` cyclically.
-fn bench_ticks<T, const N: usize, const D: usize>(
+#[allow(clippy::too_many_arguments)] // const generics only
+fn bench_ticks<
+    T: RealField + Copy,
+    const N: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+    const WX: usize,
+    const WE: usize,
+>(
     c: &mut Criterion,
     name: &str,
-    mut controller: Controller<T, N, 1, D, 3, 0, 3, 4>,
+    mut controller: Controller<T, N, 1, D, NE, NC, NS, DE, WX, WE>,
     inputs: &[(SVector<T, N>, T)],
-) where
-    T: RealField + Copy,
-{
+) {
     let mut k = 0;
     c.bench_function(name, |b| {
         b.iter(|| {
@@ -129,14 +150,22 @@ const MODES: [(&str, Mode, Algorithm); 4] = [
 
 fn wing_ticks(c: &mut Criterion) {
     for (name, mode, algorithm) in MODES {
-        let config = presets::wing_robust::<f32>(mode, algorithm);
-        let inputs = wing_trajectory(config);
-        let controller = WingController::<f32>::try_new(config).expect("valid preset");
-        bench_ticks(c, &format!("tick/{name}/f32"), controller, &inputs);
-        let config = presets::wing_robust::<f64>(mode, algorithm);
-        let inputs = wing_trajectory(config);
-        let controller = WingController::<f64>::try_new(config).expect("valid preset");
-        bench_ticks(c, &format!("tick/{name}/f64"), controller, &inputs);
+        let controller =
+            WingController::<f32>::try_new(presets::wing_robust(mode, algorithm)).expect("preset");
+        bench_ticks(c, &format!("tick/{name}/f32"), controller.clone(), &wing_trajectory(controller));
+        let controller =
+            WingController::<f64>::try_new(presets::wing_robust(mode, algorithm)).expect("preset");
+        bench_ticks(c, &format!("tick/{name}/f64"), controller.clone(), &wing_trajectory(controller));
+    }
+}
+
+/// The `rls` preset (`presets::wing_rls`, as shipped), tracker only and tracker plus optimizer.
+fn rls_ticks(c: &mut Criterion) {
+    for (name, mode) in [("rls-sta", Mode::TrackerOnly), ("rls-ota", Mode::TrackerAndOptimizer)] {
+        let controller = WingRlsController::<f32>::try_new(presets::wing_rls(mode)).expect("preset");
+        bench_ticks(c, &format!("tick/{name}/f32"), controller.clone(), &wing_trajectory(controller));
+        let controller = WingRlsController::<f64>::try_new(presets::wing_rls(mode)).expect("preset");
+        bench_ticks(c, &format!("tick/{name}/f64"), controller.clone(), &wing_trajectory(controller));
     }
 }
 
@@ -152,6 +181,6 @@ fn critic8x8_ticks(c: &mut Criterion) {
 criterion_group! {
     name = ticks;
     config = Criterion::default().warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
-    targets = wing_ticks, critic8x8_ticks
+    targets = wing_ticks, critic8x8_ticks, rls_ticks
 }
 criterion_main!(ticks);

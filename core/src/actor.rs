@@ -6,7 +6,8 @@
 //! `K <- K - alpha_a (K s - G s) s^T` is the gradient of `1/2 |K s - G s|^2`, where `G s` is the
 //! critic's target action `-H_cc^{-1} H_cs s`.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 /// A linear feedback law `a = K s` with M outputs and S inputs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -14,7 +15,7 @@ pub struct LinearActor<T, const M: usize, const S: usize> {
     gain: SMatrix<T, M, S>,
 }
 
-impl<T: RealField + Copy, const M: usize, const S: usize> LinearActor<T, M, S> {
+impl<T: Scalar, const M: usize, const S: usize> LinearActor<T, M, S> {
     /// An actor with the given gain.
     pub fn new(gain: SMatrix<T, M, S>) -> Self {
         Self { gain }

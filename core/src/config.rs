@@ -6,7 +6,8 @@
 
 use core::fmt;
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::learner::LearningSettings;
 use crate::linalg::{all_finite, c, is_spd, is_symmetric};
@@ -96,26 +97,23 @@ impl fmt::Display for ConfigError {
 
 impl core::error::Error for ConfigError {}
 
-fn finite<T: RealField + Copy, const R: usize, const C: usize>(
+fn finite<T: Scalar, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
     field: &'static str,
 ) -> Result<(), ConfigError> {
     if all_finite(m) { Ok(()) } else { Err(ConfigError::NonFinite(field)) }
 }
 
-fn finite_scalar<T: RealField + Copy>(x: T, field: &'static str) -> Result<(), ConfigError> {
+fn finite_scalar<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
     if x.is_finite() { Ok(()) } else { Err(ConfigError::NonFinite(field)) }
 }
 
-fn spd<T: RealField + Copy, const D: usize>(
-    m: &SMatrix<T, D, D>,
-    field: &'static str,
-) -> Result<(), ConfigError> {
+fn spd<T: Scalar, const D: usize>(m: &SMatrix<T, D, D>, field: &'static str) -> Result<(), ConfigError> {
     finite(m, field)?;
     if is_spd(m) { Ok(()) } else { Err(ConfigError::NotSymmetricPositiveDefinite(field)) }
 }
 
-fn rate<T: RealField + Copy>(x: T, field: &'static str) -> Result<(), ConfigError> {
+fn rate<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
     finite_scalar(x, field)?;
     if x > T::zero() && x < T::one() { Ok(()) } else { Err(ConfigError::RateOutOfRange(field)) }
 }
@@ -133,7 +131,7 @@ struct LoopFields {
     rls: &'static str,
 }
 
-fn learning<T: RealField + Copy>(s: &LearningSettings<T>, f: &LoopFields) -> Result<(), ConfigError> {
+fn learning<T: Scalar>(s: &LearningSettings<T>, f: &LoopFields) -> Result<(), ConfigError> {
     rate(s.critic.rate, f.critic_rate)?;
     rate(s.actor_rate, f.actor_rate)?;
     finite_scalar(s.critic.discount, f.discount)?;
@@ -165,10 +163,7 @@ fn learning<T: RealField + Copy>(s: &LearningSettings<T>, f: &LoopFields) -> Res
     Ok(())
 }
 
-fn probing<T: RealField + Copy>(
-    p: &Option<ProbingConfig<T>>,
-    field: &'static str,
-) -> Result<(), ConfigError> {
+fn probing<T: Scalar>(p: &Option<ProbingConfig<T>>, field: &'static str) -> Result<(), ConfigError> {
     if let Some(p) = p {
         finite_scalar(p.amplitude, field)?;
         finite_scalar(p.decay, field)?;
@@ -179,7 +174,7 @@ fn probing<T: RealField + Copy>(
     Ok(())
 }
 
-fn initial_critic<T: RealField + Copy, const D: usize, const S: usize, const M: usize>(
+fn initial_critic<T: Scalar, const D: usize, const S: usize, const M: usize>(
     h: &SMatrix<T, D, D>,
     s: &LearningSettings<T>,
     f: &LoopFields,
@@ -194,7 +189,7 @@ fn initial_critic<T: RealField + Copy, const D: usize, const S: usize, const M: 
     Ok(())
 }
 
-fn initial_gain<T: RealField + Copy, const R: usize, const C: usize>(
+fn initial_gain<T: Scalar, const R: usize, const C: usize>(
     k: &SMatrix<T, R, C>,
     s: &LearningSettings<T>,
     f: &LoopFields,
@@ -231,7 +226,7 @@ const OPTIMIZER_FIELDS: LoopFields = LoopFields {
 };
 
 impl<
-    T: RealField + Copy,
+    T: Scalar,
     const N: usize,
     const M: usize,
     const D: usize,
@@ -329,7 +324,7 @@ impl<
 }
 
 impl<
-    T: RealField + Copy,
+    T: Scalar,
     const N: usize,
     const M: usize,
     const D: usize,
@@ -354,8 +349,173 @@ impl<
     }
 }
 
+/// `x` converted to another scalar type through `f64` (see [`Scalar::from_f64`]); a finite value
+/// beyond the target's range becomes its largest finite value of that sign (so `f64::MAX`, "no
+/// bound", stays finite in `f32`).
+#[inline]
+fn cast_scalar<T: Scalar, U: Scalar>(x: T) -> U {
+    let v = x.to_f64();
+    let big = U::max_finite().to_f64();
+    let v = if v > big && v.is_finite() {
+        big
+    } else if v < -big && v.is_finite() {
+        -big
+    } else {
+        v
+    };
+    U::from_f64(v)
+}
+
+/// `m` converted entry by entry to another scalar type through `f64`.
+fn cast_matrix<T: Scalar, U: Scalar, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+) -> SMatrix<U, R, C> {
+    m.map(cast_scalar)
+}
+
+impl<T: Scalar> crate::critic::CriticSettings<T> {
+    /// The same settings in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> crate::critic::CriticSettings<U> {
+        crate::critic::CriticSettings {
+            algorithm: self.algorithm,
+            regressor: self.regressor,
+            rate: cast_scalar(self.rate),
+            normalized: self.normalized,
+            discount: cast_scalar(self.discount),
+            rls: crate::critic::RlsSettings {
+                forgetting: cast_scalar(self.rls.forgetting),
+                initial_covariance: cast_scalar(self.rls.initial_covariance),
+                max_covariance_trace: cast_scalar(self.rls.max_covariance_trace),
+            },
+        }
+    }
+}
+
+impl<T: Scalar> LearningSettings<T> {
+    /// The same settings in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> LearningSettings<U> {
+        LearningSettings {
+            critic: self.critic.cast(),
+            actor_rate: cast_scalar(self.actor_rate),
+            actor_step: self.actor_step,
+            control_guard: cast_scalar(self.control_guard),
+            reject_guard_failure: self.reject_guard_failure,
+            critic_limit: cast_scalar(self.critic_limit),
+            gain_limit: cast_scalar(self.gain_limit),
+        }
+    }
+}
+
+impl<T: Scalar> ProbingConfig<T> {
+    /// The same settings in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> ProbingConfig<U> {
+        ProbingConfig {
+            amplitude: cast_scalar(self.amplitude),
+            decay: cast_scalar(self.decay),
+            duration_ticks: self.duration_ticks,
+            seed: self.seed,
+        }
+    }
+}
+
+impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
+    TrackerConfig<T, NE, NC, NS, DE>
+{
+    /// The same configuration in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> TrackerConfig<U, NE, NC, NS, DE> {
+        TrackerConfig {
+            tracked_state: self.tracked_state,
+            error_scale: cast_scalar(self.error_scale),
+            error_weight: cast_matrix(&self.error_weight),
+            command_weight: cast_scalar(self.command_weight),
+            learning: self.learning.cast(),
+            initial_critic: cast_matrix(&self.initial_critic),
+            initial_gain: cast_matrix(&self.initial_gain),
+            probing: self.probing.as_ref().map(ProbingConfig::cast),
+        }
+    }
+}
+
+impl<T: Scalar, const N: usize, const M: usize, const D: usize> OptimizerConfig<T, N, M, D> {
+    /// The same configuration in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> OptimizerConfig<U, N, M, D> {
+        OptimizerConfig {
+            state_weight: cast_matrix(&self.state_weight),
+            control_weight: cast_matrix(&self.control_weight),
+            learning: self.learning.cast(),
+            critic_action: self.critic_action,
+            initial_critic: cast_matrix(&self.initial_critic),
+            initial_gain: cast_matrix(&self.initial_gain),
+            probing: self.probing.as_ref().map(ProbingConfig::cast),
+        }
+    }
+}
+
+impl<T: Scalar, const M: usize> ActuatorConfig<T, M> {
+    /// The same configuration in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> ActuatorConfig<U, M> {
+        ActuatorConfig {
+            limits: self.limits.as_ref().map(|r| crate::safety::CommandRange {
+                lower: cast_matrix(&r.lower),
+                upper: cast_matrix(&r.upper),
+            }),
+            rate_limit: self.rate_limit.as_ref().map(cast_matrix),
+            limited_learning: self.limited_learning,
+        }
+    }
+}
+
+impl<T: Scalar, const N: usize, const M: usize> SafetyConfig<T, N, M> {
+    /// The same configuration in another scalar type (each value through `f64`; for fixed point,
+    /// bounds beyond the format's range saturate to it).
+    pub fn cast<U: Scalar>(&self) -> SafetyConfig<U, N, M> {
+        SafetyConfig {
+            measurement_lower: cast_matrix(&self.measurement_lower),
+            measurement_upper: cast_matrix(&self.measurement_upper),
+            reference_lower: cast_scalar(self.reference_lower),
+            reference_upper: cast_scalar(self.reference_upper),
+            hold_ticks: self.hold_ticks,
+            neutral_command: cast_matrix(&self.neutral_command),
+        }
+    }
+}
+
+impl<
+    T: Scalar,
+    const N: usize,
+    const M: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+> ControllerConfig<T, N, M, D, NE, NC, NS, DE>
+{
+    /// The same configuration in another scalar type, each value converted through `f64` (rounded
+    /// to nearest; for fixed point, values beyond the format's range saturate to it, so a limit of
+    /// 1e12 means "no limit"). Validate the result: a value that is representable in `T` may round
+    /// to zero in `U`.
+    ///
+    /// ```
+    /// use adaptrack::fixed_point::Fix64;
+    /// use adaptrack::{presets, Algorithm, Mode, WingController};
+    /// let config = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified).cast::<Fix64>();
+    /// assert!(WingController::<Fix64>::try_new(config).is_ok());
+    /// ```
+    pub fn cast<U: Scalar>(&self) -> ControllerConfig<U, N, M, D, NE, NC, NS, DE> {
+        ControllerConfig {
+            mode: self.mode,
+            tracker: self.tracker.cast(),
+            optimizer: self.optimizer.cast(),
+            tracker_allocation: cast_matrix(&self.tracker_allocation),
+            actuator: self.actuator.cast(),
+            safety: self.safety.cast(),
+        }
+    }
+}
+
 /// The identity matrix scaled by `x`, for building weights in configuration code.
-pub fn scaled_identity<T: RealField + Copy, const D: usize>(x: f64) -> SMatrix<T, D, D> {
+pub fn scaled_identity<T: Scalar, const D: usize>(x: f64) -> SMatrix<T, D, D> {
     SMatrix::<T, D, D>::identity() * c::<T>(x)
 }
 

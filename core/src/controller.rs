@@ -14,11 +14,12 @@
 //! The tick does the same work whatever the data: every candidate is computed and then kept or
 //! dropped by selection, and no path can panic.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::config::{ConfigError, ControllerConfig, Mode};
 use crate::learner::{LearnOutcome, LoopFlags};
-use crate::linalg::{all_finite, el, pick};
+use crate::linalg::{all_finite, any_saturated, el, pick};
 use crate::optimizer::{CriticAction, Optimizer};
 use crate::safety::{LimitedLearning, applied_ratio, check_inputs, shape_command};
 use crate::status::Status;
@@ -36,7 +37,7 @@ pub struct RateScale<T> {
     pub actor: T,
 }
 
-impl<T: RealField + Copy> RateScale<T> {
+impl<T: Scalar> RateScale<T> {
     /// Both multipliers 1.
     pub fn nominal() -> Self {
         Self { critic: T::one(), actor: T::one() }
@@ -65,7 +66,7 @@ pub struct TickReport<T, const M: usize> {
 }
 
 #[cfg(feature = "defmt")]
-impl<T: RealField + Copy + Into<f64>, const M: usize> defmt::Format for TickReport<T, M> {
+impl<T: Scalar + Into<f64>, const M: usize> defmt::Format for TickReport<T, M> {
     fn format(&self, f: defmt::Formatter<'_>) {
         let u_t: f64 = el(&self.command, 0).into();
         let c: f64 = self.tracker_command.into();
@@ -135,7 +136,7 @@ pub(crate) struct RunState<T, const N: usize, const M: usize> {
     pub fault_ticks: u32,
 }
 
-impl<T: RealField + Copy, const N: usize, const M: usize> RunState<T, N, M> {
+impl<T: Scalar, const N: usize, const M: usize> RunState<T, N, M> {
     /// The state before the first tick (or after a restart).
     pub fn start(neutral: SVector<T, M>) -> Self {
         Self {
@@ -152,7 +153,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> RunState<T, N, M> {
 }
 
 impl<
-    T: RealField + Copy,
+    T: Scalar,
     const N: usize,
     const M: usize,
     const D: usize,
@@ -316,6 +317,7 @@ impl<
         let tracker_cost = cfg.tracker.stage_cost(&errors, tracker_applied);
         self.tracker.pair.remember(&s, &SVector::<T, 1>::new(tracker_applied), tracker_cost);
         self.tracker.push_command(tracker_applied);
+        let mut optimizer_saturated = false;
         if optimizer_on {
             let action = match cfg.optimizer.critic_action {
                 CriticAction::OwnCommand => optimizer_applied,
@@ -323,6 +325,18 @@ impl<
             };
             let optimizer_cost = cfg.optimizer.stage_cost(&x, &action);
             self.optimizer.pair.remember(&x, &action, optimizer_cost);
+            if T::CAN_SATURATE {
+                optimizer_saturated = optimizer_cost.is_saturated() | any_saturated(&optimizer_request);
+            }
+        }
+        // Fixed point: a NaR in this tick's error, commands or costs (the learners report their own).
+        if T::CAN_SATURATE {
+            let saturated = error.is_saturated()
+                | tracker_request.is_saturated()
+                | tracker_applied.is_saturated()
+                | tracker_cost.is_saturated()
+                | optimizer_saturated;
+            status.set_if(Status::FIXED_SATURATED, saturated);
         }
         self.run.memory_valid = inputs_ok;
         let limited = shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);

@@ -25,7 +25,8 @@
 //! `P <- (P - k phi^T P) / lambda`, with P symmetrised and reset to `p0 I` whenever its trace
 //! leaves `(0, max_trace]` (covariance resetting), so it can neither blow up nor collapse.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::linalg::{at, control_blocks, el, guarded_solve};
 
@@ -55,7 +56,7 @@ pub struct RlsSettings<T> {
     pub max_covariance_trace: T,
 }
 
-impl<T: RealField + Copy> RlsSettings<T> {
+impl<T: Scalar> RlsSettings<T> {
     /// Settings that are valid but unused (for the gradient algorithms).
     pub fn unused() -> Self {
         Self {
@@ -122,7 +123,7 @@ pub struct QuadraticCritic<T, const D: usize> {
     matrix: SMatrix<T, D, D>,
 }
 
-impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
+impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
     /// A critic with the given (symmetric) matrix `H`.
     pub fn new(matrix: SMatrix<T, D, D>) -> Self {
         Self { matrix }
@@ -279,7 +280,7 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
         let diag = SMatrix::<T, D, D>::from_diagonal(&p.diagonal());
         let direction = p * two::<T>() - diag;
         // |phi|^2 over the upper triangle = (|G|_F^2 + sum G_ii^2) / 2.
-        let norm2 = (direction.norm_squared() + diag.norm_squared()) * half;
+        let norm2 = (T::norm_squared(&direction) + T::norm_squared(&diag)) * half;
         let mut eta = settings.rate * rate_scale;
         if settings.normalized {
             eta /= T::one() + norm2;
@@ -319,9 +320,11 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
         let in_bounds = (trace > T::zero()) & (trace <= rls.max_covariance_trace);
         let reset = !in_bounds | !safe;
         let p0 = SMatrix::<T, W, W>::identity() * rls.initial_covariance;
+        let mut covariance = symmetric;
+        crate::linalg::commit_if(reset, &mut covariance, &p0);
         RlsStep {
             critic: CriticStep { matrix: from_weights_unchecked::<T, D, W>(&w_next), td_error },
-            covariance: crate::linalg::pick(reset, p0, symmetric),
+            covariance,
             covariance_reset: reset,
         }
     }
@@ -374,16 +377,14 @@ impl<T: RealField + Copy, const D: usize> QuadraticCritic<T, D> {
 /// let phi = quadratic_basis::<f64, 2, 3>(&z);
 /// assert_eq!(w.dot(&phi), (z.transpose() * h * z)[(0, 0)]);
 /// ```
-pub fn quadratic_basis<T: RealField + Copy, const D: usize, const W: usize>(
-    z: &SVector<T, D>,
-) -> SVector<T, W> {
+pub fn quadratic_basis<T: Scalar, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
     const { assert!(W == D * (D + 1) / 2, "quadratic_basis: W must be D (D + 1) / 2") };
     basis_unchecked(z)
 }
 
 /// [`quadratic_basis`] without the compile-time size check (entries beyond W are dropped, missing
 /// ones are zero): the RLS path is compiled for every controller, also those without RLS storage.
-fn basis_unchecked<T: RealField + Copy, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
+fn basis_unchecked<T: Scalar, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
     let outer = z * z.transpose();
     let mut phi = SVector::<T, W>::zeros();
     let mut entries = phi.iter_mut();
@@ -399,14 +400,12 @@ fn basis_unchecked<T: RealField + Copy, const D: usize, const W: usize>(z: &SVec
 }
 
 /// The weight vector of a symmetric matrix: its upper triangle, row-major (length D (D + 1) / 2).
-pub fn weights<T: RealField + Copy, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
+pub fn weights<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
     const { assert!(W == D * (D + 1) / 2, "weights: W must be D (D + 1) / 2") };
     weights_unchecked(h)
 }
 
-fn weights_unchecked<T: RealField + Copy, const D: usize, const W: usize>(
-    h: &SMatrix<T, D, D>,
-) -> SVector<T, W> {
+fn weights_unchecked<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
     let mut w = SVector::<T, W>::zeros();
     let mut entries = w.iter_mut();
     for i in 0..D {
@@ -420,16 +419,12 @@ fn weights_unchecked<T: RealField + Copy, const D: usize, const W: usize>(
 }
 
 /// The symmetric matrix whose row-major upper triangle is `w` (the inverse of [`weights`]).
-pub fn from_weights<T: RealField + Copy, const D: usize, const W: usize>(
-    w: &SVector<T, W>,
-) -> SMatrix<T, D, D> {
+pub fn from_weights<T: Scalar, const D: usize, const W: usize>(w: &SVector<T, W>) -> SMatrix<T, D, D> {
     const { assert!(W == D * (D + 1) / 2, "from_weights: W must be D (D + 1) / 2") };
     from_weights_unchecked(w)
 }
 
-fn from_weights_unchecked<T: RealField + Copy, const D: usize, const W: usize>(
-    w: &SVector<T, W>,
-) -> SMatrix<T, D, D> {
+fn from_weights_unchecked<T: Scalar, const D: usize, const W: usize>(w: &SVector<T, W>) -> SMatrix<T, D, D> {
     let mut h = SMatrix::<T, D, D>::zeros();
     let mut entries = w.iter();
     for i in 0..D {
@@ -447,12 +442,12 @@ fn from_weights_unchecked<T: RealField + Copy, const D: usize, const W: usize>(
 }
 
 #[inline(always)]
-fn half<T: RealField + Copy>() -> T {
+fn half<T: Scalar>() -> T {
     crate::linalg::c(0.5)
 }
 
 #[inline(always)]
-fn two<T: RealField + Copy>() -> T {
+fn two<T: Scalar>() -> T {
     crate::linalg::c(2.0)
 }
 

@@ -13,11 +13,12 @@
 //! All candidates are computed every tick and kept or dropped by selection, so the work does not
 //! depend on the data; weights are never overwritten by a value that failed its check.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::actor::LinearActor;
 use crate::critic::{Algorithm, CriticSettings, QuadraticCritic};
-use crate::linalg::{all_finite, all_within, pick, stack, upper_within};
+use crate::linalg::{all_finite, all_within, any_saturated, commit_if, pick, stack, upper_within};
 use crate::status::Status;
 
 /// How the actor moves toward the critic's greedy gain G.
@@ -83,9 +84,7 @@ pub struct ActorCritic<T, const S: usize, const M: usize, const D: usize, const 
     last_cost: T,
 }
 
-impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize, const W: usize>
-    ActorCritic<T, S, M, D, W>
-{
+impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> ActorCritic<T, S, M, D, W> {
     /// A pair with the given initial critic matrix, actor gain and RLS covariance `p0 I`.
     pub fn new(critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>, p0: T) -> Self {
         const { assert!(D == S + M, "ActorCritic: D must equal S + M") };
@@ -181,8 +180,10 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize, const 
             & all_finite(&covariance)
             & (guard_holds | !settings.reject_guard_failure);
         let commit_critic = enabled & critic_healthy;
-        self.critic.set_matrix(pick(commit_critic, step.matrix, *self.critic.matrix()));
-        self.covariance = pick(commit_critic, covariance, self.covariance);
+        let mut critic = *self.critic.matrix();
+        commit_if(commit_critic, &mut critic, &step.matrix);
+        self.critic.set_matrix(critic);
+        commit_if(commit_critic, &mut self.covariance, &covariance);
 
         let (target, guard_ok) = self.critic.greedy_gain::<S, M>(settings.control_guard);
         let rate = settings.actor_rate * actor_scale;
@@ -195,13 +196,24 @@ impl<T: RealField + Copy, const S: usize, const M: usize, const D: usize, const 
         };
         let actor_healthy = all_within(&new_gain, settings.gain_limit);
         let commit_actor = enabled & guard_ok & actor_healthy;
-        self.actor.set_gain(pick(commit_actor, new_gain, *self.actor.gain()));
+        let mut gain = *self.actor.gain();
+        commit_if(commit_actor, &mut gain, &new_gain);
+        self.actor.set_gain(gain);
 
         let mut status = Status::NONE;
         status.set_if(flags.critic_rejected, enabled & !critic_healthy);
         status.set_if(flags.guard, enabled & !guard_ok);
         status.set_if(flags.actor_rejected, enabled & guard_ok & !actor_healthy);
         status.set_if(flags.covariance_reset, commit_critic & covariance_reset);
+        // Fixed point: a NaR anywhere in this step's candidates (they were refused above).
+        if T::CAN_SATURATE {
+            let saturated = step.td_error.is_saturated()
+                | any_saturated(&step.matrix)
+                | any_saturated(&covariance)
+                | any_saturated(&target)
+                | any_saturated(&new_gain);
+            status.set_if(Status::FIXED_SATURATED, saturated);
+        }
         LearnOutcome { td_error: pick(enabled, step.td_error, T::zero()), status }
     }
 

@@ -4,27 +4,24 @@
 //! that calls it does the same work whatever the data; element access goes through `get`, which
 //! cannot panic (the fallback is unreachable for in-range indices and optimises away).
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 /// Converts an `f64` constant into the scalar type.
 #[inline(always)]
-pub(crate) fn c<T: RealField + Copy>(x: f64) -> T {
-    nalgebra::convert(x)
+pub(crate) fn c<T: Scalar>(x: f64) -> T {
+    T::from_f64(x)
 }
 
 /// Element `(i, j)` of `m`, or zero if out of range (never, for the loops in this crate).
 #[inline(always)]
-pub(crate) fn at<T: RealField + Copy, const R: usize, const C: usize>(
-    m: &SMatrix<T, R, C>,
-    i: usize,
-    j: usize,
-) -> T {
+pub(crate) fn at<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>, i: usize, j: usize) -> T {
     m.get((i, j)).copied().unwrap_or_else(T::zero)
 }
 
 /// Element `i` of a column vector, or zero if out of range.
 #[inline(always)]
-pub(crate) fn el<T: RealField + Copy, const R: usize>(v: &SVector<T, R>, i: usize) -> T {
+pub(crate) fn el<T: Scalar, const R: usize>(v: &SVector<T, R>, i: usize) -> T {
     v.get(i).copied().unwrap_or_else(T::zero)
 }
 
@@ -36,22 +33,50 @@ pub(crate) fn pick<T: Copy>(cond: bool, a: T, b: T) -> T {
 
 /// True if every entry is finite (all entries are visited; no early exit).
 #[inline]
-pub(crate) fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
-    m.iter().fold(true, |ok, x| ok & x.is_finite())
+pub(crate) fn all_finite<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
+    entries(m).iter().fold(true, |ok, x| ok & x.is_finite())
+}
+
+/// The entries of a static matrix as one contiguous slice (column-major). Folding over it is
+/// several times cheaper on a Cortex-M than nalgebra's strided matrix iterator, which LLVM does
+/// not reduce at opt-level 3 (measured: about 195 instructions an entry for the 21 x 21 RLS
+/// covariance's finiteness check).
+#[inline(always)]
+pub(crate) fn entries<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> &[T] {
+    m.as_slice()
+}
+
+/// Overwrites `dst` with `src` if `cond`, entry by entry with a select, so that committing and
+/// keeping cost the same (a whole-matrix `if` compiles to a branch around a copy).
+#[inline]
+pub(crate) fn commit_if<T: Scalar, const R: usize, const C: usize>(
+    cond: bool,
+    dst: &mut SMatrix<T, R, C>,
+    src: &SMatrix<T, R, C>,
+) {
+    let index = usize::from(cond);
+    for (d, s) in dst.as_mut_slice().iter_mut().zip(entries(src)) {
+        // A load from a two-entry table indexed by the condition: always a store, never a branch.
+        let choices = [*d, *s];
+        *d = choices.get(index).copied().unwrap_or(*d);
+    }
+}
+
+/// True if any entry is a fixed-point NaR (never, for floats: the fold then compiles to nothing).
+#[inline]
+pub(crate) fn any_saturated<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
+    entries(m).iter().fold(false, |any, x| any | x.is_saturated())
 }
 
 /// True if every entry has magnitude at most `limit` (false for NaN entries).
 #[inline]
-pub(crate) fn all_within<T: RealField + Copy, const R: usize, const C: usize>(
-    m: &SMatrix<T, R, C>,
-    limit: T,
-) -> bool {
-    m.iter().fold(true, |ok, x| ok & (x.abs() <= limit))
+pub(crate) fn all_within<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>, limit: T) -> bool {
+    entries(m).iter().fold(true, |ok, x| ok & (x.abs() <= limit))
 }
 
 /// The magnitude check on the upper triangle of a symmetric matrix (false for NaN or infinite
 /// entries, the limit being finite).
-pub(crate) fn upper_within<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D, D>, limit: T) -> bool {
+pub(crate) fn upper_within<T: Scalar, const D: usize>(m: &SMatrix<T, D, D>, limit: T) -> bool {
     let mut ok = true;
     for (j, col) in m.data.0.iter().enumerate() {
         for x in col.iter().take(j + 1) {
@@ -63,25 +88,28 @@ pub(crate) fn upper_within<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D
 
 /// True if every entry lies in `[lo_i, hi_i]` (false for NaN entries).
 #[inline]
-pub(crate) fn within_bounds<T: RealField + Copy, const R: usize>(
+pub(crate) fn within_bounds<T: Scalar, const R: usize>(
     v: &SVector<T, R>,
     lo: &SVector<T, R>,
     hi: &SVector<T, R>,
 ) -> bool {
-    v.iter().zip(lo.iter().zip(hi.iter())).fold(true, |ok, (x, (l, h))| ok & (*x >= *l) & (*x <= *h))
+    entries(v)
+        .iter()
+        .zip(entries(lo).iter().zip(entries(hi)))
+        .fold(true, |ok, (x, (l, h))| ok & (*x >= *l) & (*x <= *h))
 }
 
 /// Clamps `x` into `[lo, hi]` without the panicking `clamp` of the standard library (a NaN `x`
 /// comes out as `lo`).
 #[inline(always)]
-pub(crate) fn clamp<T: RealField + Copy>(x: T, lo: T, hi: T) -> T {
+pub(crate) fn clamp<T: Scalar>(x: T, lo: T, hi: T) -> T {
     let above = pick(x >= lo, x, lo);
     pick(above <= hi, above, hi)
 }
 
 /// Stacks `s` (length S) over `u` (length M) into `z` (length D = S + M).
 #[inline]
-pub(crate) fn stack<T: RealField + Copy, const S: usize, const M: usize, const D: usize>(
+pub(crate) fn stack<T: Scalar, const S: usize, const M: usize, const D: usize>(
     s: &SVector<T, S>,
     u: &SVector<T, M>,
 ) -> SVector<T, D> {
@@ -92,7 +120,7 @@ pub(crate) fn stack<T: RealField + Copy, const S: usize, const M: usize, const D
 /// The control block `H_cc` (the last M rows and columns) and the cross block `H_cs` (last M rows,
 /// first S columns) of a D x D critic matrix.
 #[inline]
-pub(crate) fn control_blocks<T: RealField + Copy, const S: usize, const M: usize, const D: usize>(
+pub(crate) fn control_blocks<T: Scalar, const S: usize, const M: usize, const D: usize>(
     h: &SMatrix<T, D, D>,
 ) -> (SMatrix<T, M, M>, SMatrix<T, M, S>) {
     const { assert!(D == S + M, "control_blocks: D must equal S + M") };
@@ -107,7 +135,7 @@ pub(crate) fn control_blocks<T: RealField + Copy, const S: usize, const M: usize
 /// for M = 1 is the plain test `A > guard`); the pivot is then replaced by one so that the result
 /// stays finite, and the caller must discard it. For a symmetric A, all pivots above a positive
 /// guard means A is positive definite.
-pub(crate) fn guarded_solve<T: RealField + Copy, const M: usize, const S: usize>(
+pub(crate) fn guarded_solve<T: Scalar, const M: usize, const S: usize>(
     a: &SMatrix<T, M, M>,
     b: &SMatrix<T, M, S>,
     guard: T,
@@ -168,7 +196,7 @@ pub(crate) fn guarded_solve<T: RealField + Copy, const M: usize, const S: usize>
 }
 
 /// True if `m` is symmetric to a relative tolerance of 1e-6.
-pub(crate) fn is_symmetric<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
+pub(crate) fn is_symmetric<T: Scalar, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
     let tol: T = c(1e-6);
     let mut ok = true;
     for i in 0..D {
@@ -182,7 +210,7 @@ pub(crate) fn is_symmetric<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D
 }
 
 /// True if `m` is symmetric and positive definite (all LDL^T pivots strictly positive).
-pub(crate) fn is_spd<T: RealField + Copy, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
+pub(crate) fn is_spd<T: Scalar, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
     let (_, ok) = guarded_solve::<T, D, 1>(m, &SMatrix::<T, D, 1>::zeros(), T::zero());
     ok && is_symmetric(m) && all_finite(m)
 }

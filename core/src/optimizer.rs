@@ -6,7 +6,8 @@
 //! paper's 6 x 6 critic for the wing's 5 states and one control bar; up to 8 x 8 is supported and
 //! tested). The stage cost is the paper's `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::c;
@@ -54,9 +55,7 @@ pub struct Optimizer<T, const N: usize, const M: usize, const D: usize, const WX
     pub(crate) probe: Probe<T>,
 }
 
-impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize, const WX: usize>
-    Optimizer<T, N, M, D, WX>
-{
+impl<T: Scalar, const N: usize, const M: usize, const D: usize, const WX: usize> Optimizer<T, N, M, D, WX> {
     /// An optimizer at its initial weights.
     pub fn new(config: &OptimizerConfig<T, N, M, D>) -> Self {
         const {
@@ -89,7 +88,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize, const 
     }
 }
 
-impl<T: RealField + Copy, const N: usize, const M: usize, const D: usize> OptimizerConfig<T, N, M, D> {
+impl<T: Scalar, const N: usize, const M: usize, const D: usize> OptimizerConfig<T, N, M, D> {
     /// The stage cost `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
     pub fn stage_cost(&self, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
         let half: T = c(0.5);

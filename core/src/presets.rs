@@ -18,7 +18,8 @@
 //! The weights are the paper's: `Q = diag(0.0625, 25, 25, 100, 100)`, `R = 907`,
 //! `S = 1e-4 I_3`, `M = 1e-4`.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::config::{ControllerConfig, Mode};
 use crate::critic::{Algorithm, CriticSettings, Regressor, RlsSettings};
@@ -40,7 +41,7 @@ pub const DEGREES_PER_RADIAN: f64 = 180.0 / core::f64::consts::PI;
 
 /// Learning settings of the `paper()` preset: rate 1e-4 for critic and actor, not normalised,
 /// the literal Algorithm 2 regressor, guard 1e-8.
-pub fn paper_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSettings<T> {
+pub fn paper_learning<T: Scalar>(algorithm: Algorithm) -> LearningSettings<T> {
     LearningSettings {
         critic: CriticSettings {
             algorithm,
@@ -62,7 +63,7 @@ pub fn paper_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSett
 /// Learning settings of the `robust()` preset: normalised critic step with rate 0.1, the
 /// difference-of-bases regressor, actor rate 1e-4, guard 1e-8 (also refusing critic updates that
 /// would fail it).
-pub fn robust_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSettings<T> {
+pub fn robust_learning<T: Scalar>(algorithm: Algorithm) -> LearningSettings<T> {
     LearningSettings {
         critic: CriticSettings {
             algorithm,
@@ -79,7 +80,7 @@ pub fn robust_learning<T: RealField + Copy>(algorithm: Algorithm) -> LearningSet
 
 /// The tracker critic `[[I + g g^T, -g^T], [-g, 1]]`, symmetric positive definite (its Schur
 /// complement is I) with greedy gain exactly g.
-pub fn robust_tracker_critic<T: RealField + Copy, const NS: usize, const DE: usize>(
+pub fn robust_tracker_critic<T: Scalar, const NS: usize, const DE: usize>(
     g: &SMatrix<T, 1, NS>,
 ) -> SMatrix<T, DE, DE> {
     const { assert!(DE == NS + 1, "robust_tracker_critic: DE must equal NS + 1") };
@@ -95,7 +96,7 @@ pub fn robust_tracker_critic<T: RealField + Copy, const NS: usize, const DE: usi
     })
 }
 
-fn wing_base<T: RealField + Copy>(mode: Mode, learning: LearningSettings<T>) -> WingConfig<T> {
+fn wing_base<T: Scalar>(mode: Mode, learning: LearningSettings<T>) -> WingConfig<T> {
     let q = SVector::<T, 5>::from([c(0.0625), c(25.0), c(25.0), c(100.0), c(100.0)]);
     ControllerConfig {
         mode,
@@ -129,7 +130,7 @@ fn wing_base<T: RealField + Copy>(mode: Mode, learning: LearningSettings<T>) -> 
 ///
 /// Read literally, nothing learns: with zero actors every basis term that contains C or U is
 /// zero, so the critics' cross terms, and with them the greedy gains, never move.
-pub fn wing_paper<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> {
+pub fn wing_paper<T: Scalar>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> {
     wing_base(mode, paper_learning(algorithm))
 }
 
@@ -146,7 +147,7 @@ pub fn wing_paper<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> Wing
 /// let report = controller.tick(&x, 0.0);
 /// assert!(report.command[0].is_finite());
 /// ```
-pub fn wing_robust<T: RealField + Copy>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> {
+pub fn wing_robust<T: Scalar>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> {
     let mut config = wing_base(mode, robust_learning(algorithm));
     let g = SMatrix::<T, 1, 3>::new(T::one(), T::zero(), T::zero());
     config.tracker.initial_critic = robust_tracker_critic(&g);
@@ -165,7 +166,7 @@ pub type WingRlsController<T> = crate::Controller<T, 5, 1, 6, 2, 1, 3, 4, 21, 10
 /// Learning settings of the `rls` preset for one loop: recursive least squares with forgetting
 /// factor `forgetting`, initial covariance `p0 I`, discount `discount`, and the actor moving
 /// toward the greedy gain with time constant 1/`actor_rate` ticks.
-pub fn rls_learning<T: RealField + Copy>(
+pub fn rls_learning<T: Scalar>(
     forgetting: f64,
     p0: f64,
     discount: f64,
@@ -196,7 +197,8 @@ pub fn rls_learning<T: RealField + Copy>(
 /// - both critics learn by recursive least squares on the Bellman equation of Algorithm 2;
 /// - the tracker's state holds its last command, `[e_k, e_{k-1}, C_{k-1}]` (the output-feedback
 ///   form of data-driven Q-learning, so that C_k, which only reaches the roll angle two samples
-///   later, is credited); discount 0.999, forgetting 0.9995, `P_0 = I`, its actor moving toward
+///   later, is credited); discount 0.999, forgetting 0.9995, `P_0 = 0.1 I` (with `I` it diverged
+///   from g = [0.5, 0, 0]), its actor moving toward
 ///   the greedy gain with rate 0.1 per tick and its gains bounded by 5 per degree (faster or
 ///   less bounded actors lost 1 to 5 of 100 uncertain seeds), no probing (the reference and the
 ///   initial error
@@ -210,24 +212,18 @@ pub fn rls_learning<T: RealField + Copy>(
 ///
 /// The weights Q, R, S, M (S scaled to the two-sample window), the tracking-error units and the
 /// initial tracker gain (g = [1, 0, 0] per degree, as in `robust()`) are the paper's.
-pub fn wing_rls<T: RealField + Copy>(mode: Mode) -> WingRlsConfig<T> {
+pub fn wing_rls<T: Scalar>(mode: Mode) -> WingRlsConfig<T> {
     wing_rls_sized(mode)
 }
 
 /// [`wing_rls`] for any tracker state of NE errors and NC past commands (S is scaled by 3/NE so
 /// that `E^T S E` weighs a steady error as in the paper's 3-sample tracker).
-pub fn wing_rls_sized<
-    T: RealField + Copy,
-    const NE: usize,
-    const NC: usize,
-    const NS: usize,
-    const DE: usize,
->(
+pub fn wing_rls_sized<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
     mode: Mode,
 ) -> ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE> {
     let base = wing_robust::<T>(mode, Algorithm::Modified);
     let g = SMatrix::<T, 1, NS>::from_fn(|_, j| if j == 0 { T::one() } else { T::zero() });
-    let tracker_learning = LearningSettings { gain_limit: c(5.0), ..rls_learning(0.9995, 1.0, 0.999, 0.1) };
+    let tracker_learning = LearningSettings { gain_limit: c(5.0), ..rls_learning(0.9995, 0.1, 0.999, 0.1) };
     let optimizer_learning =
         LearningSettings { gain_limit: c(0.1), ..rls_learning(0.9999, 1e10, 0.995, 0.005) };
     let gamma = optimizer_learning.critic.discount;

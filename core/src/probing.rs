@@ -7,7 +7,8 @@
 //! hence `z_k`, but not `z'_k` (DESIGN.md). The generator is a 32-bit xorshift, advanced every tick
 //! whether or not the noise is used, so the tick's work does not depend on the data.
 
-use nalgebra::{RealField, SVector};
+use crate::Scalar;
+use nalgebra::SVector;
 
 use crate::linalg::{c, pick};
 
@@ -32,7 +33,7 @@ pub struct Probe<T> {
     pub(crate) ticks: u32,
 }
 
-impl<T: RealField + Copy> Probe<T> {
+impl<T: Scalar> Probe<T> {
     /// The state at start for `config` (silent if None).
     pub fn new(config: &Option<ProbingConfig<T>>) -> Self {
         match config {

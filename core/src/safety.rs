@@ -6,7 +6,8 @@
 //! from that sample or from the transition after it. The command that reaches the actuator is
 //! always rate-limited and saturated as configured, and the critics see that applied command.
 
-use nalgebra::{RealField, SVector};
+use crate::Scalar;
+use nalgebra::SVector;
 
 use crate::linalg::{all_finite, clamp, el, pick, within_bounds};
 use crate::status::Status;
@@ -28,10 +29,10 @@ pub struct SafetyConfig<T, const N: usize, const M: usize> {
     pub neutral_command: SVector<T, M>,
 }
 
-impl<T: RealField + Copy, const N: usize, const M: usize> SafetyConfig<T, N, M> {
+impl<T: Scalar, const N: usize, const M: usize> SafetyConfig<T, N, M> {
     /// Only finiteness is checked (ranges as wide as the scalar allows), hold 20 ticks, neutral 0.
     pub fn finite_only() -> Self {
-        let big = T::max_value().unwrap_or_else(|| crate::linalg::c(1e30));
+        let big = T::max_finite();
         Self {
             measurement_lower: SVector::repeat(-big),
             measurement_upper: SVector::repeat(big),
@@ -84,7 +85,7 @@ impl<T, const M: usize> ActuatorConfig<T, M> {
 }
 
 /// Checks the inputs of one tick; returns the fault flags (empty if both are good).
-pub(crate) fn check_inputs<T: RealField + Copy, const N: usize, const M: usize>(
+pub(crate) fn check_inputs<T: Scalar, const N: usize, const M: usize>(
     config: &SafetyConfig<T, N, M>,
     measurement: &SVector<T, N>,
     reference: T,
@@ -101,7 +102,7 @@ pub(crate) fn check_inputs<T: RealField + Copy, const N: usize, const M: usize>(
 
 /// The command after the rate limit (relative to `previous`) and the saturation, with the flags
 /// that say which one acted.
-pub(crate) fn shape_command<T: RealField + Copy, const M: usize>(
+pub(crate) fn shape_command<T: Scalar, const M: usize>(
     config: &ActuatorConfig<T, M>,
     requested: &SVector<T, M>,
     previous: &SVector<T, M>,
@@ -128,7 +129,7 @@ pub(crate) fn shape_command<T: RealField + Copy, const M: usize>(
 
 /// Per-channel share of the requested command that was applied: `applied / requested`, or 1
 /// where nothing was requested or nothing was cut.
-pub(crate) fn applied_ratio<T: RealField + Copy, const M: usize>(
+pub(crate) fn applied_ratio<T: Scalar, const M: usize>(
     requested: &SVector<T, M>,
     applied: &SVector<T, M>,
 ) -> SVector<T, M> {

@@ -44,7 +44,8 @@
 
 use core::fmt;
 
-use nalgebra::{RealField, SMatrix};
+use crate::Scalar;
+use nalgebra::SMatrix;
 
 use crate::config::{ControllerConfig, Mode};
 use crate::controller::{Controller, RunState};
@@ -262,7 +263,7 @@ struct Reader<'a, T> {
     _scalar: core::marker::PhantomData<T>,
 }
 
-impl<T: SnapshotScalar + RealField> Reader<'_, T> {
+impl<T: SnapshotScalar + Scalar> Reader<'_, T> {
     fn scalar(&mut self) -> T {
         let v = self.bytes.get(self.at..).and_then(T::read_le).unwrap_or_else(T::zero);
         self.at += T::BYTES;
@@ -278,7 +279,7 @@ impl<T: SnapshotScalar + RealField> Reader<'_, T> {
 }
 
 impl<
-    T: RealField + Copy + SnapshotScalar,
+    T: Scalar + SnapshotScalar,
     const N: usize,
     const M: usize,
     const D: usize,
@@ -475,7 +476,7 @@ fn sizes<const N: usize, const M: usize, const NE: usize, const NC: usize>() -> 
 }
 
 fn hash_config<
-    T: RealField + Copy + SnapshotScalar,
+    T: Scalar + SnapshotScalar,
     const N: usize,
     const M: usize,
     const D: usize,

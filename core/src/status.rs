@@ -62,6 +62,11 @@ flags! {
     TRACKER_COVARIANCE_RESET = 15, "tracker-covariance-reset";
     /// The state critic's RLS covariance left its bounds and was reset to `P_0`.
     OPTIMIZER_COVARIANCE_RESET = 16, "optimizer-covariance-reset";
+    /// Fixed point only: an operation of this tick overflowed its format (or divided by zero) and
+    /// gave NaR (see [`crate::fixed_point`]); every result that depended on it was refused (a
+    /// critic or actor update, flagged `*_REJECTED`) or replaced (a command, `COMMAND_FAULT`).
+    /// Never set for floats.
+    FIXED_SATURATED = 17, "fixed-saturated";
 }
 
 impl Status {

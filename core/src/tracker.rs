@@ -7,7 +7,8 @@
 //! actor inputs and DE = NS + 1 critic entries (the paper's 4 x 4 critic for NE = 3, NC = 0).
 //! The stage cost is the paper's `D(E_k, C_k) = 1/2 (E_k^T S E_k + C_k M C_k)`.
 
-use nalgebra::{RealField, SMatrix, SVector};
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
 
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::{c, el, pick};
@@ -46,7 +47,7 @@ pub struct Tracker<T, const NE: usize, const NC: usize, const NS: usize, const D
     pub(crate) probe: Probe<T>,
 }
 
-impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WE: usize>
+impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WE: usize>
     Tracker<T, NE, NC, NS, DE, WE>
 {
     /// A tracker at its initial weights with empty (zero) memories.
@@ -122,7 +123,7 @@ impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, con
     }
 }
 
-impl<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
+impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
     TrackerConfig<T, NE, NC, NS, DE>
 {
     /// The stage cost `D(E_k, C_k) = 1/2 (E_k^T S E_k + C_k M C_k)`.

@@ -3,9 +3,11 @@
 //! The runs whose every tick the timing firmware measures (see `README.md`): board-independent,
 //! `no_std`, safe, and unit-tested on the host as well as built for `thumbv7em-none-eabihf`.
 //!
-//! There are five runs, one per controller shape: STA1, STA2, OTA1 and OTA2 on the paper's flexible
-//! wing (robust preset: 4 x 4 tracker critic, and 6 x 6 state critic for OTA), and an 8 x 8 state
-//! critic (7 states, 1 control) on a damped chain of integrators. Each run is three segments of
+//! There are seven runs, one per controller shape: STA1, STA2, OTA1 and OTA2 on the paper's
+//! flexible wing (robust preset: 4 x 4 tracker critic, and 6 x 6 state critic for OTA), an 8 x 8
+//! state critic (7 states, 1 control) on a damped chain of integrators, and the `rls` preset on the
+//! wing (recursive-least-squares critics, a tracker state of two errors and the last command),
+//! tracker only and tracker plus optimizer. Each run is three segments of
 //! [`SEGMENT_TICKS`] ticks, each segment a fresh controller of the run's type (so the same compiled
 //! `tick`), configured so that the segment passes through one condition that could make a tick
 //! cheaper or dearer:
@@ -15,7 +17,8 @@
 //!   transient and at the reference's peaks, and not in between;
 //! - [`Segment::Guard`]: the control-entry guard raised, with `reject_guard_failure` off, so that
 //!   learning pushes `H_cc` below it part-way through the segment (the actor step is skipped from
-//!   then on) — the tracker's guard in every run, the state critic's too in OTA1, OTA2 and 8 x 8.
+//!   then on) — the tracker's guard in every run, the state critic's too in every run with an
+//!   optimizer.
 //!
 //! Every segment also gets the same bad input ([`fault_at`]): NaN, +inf and -inf in the
 //! measurement, a NaN burst longer than the hold time (held, then neutral), and a NaN reference.
@@ -26,8 +29,9 @@
 //! initial weights), never in which code runs: every segment has `limits: Some(..)`, no rate limit,
 //! the run's mode and algorithm.
 //!
-//! [`drive`] runs one segment, calling the caller's `timed` closure for each tick, so that the
-//! firmware can put its instruction-count markers around exactly the controller's `tick`.
+//! [`drive`] runs one segment of any controller ([`RunController`]), calling the caller's `timed`
+//! closure for each tick, so that the firmware can put its instruction-count markers around
+//! exactly the controller's `tick`.
 #![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
@@ -35,9 +39,8 @@
 #![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 pub mod markers;
-pub mod proto;
 
-use adaptrack::presets;
+use adaptrack::presets::{self, WingRlsConfig, WingRlsController};
 use adaptrack::safety::{ActuatorConfig, CommandRange, SafetyConfig};
 use adaptrack::{
     Algorithm, ConfigError, Controller, ControllerConfig, Mode, Status, TickReport, WingConfig,
@@ -84,13 +87,27 @@ pub const CHAIN_STEP: f32 = 0.2;
 /// control entry can fall (with the paper's weights the target's cost term keeps it rising).
 pub const GUARD_SEGMENT_WEIGHT: f32 = 1.0e-6;
 
+/// The `rls` runs' initial state-critic covariance `P_0 = p0 I`, instead of the preset's 1e10 (its
+/// trace bound stays 1e6 p0). In `f32` the preset's state critic does not learn: from
+/// `P_0 = 1e10 I` the covariance update loses positive definiteness within a few ticks (the wing's
+/// states span `v_l` ~ 40 m/s to angles ~ 0.01 rad, so the basis spans seven orders of magnitude),
+/// the covariance resets and the candidate critics fail the guard, and 99 % of the ticks of the
+/// nominal wing are `OPTIMIZER_CRITIC_REJECTED` (in `f64` none are). The run would then hardly ever
+/// commit a learned critic; with this value it does on most ticks. Numbers only: the same code runs.
+pub const RLS_STATE_COVARIANCE: f32 = 1.0;
+
+/// The `rls` runs' state actor gain bound, instead of the preset's 0.1 per SI unit: with the critic
+/// learning (see [`RLS_STATE_COVARIANCE`]), its greedy gain leaves 0.1 within the first second and
+/// most actor steps would be refused (`OPTIMIZER_ACTOR_REJECTED` on 70 to 80 % of the steady segment).
+pub const RLS_STATE_GAIN_LIMIT: f32 = 1.0;
+
 /// The 8 x 8 run's controller: 7 states, 1 control, an 8 x 8 state critic, the wing's tracker.
 pub type ChainController = Controller<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
 
 /// The 8 x 8 run's configuration.
 pub type ChainConfig = ControllerConfig<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
 
-/// The five measured runs, in the order the firmware runs them.
+/// The seven measured runs, in the order the firmware runs them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Run {
     /// Standalone tracker, Algorithm 1 (4 x 4 tracker critic only).
@@ -103,11 +120,18 @@ pub enum Run {
     Ota2,
     /// Tracker and optimizer, Algorithm 2, with an 8 x 8 state critic (7 states + 1 control).
     Critic8x8,
+    /// The `rls` preset, tracker only: a recursive-least-squares 4 x 4 tracker critic (10 weights)
+    /// over `[e_k, e_{k-1}, C_{k-1}; C_k]`.
+    RlsSta,
+    /// The `rls` preset, tracker and optimizer: recursive-least-squares 4 x 4 and 6 x 6 critics (10
+    /// and 21 weights), the optimizer's probing noise on.
+    RlsOta,
 }
 
 impl Run {
     /// Every run, in order.
-    pub const ALL: [Run; 5] = [Run::Sta1, Run::Sta2, Run::Ota1, Run::Ota2, Run::Critic8x8];
+    pub const ALL: [Run; 7] =
+        [Run::Sta1, Run::Sta2, Run::Ota1, Run::Ota2, Run::Critic8x8, Run::RlsSta, Run::RlsOta];
 
     /// The name printed by the firmware and used by the tests.
     pub fn label(self) -> &'static str {
@@ -117,6 +141,8 @@ impl Run {
             Run::Ota1 => "ota1",
             Run::Ota2 => "ota2",
             Run::Critic8x8 => "critic8x8",
+            Run::RlsSta => "rls-sta",
+            Run::RlsOta => "rls-ota",
         }
     }
 
@@ -127,6 +153,25 @@ impl Run {
             Run::Sta2 => (Mode::TrackerOnly, Algorithm::Modified),
             Run::Ota1 => (Mode::TrackerAndOptimizer, Algorithm::Direct),
             Run::Ota2 | Run::Critic8x8 => (Mode::TrackerAndOptimizer, Algorithm::Modified),
+            Run::RlsSta => (Mode::TrackerOnly, Algorithm::RecursiveLeastSquares),
+            Run::RlsOta => (Mode::TrackerAndOptimizer, Algorithm::RecursiveLeastSquares),
+        }
+    }
+
+    /// The actuator limit of the run's saturation segment: [`CHAIN_TIGHT_LIMIT`] for the 8 x 8 run
+    /// (the chain's commands are smaller than the wing's), [`TIGHT_LIMIT`] otherwise.
+    pub fn tight_limit(self) -> f32 {
+        match self {
+            Run::Critic8x8 => CHAIN_TIGHT_LIMIT,
+            _ => TIGHT_LIMIT,
+        }
+    }
+
+    /// The actuator limit of one segment of the run.
+    pub fn limit(self, segment: Segment) -> f32 {
+        match segment {
+            Segment::Saturation => self.tight_limit(),
+            Segment::Steady | Segment::Guard => WIDE_LIMIT,
         }
     }
 
@@ -224,27 +269,65 @@ fn limits(limit: f32) -> ActuatorConfig<f32, 1> {
     }
 }
 
-/// The wing's configuration for one segment of a run (STA1 to OTA2): the robust preset, with the
-/// segment's limits and, in the guard segment, the raised guards (module docs).
-pub fn wing_config(run: Run, segment: Segment) -> WingConfig<f32> {
-    let (mode, algorithm) = run.mode();
-    let mut config = presets::wing_robust::<f32>(mode, algorithm);
-    config.actuator = limits(match segment {
-        Segment::Saturation => TIGHT_LIMIT,
-        Segment::Steady | Segment::Guard => WIDE_LIMIT,
-    });
+/// Sets a run's configuration up for one segment: the segment's actuator limits ([`Run::limit`])
+/// and, in the guard segment, the raised guards ([`raise_guards`]). The same for every controller
+/// size and critic, so that the segments of a run differ only in numbers.
+fn for_segment<
+    const N: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+>(
+    mut config: ControllerConfig<f32, N, 1, D, NE, NC, NS, DE>,
+    run: Run,
+    segment: Segment,
+) -> ControllerConfig<f32, N, 1, D, NE, NC, NS, DE> {
+    config.actuator = limits(run.limit(segment));
     if segment == Segment::Guard {
         raise_guards(&mut config);
     }
     config
 }
 
-/// Raises both loops' guards for the guard segment: the tracker's to [`TRACKER_GUARD`], the state
-/// critic's to [`OPTIMIZER_GUARD`] with its control entry at twice the guard, the optimizer's gain
-/// on the tracked state at [`OPTIMIZER_INITIAL_GAIN`] and its weights at
+/// The wing's configuration for one segment of a run (STA1 to OTA2): the robust preset, with the
+/// segment's limits and, in the guard segment, the raised guards (module docs).
+pub fn wing_config(run: Run, segment: Segment) -> WingConfig<f32> {
+    let (mode, algorithm) = run.mode();
+    for_segment(presets::wing_robust::<f32>(mode, algorithm), run, segment)
+}
+
+/// The wing's configuration for one segment of an `rls` run ([`Run::RlsSta`], [`Run::RlsOta`]):
+/// the `rls` preset (`presets::wing_rls`) in the run's mode, with the state critic's initial
+/// covariance [`RLS_STATE_COVARIANCE`] and the state actor's gain bound [`RLS_STATE_GAIN_LIMIT`]
+/// (so that in `f32` its state critic learns at all), and the segment's limits and guards.
+pub fn rls_config(run: Run, segment: Segment) -> WingRlsConfig<f32> {
+    let mut config = presets::wing_rls::<f32>(run.mode().0);
+    let rls = &mut config.optimizer.learning.critic.rls;
+    rls.initial_covariance = RLS_STATE_COVARIANCE;
+    rls.max_covariance_trace = RLS_STATE_COVARIANCE * 1e6;
+    config.optimizer.learning.gain_limit = RLS_STATE_GAIN_LIMIT;
+    for_segment(config, run, segment)
+}
+
+/// Raises both loops' guards for the guard segment: the tracker's to [`TRACKER_GUARD`] (just
+/// below the control entry of both presets' initial tracker critic, 1), the state critic's to
+/// [`OPTIMIZER_GUARD`] with its control entry at twice the guard, the optimizer's gain on the
+/// tracked state at [`OPTIMIZER_INITIAL_GAIN`] and its weights at
 /// [`GUARD_SEGMENT_WEIGHT`]; critic updates that fail the guard are committed
-/// (`reject_guard_failure` off), so the guard then fires.
-fn raise_guards<const N: usize, const D: usize>(config: &mut ControllerConfig<f32, N, 1, D, 3, 0, 3, 4>) {
+/// (`reject_guard_failure` off), so the guard then fires. Written once for every tracker size
+/// (NE errors, NC past commands) and state critic size D = N + 1.
+fn raise_guards<
+    const N: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+>(
+    config: &mut ControllerConfig<f32, N, 1, D, NE, NC, NS, DE>,
+) {
     config.tracker.learning.control_guard = TRACKER_GUARD;
     config.tracker.learning.reject_guard_failure = false;
     let optimizer = &mut config.optimizer;
@@ -261,13 +344,13 @@ fn raise_guards<const N: usize, const D: usize>(config: &mut ControllerConfig<f3
 }
 
 /// The 8 x 8 run's configuration for one segment: the wing's tracker (robust preset, Algorithm 2)
-/// on state [`CHAIN_TRACKED`] of the chain, identity state weight and critic, unit control weight, the segment's
-/// limits and guards.
+/// on state [`CHAIN_TRACKED`] of the chain, identity state weight and critic, unit control weight,
+/// the segment's limits and guards.
 pub fn chain_config(segment: Segment) -> ChainConfig {
     let base = wing_config(Run::Ota2, Segment::Steady);
     let mut tracker = base.tracker;
     tracker.tracked_state = CHAIN_TRACKED;
-    let mut config = ControllerConfig {
+    let config = ControllerConfig {
         mode: Mode::TrackerAndOptimizer,
         tracker,
         optimizer: adaptrack::optimizer::OptimizerConfig {
@@ -280,16 +363,10 @@ pub fn chain_config(segment: Segment) -> ChainConfig {
             probing: base.optimizer.probing,
         },
         tracker_allocation: SVector::repeat(1.0),
-        actuator: limits(match segment {
-            Segment::Saturation => CHAIN_TIGHT_LIMIT,
-            Segment::Steady | Segment::Guard => WIDE_LIMIT,
-        }),
+        actuator: base.actuator,
         safety: SafetyConfig::finite_only(),
     };
-    if segment == Segment::Guard {
-        raise_guards(&mut config);
-    }
-    config
+    for_segment(config, Run::Critic8x8, segment)
 }
 
 /// The 8 x 8 run's tight limit (its commands are smaller than the wing's).
@@ -420,6 +497,39 @@ fn pick(c: bool, a: f32, b: f32) -> f32 {
     if c { a } else { b }
 }
 
+/// A controller a run measures: every `Controller<f32, N, 1, ..>`, whatever its tracker's sizes
+/// (NE errors, NC past commands, NS, DE) and its critics' storage (WX, WE), so that [`drive`] and
+/// the firmware's timed call are written once for all runs (each monomorphised for its controller
+/// type, so the compiled `tick` is the controller's own).
+pub trait RunController<const N: usize> {
+    /// One tick: the controller's own `Controller::tick`.
+    fn tick(&mut self, measurement: &SVector<f32, N>, reference: f32) -> TickReport<f32, 1>;
+
+    /// The state the tracker follows (where the fault schedule puts its infinity).
+    fn tracked_state(&self) -> usize;
+}
+
+impl<
+    const N: usize,
+    const D: usize,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+    const WX: usize,
+    const WE: usize,
+> RunController<N> for Controller<f32, N, 1, D, NE, NC, NS, DE, WX, WE>
+{
+    #[inline]
+    fn tick(&mut self, measurement: &SVector<f32, N>, reference: f32) -> TickReport<f32, 1> {
+        Controller::tick(self, measurement, reference)
+    }
+
+    fn tracked_state(&self) -> usize {
+        self.config().tracker.tracked_state
+    }
+}
+
 /// The `timed` argument of [`drive`]: ticks the controller once with `(x, reference)` and returns
 /// its report.
 pub type Timed<'a, C, const N: usize> =
@@ -429,13 +539,13 @@ pub type Timed<'a, C, const N: usize> =
 /// schedule: at each tick, measure, apply [`fault_at`], call `timed(controller, x, reference)`
 /// (which must tick the controller exactly once and return its report), hand the report to
 /// `record`, and step the plant with the applied command.
-pub fn drive<const N: usize, const D: usize, P: Plant<N>>(
-    controller: &mut Controller<f32, N, 1, D, 3, 0, 3, 4>,
+pub fn drive<const N: usize, C: RunController<N>, P: Plant<N>>(
+    controller: &mut C,
     plant: &mut P,
-    timed: Timed<'_, Controller<f32, N, 1, D, 3, 0, 3, 4>, N>,
+    timed: Timed<'_, C, N>,
     record: &mut dyn FnMut(u32, &TickReport<f32, 1>),
 ) {
-    let tracked = controller.config().tracker.tracked_state;
+    let tracked = controller.tracked_state();
     for k in 0..SEGMENT_TICKS {
         let mut x = plant.measure();
         let mut reference = plant.reference(k);
@@ -462,6 +572,37 @@ pub fn wing_controller(run: Run, segment: Segment) -> Result<WingController<f32>
 /// Builds the 8 x 8 run's controller for one segment.
 pub fn chain_controller(segment: Segment) -> Result<ChainController, ConfigError> {
     ChainController::try_new(chain_config(segment))
+}
+
+/// Builds the `rls` preset's controller for one segment of [`Run::RlsSta`] or [`Run::RlsOta`].
+pub fn rls_controller(run: Run, segment: Segment) -> Result<WingRlsController<f32>, ConfigError> {
+    WingRlsController::try_new(rls_config(run, segment))
+}
+
+/// What to do with one segment's controller and plant (see [`with_segment`]): a generic method,
+/// so that one implementation serves every controller type.
+pub trait SegmentVisitor {
+    /// Called once with the segment's fresh controller and plant.
+    fn visit<const N: usize, C: RunController<N>, P: Plant<N>>(&mut self, controller: C, plant: P);
+}
+
+/// Builds the controller and the plant of one segment of `run` and hands them to `visitor`: the
+/// one place that knows which controller type and plant each run uses.
+pub fn with_segment<V: SegmentVisitor>(
+    run: Run,
+    segment: Segment,
+    visitor: &mut V,
+) -> Result<(), ConfigError> {
+    match run {
+        Run::Sta1 | Run::Sta2 | Run::Ota1 | Run::Ota2 => {
+            visitor.visit(wing_controller(run, segment)?, WingPlant::for_segment(segment));
+        }
+        Run::Critic8x8 => visitor.visit(chain_controller(segment)?, ChainPlant::for_segment(segment)),
+        Run::RlsSta | Run::RlsOta => {
+            visitor.visit(rls_controller(run, segment)?, WingPlant::for_segment(segment));
+        }
+    }
+    Ok(())
 }
 
 /// How many ticks showed each status flag, and how many were steady (no flag at all).
@@ -501,33 +642,27 @@ impl Tally {
 mod tests {
     use super::*;
 
-    fn tally_of(run: Run, segment: Segment) -> Tally {
-        let mut tally = Tally::default();
-        let limit = match (run, segment) {
-            (_, Segment::Steady | Segment::Guard) => WIDE_LIMIT,
-            (Run::Critic8x8, Segment::Saturation) => CHAIN_TIGHT_LIMIT,
-            (_, Segment::Saturation) => TIGHT_LIMIT,
-        };
-        let mut record = |_k: u32, r: &TickReport<f32, 1>| {
-            assert!(r.command.iter().all(|v| v.is_finite() && v.abs() <= limit), "{}", r.command);
-            tally.add(r.status);
-        };
-        match run {
-            Run::Critic8x8 => {
-                let mut c = chain_controller(segment).unwrap();
-                drive(
-                    &mut c,
-                    &mut ChainPlant::for_segment(segment),
-                    &mut |c, x, r| c.tick(x, r),
-                    &mut record,
-                );
-            }
-            _ => {
-                let mut c = wing_controller(run, segment).unwrap();
-                drive(&mut c, &mut WingPlant::for_segment(segment), &mut |c, x, r| c.tick(x, r), &mut record);
-            }
+    /// Counts the statuses of one segment, checking every command against the segment's limit.
+    struct Tallying {
+        limit: f32,
+        tally: Tally,
+    }
+
+    impl SegmentVisitor for Tallying {
+        fn visit<const N: usize, C: RunController<N>, P: Plant<N>>(&mut self, mut c: C, mut plant: P) {
+            let (limit, tally) = (self.limit, &mut self.tally);
+            let mut record = |_k: u32, r: &TickReport<f32, 1>| {
+                assert!(r.command.iter().all(|v| v.is_finite() && v.abs() <= limit), "{}", r.command);
+                tally.add(r.status);
+            };
+            drive(&mut c, &mut plant, &mut |c, x, r| c.tick(x, r), &mut record);
         }
-        tally
+    }
+
+    fn tally_of(run: Run, segment: Segment) -> Tally {
+        let mut tallying = Tallying { limit: run.limit(segment), tally: Tally::default() };
+        with_segment(run, segment, &mut tallying).unwrap();
+        tallying.tally
     }
 
     #[test]

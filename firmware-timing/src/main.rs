@@ -39,10 +39,10 @@ mod firmware {
     use core::hint::black_box;
     use core::panic::PanicInfo;
 
-    use adaptrack::{Controller, TickReport};
+    use adaptrack::TickReport;
     use adaptrack_timing::markers::measured;
     use adaptrack_timing::{
-        ChainPlant, Plant, Run, SEGMENT_TICKS, Segment, WingPlant, chain_controller, drive, wing_controller,
+        Plant, Run, RunController, SEGMENT_TICKS, Segment, SegmentVisitor, drive, with_segment,
     };
     use cortex_m::peripheral::SYST;
     use cortex_m::peripheral::syst::SystClkSource;
@@ -59,8 +59,8 @@ mod firmware {
     /// One tick between the markers. `black_box` keeps the compiler from moving any of the tick's
     /// work (loads of the controller and inputs, stores of its state and report) across a marker.
     #[inline(never)]
-    fn timed<const N: usize, const D: usize>(
-        controller: &mut Controller<f32, N, 1, D, 3, 0, 3, 4>,
+    fn timed<const N: usize, C: RunController<N>>(
+        controller: &mut C,
         x: &SVector<f32, N>,
         reference: f32,
     ) -> TickReport<f32, 1> {
@@ -127,16 +127,25 @@ mod firmware {
         }
     }
 
+    /// The firmware's [`SegmentVisitor`]: measures each segment it is handed into the records.
+    struct Measure<'a>(&'a mut Records);
+
+    impl SegmentVisitor for Measure<'_> {
+        fn visit<const N: usize, C: RunController<N>, P: Plant<N>>(&mut self, controller: C, plant: P) {
+            measure(controller, plant, self.0);
+        }
+    }
+
     /// Runs one segment with the markers around each tick, filling `records`.
-    fn measure<const N: usize, const D: usize, P: Plant<N>>(
-        controller: &mut Controller<f32, N, 1, D, 3, 0, 3, 4>,
-        plant: &mut P,
+    fn measure<const N: usize, C: RunController<N>, P: Plant<N>>(
+        mut controller: C,
+        mut plant: P,
         records: &mut Records,
     ) {
         let counts = Cell::new(0u32);
         drive(
-            controller,
-            plant,
+            &mut controller,
+            &mut plant,
             &mut |c, x, r| {
                 let start = SYST::get_current();
                 let report = timed(c, x, r);
@@ -185,15 +194,8 @@ mod firmware {
 
         for run in Run::ALL {
             for segment in Segment::ALL {
-                match run {
-                    Run::Critic8x8 => match chain_controller(segment) {
-                        Ok(mut c) => measure(&mut c, &mut ChainPlant::for_segment(segment), records),
-                        Err(e) => fail(format_args!("{} {}: {e}", run.label(), segment.label())),
-                    },
-                    _ => match wing_controller(run, segment) {
-                        Ok(mut c) => measure(&mut c, &mut WingPlant::for_segment(segment), records),
-                        Err(e) => fail(format_args!("{} {}: {e}", run.label(), segment.label())),
-                    },
+                if let Err(e) = with_segment(run, segment, &mut Measure(records)) {
+                    fail(format_args!("{} {}: {e}", run.label(), segment.label()));
                 }
                 print_segment(line, run, segment, records);
             }

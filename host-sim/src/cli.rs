@@ -77,6 +77,9 @@ pub struct BatchArgs {
     /// Duration in seconds (default: the scenario's, 10 s).
     #[arg(long, value_name = "SECONDS", value_parser = positive_seconds, allow_hyphen_values = true)]
     pub duration: Option<f64>,
+    /// TOML file overriding the learned modes' preset (see `run --help`).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
     /// Also write the result as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -342,11 +345,16 @@ pub fn execute(cli: Cli) -> Result<()> {
     }
 }
 
-fn batch_spec(scenario: ScenarioName, seed: u64, batch: &BatchArgs) -> RunSpec {
-    RunSpec {
+fn batch_spec(scenario: ScenarioName, seed: u64, batch: &BatchArgs) -> Result<RunSpec> {
+    let overrides = match &batch.config {
+        Some(path) => Overrides::from_file(path)?,
+        None => Overrides::default(),
+    };
+    Ok(RunSpec {
         duration: batch.duration,
+        overrides,
         ..experiments::base_spec(scenario, batch.preset, batch.precision, seed)
-    }
+    })
 }
 
 fn check_json_target(path: &Option<PathBuf>) -> Result<()> {
@@ -359,7 +367,7 @@ fn check_json_target(path: &Option<PathBuf>) -> Result<()> {
 /// `compare`: every controller on one scenario and seed.
 pub fn compare(args: &CompareArgs) -> Result<()> {
     check_json_target(&args.batch.json)?;
-    let spec = batch_spec(args.scenario, args.seed, &args.batch);
+    let spec = batch_spec(args.scenario, args.seed, &args.batch)?;
     let rows = experiments::compare(&spec)?;
     println!(
         "{} scenario, seed {}, {} preset, {} precision (learned modes); ratios are to lqt",
@@ -380,7 +388,7 @@ pub fn compare(args: &CompareArgs) -> Result<()> {
 pub fn sweep(args: &SweepArgs) -> Result<()> {
     check_json_target(&args.batch.json)?;
     let modes = if args.modes.is_empty() { ModeName::LEARNED.to_vec() } else { args.modes.clone() };
-    let spec = batch_spec(args.scenario, 0, &args.batch);
+    let spec = batch_spec(args.scenario, 0, &args.batch)?;
     let result = experiments::sweep(&spec, &modes, args.seeds as usize)?;
     println!(
         "{} scenario, seeds 0..{}, {} preset, {} precision: {:.1} s on {} threads",

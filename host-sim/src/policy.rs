@@ -1,8 +1,8 @@
 //! What the simulator drives: anything that turns a measurement and a reference into a command
 //! each tick. The learned controllers of the core and the baselines both implement [`Policy`].
 
-use adaptrack::{Controller, RateScale};
-use nalgebra::{RealField, SVector};
+use adaptrack::{Controller, RateScale, Scalar};
+use nalgebra::SVector;
 
 use crate::plant::State;
 
@@ -50,11 +50,11 @@ pub trait Policy {
     }
 }
 
-fn to_f64<T: RealField + Copy>(x: T) -> f64 {
-    nalgebra::try_convert::<T, f64>(x).unwrap_or(f64::NAN)
+fn to_f64<T: Scalar>(x: T) -> f64 {
+    x.to_f64()
 }
 
-fn upper_triangle<T: RealField + Copy, const D: usize>(h: &nalgebra::SMatrix<T, D, D>) -> Vec<f64> {
+fn upper_triangle<T: Scalar, const D: usize>(h: &nalgebra::SMatrix<T, D, D>) -> Vec<f64> {
     let mut w = Vec::with_capacity(D * (D + 1) / 2);
     for i in 0..D {
         for j in i..D {
@@ -67,13 +67,12 @@ fn upper_triangle<T: RealField + Copy, const D: usize>(h: &nalgebra::SMatrix<T, 
 impl<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WX: usize, const WE: usize>
     Policy for Controller<T, 5, 1, 6, NE, NC, NS, DE, WX, WE>
 where
-    T: RealField + Copy,
+    T: Scalar,
 {
     fn tick(&mut self, x: &State, reference_rad: f64, rates: RateScale<f64>) -> Output {
-        let xt = SVector::<T, 5>::from_fn(|i, _| nalgebra::convert(x[i]));
-        let rates =
-            RateScale { critic: nalgebra::convert(rates.critic), actor: nalgebra::convert(rates.actor) };
-        let r = self.tick_scaled(&xt, nalgebra::convert(reference_rad), rates);
+        let xt = SVector::<T, 5>::from_fn(|i, _| T::from_f64(x[i]));
+        let rates = RateScale { critic: T::from_f64(rates.critic), actor: T::from_f64(rates.actor) };
+        let r = self.tick_scaled(&xt, T::from_f64(reference_rad), rates);
         Output {
             command: to_f64(r.command[0]),
             optimizer: to_f64(r.optimizer_command[0]),

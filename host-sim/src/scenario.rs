@@ -99,6 +99,15 @@ pub enum Precision {
     F64,
     /// 32-bit floats (what the firmware runs).
     F32,
+    /// Fixed point, I32F32 in 64 bits (`adaptrack::fixed_point::Fix64`): for MCUs without an FPU.
+    #[value(name = "i32f32")]
+    #[serde(rename = "i32f32")]
+    I32F32,
+    /// Fixed point, I16F16 in 32 bits (`adaptrack::fixed_point::Fix32`): too narrow for the
+    /// normalised critic step; kept to show where it fails.
+    #[value(name = "i16f16")]
+    #[serde(rename = "i16f16")]
+    I16F16,
 }
 
 impl Precision {
@@ -107,6 +116,8 @@ impl Precision {
         match self {
             Precision::F64 => "f64",
             Precision::F32 => "f32",
+            Precision::I32F32 => "i32f32",
+            Precision::I16F16 => "i16f16",
         }
     }
 }

@@ -207,6 +207,20 @@ fn invalid(e: adaptrack::ConfigError) -> anyhow::Error {
     anyhow::anyhow!("invalid configuration: {e}")
 }
 
+/// A learned controller in fixed point: the configuration is built (and overridden) in `f64`,
+/// then converted value by value ([`adaptrack::ControllerConfig::cast`]).
+fn build_fixed<T: adaptrack::Scalar>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+    Ok(match spec.preset {
+        PresetName::Rls => Box::new(
+            presets::WingRlsController::<T>::try_new(rls_config::<f64>(spec)?.cast::<T>())
+                .map_err(invalid)?,
+        ),
+        _ => {
+            Box::new(WingController::<T>::try_new(learned_config::<f64>(spec)?.cast::<T>()).map_err(invalid)?)
+        }
+    })
+}
+
 fn build_learned<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
     Ok(match spec.preset {
         PresetName::Rls => {
@@ -222,6 +236,8 @@ pub fn build_policy(spec: &RunSpec) -> Result<Box<dyn Policy>> {
         return match spec.precision {
             Precision::F64 => build_learned::<f64>(spec),
             Precision::F32 => build_learned::<f32>(spec),
+            Precision::I32F32 => build_fixed::<adaptrack::fixed_point::Fix64>(spec),
+            Precision::I16F16 => build_fixed::<adaptrack::fixed_point::Fix32>(spec),
         };
     }
     let (_, ts, _, _, reference) = timing(spec)?;

@@ -5,10 +5,11 @@
 //! timed on its own with `Instant`; the test requires the worst tick to take under
 //! [`BOUND_NS`] = 50 microseconds, a twentieth of the 1 ms period.
 //!
-//! Margin, stated: a tick takes about 0.6 microseconds (median; worst about 0.8) in the test (dev)
-//! profile on the 2-core CI host (`opt-level = 1` in the workspace's dev profile; 0.33 us in release,
-//! see docs/BENCHMARKS.md), so the bound sits about 60 times above the worst tick and 20 times under
-//! the budget. It assumes an optimised test profile: at `opt-level = 0` a tick takes about 37 us.
+//! Margin, stated: a tick takes about 0.4 microseconds (median; worst about 0.7) in the test (dev)
+//! profile on the 2-core CI host (`opt-level = 1` in the workspace's dev profile; 0.21 us in release,
+//! see docs/BENCHMARKS.md), so the bound sits about 70 times above the worst tick and 20 times under
+//! the budget. It assumes an optimised test profile: at `opt-level = 0` a tick took about 37 us
+//! (before the upper-triangle critic updates).
 //!
 //! Why it cannot flake on a loaded 2-core machine: the one thing that can make a single tick take
 //! milliseconds of wall-clock time is the thread being preempted in the middle of it. So the same

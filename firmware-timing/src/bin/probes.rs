@@ -1,9 +1,12 @@
-//! `adaptrack-probes`: the instructions of the tick's kernels on the Cortex-M4F, each on its own
-//! between the markers, the core's next to the prototypes of `adaptrack_timing::proto`. For the
-//! optimisation notes in docs/BENCHMARKS.md; not part of the timing test.
+//! `adaptrack-probes`: the instructions of the core's tick kernels on the Cortex-M4F, each on its
+//! own between the markers (critic steps by algorithm and size, the recursive-least-squares step,
+//! the greedy gain, the actor step, and one whole learning tick of OTA2 and of the `rls` preset).
+//! For the "where the instructions go" notes in docs/BENCHMARKS.md; not part of the timing test.
 //!
 //! Prints `probe NAME` before each measured region (one region per probe, in order). Run it under
-//! QEMU with the plugin (`README.md`, "Where the instructions go").
+//! QEMU with the plugin (`README.md`, "Where the instructions go"). The inputs are fixed numbers,
+//! not a trajectory: a kernel's count does not depend on them (the tick's work is data-independent
+//! up to the few selects that the timing test bounds).
 #![cfg_attr(target_os = "none", no_std, no_main)]
 #![deny(unsafe_code)]
 
@@ -19,10 +22,12 @@ mod firmware {
     use core::panic::PanicInfo;
 
     use adaptrack::actor::LinearActor;
-    use adaptrack::critic::{CriticSettings, QuadraticCritic};
-    use adaptrack::{Algorithm, Mode, WingController, presets};
+    use adaptrack::critic::{CriticSettings, QuadraticCritic, quadratic_basis};
+    use adaptrack::presets::{self, WingRlsController};
+    use adaptrack::{Algorithm, Mode, WingController};
+    use adaptrack_timing::Plant as _;
     use adaptrack_timing::markers::measured;
-    use adaptrack_timing::proto;
+    use adaptrack_timing::{RunController, WingPlant};
     use cortex_m_rt::{ExceptionFrame, entry, exception};
     use cortex_m_semihosting::{debug, hio};
     use nalgebra::{SMatrix, SVector};
@@ -41,60 +46,44 @@ mod firmware {
         SVector::from_fn(|i, _| a + b * i as f32)
     }
 
+    /// `QuadraticCritic::step` (Algorithm 1 or 2, as `settings` says) on a D x D critic.
     #[inline(never)]
-    fn critic_steps<const D: usize>(settings: &CriticSettings<f32>, label: &str) {
+    fn critic_step<const D: usize>(settings: &CriticSettings<f32>, label: &str) {
         let critic = QuadraticCritic::new(spd::<D>());
         let (z, zn) = (vector::<D>(-0.7, 0.3), vector::<D>(0.5, -0.2));
         say(label);
         black_box(measured((&critic, settings, &z, &zn), |(c, s, z, zn)| c.step(s, 1.0, z, zn, 0.25)));
     }
 
+    /// `QuadraticCritic::rls_step` on a D x D critic with W = D (D + 1) / 2 weights.
     #[inline(never)]
-    fn proto_steps<const D: usize>(settings: &CriticSettings<f32>, label: &str) {
-        let h = spd::<D>();
+    fn rls_step<const D: usize, const W: usize>(settings: &CriticSettings<f32>, label: &str) {
+        let critic = QuadraticCritic::new(spd::<D>());
+        let p = SMatrix::<f32, W, W>::identity();
         let (z, zn) = (vector::<D>(-0.7, 0.3), vector::<D>(0.5, -0.2));
         say(label);
-        black_box(measured((&h, settings, &z, &zn), |(h, s, z, zn)| {
-            proto::step_upper(h, s.rate, s.normalized, s.discount, z, zn, 0.25)
+        black_box(measured((&critic, settings, &p, &z, &zn), |(c, s, p, z, zn)| {
+            c.rls_step::<W>(s, 1.0, p, z, zn, 0.25)
         }));
     }
 
+    /// The quadratic basis of a D-vector (W entries), twice per RLS step.
     #[inline(never)]
-    fn greedy<const S: usize, const D: usize>(label: &str, proto_label: &str) {
+    fn basis<const D: usize, const W: usize>(label: &str) {
+        let z = vector::<D>(-0.7, 0.3);
+        say(label);
+        black_box(measured(&z, quadratic_basis::<f32, D, W>));
+    }
+
+    /// `QuadraticCritic::greedy_gain` for one control (S = D - 1 states).
+    #[inline(never)]
+    fn greedy<const S: usize, const D: usize>(label: &str) {
         let critic = QuadraticCritic::new(spd::<D>());
         say(label);
         black_box(measured(&critic, |c| c.greedy_gain::<S, 1>(1e-8)));
-        let h = spd::<D>();
-        say(proto_label);
-        black_box(measured(&h, |h| proto::greedy_gain_one::<S, D>(h, 1e-8)));
     }
 
-    #[inline(never)]
-    fn checks<const D: usize>(label_both: &str, label_within: &str) {
-        let m = spd::<D>();
-        say(label_both);
-        black_box(measured(&m, |m| proto::all_finite(m) & proto::all_within(m, 1e12)));
-        say(label_within);
-        black_box(measured(&m, |m| proto::all_within(m, 1e12)));
-    }
-
-    #[inline(never)]
-    fn selects<const D: usize>(labels: [&str; 4]) {
-        let (a, b) = (spd::<D>(), spd::<D>() * 2.0);
-        for (label, cond) in [(labels[0], true), (labels[1], false)] {
-            let mut m = a;
-            say(label);
-            measured((&mut m, &b, cond), |(m, b, c)| *m = proto::pick(c, *b, *m));
-            black_box(m);
-        }
-        for (label, cond) in [(labels[2], true), (labels[3], false)] {
-            let mut m = a;
-            say(label);
-            measured((&mut m, &b, cond), |(m, b, c)| *m = proto::select_each(c, b, m));
-            black_box(m);
-        }
-    }
-
+    /// `LinearActor::step` (the paper's gradient step), 1 x 5.
     #[inline(never)]
     fn actor_step() {
         let actor = LinearActor::new(SMatrix::<f32, 1, 5>::from_fn(|_, j| 0.1 * j as f32));
@@ -104,49 +93,62 @@ mod firmware {
         black_box(measured((&actor, &target, &s), |(a, t, s)| a.step(t, s, 1e-4)));
     }
 
+    /// One learning tick of `controller` on the nominal wing, after a few ticks from its start.
     #[inline(never)]
-    fn ota2_tick() {
-        let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-        let Ok(mut c) = WingController::<f32>::try_new(config) else { fail("invalid config") };
-        let x = SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
-        for k in 0..3 {
-            black_box(c.tick(&x, 0.01 * k as f32));
+    fn tick<C: RunController<5>>(mut controller: C, label: &str) {
+        let mut wing = WingPlant::nominal();
+        for k in 0..10 {
+            let r = controller.tick(&wing.measure(), wing.reference(k));
+            wing.step(r.command[0]);
         }
-        say("tick/ota2");
-        black_box(measured((&mut c, &x), |(c, x)| {
-            let r = c.tick(x, 0.05);
+        let (x, reference) = (wing.measure(), wing.reference(10));
+        say(label);
+        black_box(measured((&mut controller, &x, reference), |(c, x, r)| {
+            let report = c.tick(x, r);
             black_box(c);
-            r
+            report
         }));
     }
 
     #[entry]
     fn main() -> ! {
         if let Ok(mut out) = hio::hstdout() {
-            let _ = writeln!(out, "adaptrack-probes 1");
+            let _ = writeln!(out, "adaptrack-probes 2");
         }
         say("empty");
         black_box(measured(0u32, |x| x));
 
         let modified = presets::robust_learning::<f32>(Algorithm::Modified).critic;
         let direct = presets::robust_learning::<f32>(Algorithm::Direct).critic;
-        critic_steps::<4>(&modified, "critic_step/4/modified");
-        critic_steps::<6>(&modified, "critic_step/6/modified");
-        critic_steps::<8>(&modified, "critic_step/8/modified");
-        proto_steps::<4>(&modified, "proto_step_upper/4");
-        proto_steps::<6>(&modified, "proto_step_upper/6");
-        proto_steps::<8>(&modified, "proto_step_upper/8");
-        critic_steps::<4>(&direct, "critic_step/4/direct");
-        critic_steps::<6>(&direct, "critic_step/6/direct");
-        critic_steps::<8>(&direct, "critic_step/8/direct");
-        greedy::<3, 4>("greedy_gain/4", "proto_greedy_gain_one/4");
-        greedy::<5, 6>("greedy_gain/6", "proto_greedy_gain_one/6");
-        greedy::<7, 8>("greedy_gain/8", "proto_greedy_gain_one/8");
-        checks::<4>("finite_and_within/4x4", "within/4x4");
-        checks::<6>("finite_and_within/6x6", "within/6x6");
-        selects::<6>(["pick/6x6/new", "pick/6x6/keep", "select_each/6x6/new", "select_each/6x6/keep"]);
+        let rls = presets::rls_learning::<f32>(0.9995, 1.0, 0.999, 0.1).critic;
+        critic_step::<4>(&modified, "critic_step/4/modified");
+        critic_step::<6>(&modified, "critic_step/6/modified");
+        critic_step::<8>(&modified, "critic_step/8/modified");
+        critic_step::<4>(&direct, "critic_step/4/direct");
+        critic_step::<6>(&direct, "critic_step/6/direct");
+        critic_step::<8>(&direct, "critic_step/8/direct");
+        rls_step::<4, 10>(&rls, "rls_step/4/w10");
+        rls_step::<6, 21>(&rls, "rls_step/6/w21");
+        basis::<4, 10>("quadratic_basis/4");
+        basis::<6, 21>("quadratic_basis/6");
+        greedy::<3, 4>("greedy_gain/4");
+        greedy::<5, 6>("greedy_gain/6");
+        greedy::<7, 8>("greedy_gain/8");
         actor_step();
-        ota2_tick();
+
+        let ota2 = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        match WingController::<f32>::try_new(ota2) {
+            Ok(c) => tick(c, "tick/ota2"),
+            Err(_) => fail("invalid ota2 configuration"),
+        }
+        match WingRlsController::<f32>::try_new(presets::wing_rls(Mode::TrackerOnly)) {
+            Ok(c) => tick(c, "tick/rls-sta"),
+            Err(_) => fail("invalid rls-sta configuration"),
+        }
+        match WingRlsController::<f32>::try_new(presets::wing_rls(Mode::TrackerAndOptimizer)) {
+            Ok(c) => tick(c, "tick/rls-ota"),
+            Err(_) => fail("invalid rls-ota configuration"),
+        }
 
         if let Ok(mut out) = hio::hstdout() {
             let _ = writeln!(out, "done");

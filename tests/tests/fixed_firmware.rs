@@ -1,0 +1,283 @@
+//! The fixed-point firmware (`firmware-fixed/`) on FPU-less cores under QEMU (issue 9).
+//!
+//! Builds it for `thumbv6m-none-eabi` (Cortex-M0, QEMU `microbit`) and `thumbv7m-none-eabi`
+//! (Cortex-M3, `lm3s6965evb`), runs it, and requires its nominal STA2 scenario in I32F32 (the wing
+//! simulated on the MCU in f64) to end with the same final tracker gains and RMS error as host-sim's
+//! `--precision i32f32` run, bit for bit: I32F32 arithmetic is integer arithmetic, the plant's f64
+//! arithmetic is IEEE-754 on both sides (soft float on the MCU), and `sin` comes from libm on both.
+//!
+//! With the instruction-counting plugin (`tools/icount-plugin`, built by `scripts/ci-fixed.sh` or
+//! `cd tools/icount-plugin && cargo build --release`) it also counts every tick's instructions and
+//! checks each run's dearest tick against its budget ([`BUDGETS`]); without the plugin that part is
+//! skipped with a message, unless `ADAPTRACK_REQUIRE_ICOUNT=1` (CI sets it) makes it a failure.
+//!
+//! Needs `qemu-system-arm` and the two targets (`scripts/ci-fixed.sh` installs them). Fails with a
+//! clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
+
+use std::collections::BTreeMap;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use host_sim::metrics::summarize;
+use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::sim::{Record, RunSpec, simulate};
+
+const BUILD_TIMEOUT_S: u32 = 1200;
+const RUN_TIMEOUT_S: u32 = 300;
+
+/// The boards: Rust target, QEMU CPU and machine.
+const BOARDS: [(&str, &str, &str); 2] =
+    [("thumbv6m-none-eabi", "cortex-m0", "microbit"), ("thumbv7m-none-eabi", "cortex-m3", "lm3s6965evb")];
+
+/// Budgets: the dearest tick of each run may take at most this many instructions (the markers'
+/// own cost subtracted), per core. About 10 % above what was measured (see firmware-fixed/README.md).
+const BUDGETS: [(&str, &str, u64); 8] = [
+    ("cortex-m0", "sta2-i32f32", 182_000),
+    ("cortex-m0", "ota2-i32f32", 482_000),
+    ("cortex-m0", "sta2-f32", 33_000),
+    ("cortex-m0", "ota2-f32", 82_000),
+    ("cortex-m3", "sta2-i32f32", 38_000),
+    ("cortex-m3", "ota2-i32f32", 76_000),
+    ("cortex-m3", "sta2-f32", 19_000),
+    ("cortex-m3", "ota2-f32", 49_000),
+];
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn firmware_dir() -> PathBuf {
+    root().join("firmware-fixed")
+}
+
+fn plugin() -> PathBuf {
+    root().join("tools/icount-plugin/target/release/libadaptrack_icount_plugin.so")
+}
+
+fn cargo() -> OsString {
+    std::env::var_os("CARGO")
+        .or_else(|| option_env!("CARGO").map(OsString::from))
+        .unwrap_or_else(|| "cargo".into())
+}
+
+/// Variables of the outer cargo run that must not leak into the firmware's own build.
+fn is_outer_build_var(name: &str) -> bool {
+    const KEEP: &[&str] =
+        &["CARGO_HOME", "CARGO_NET_", "CARGO_HTTP_", "CARGO_REGISTRIES_", "CARGO_REGISTRY_", "CARGO_TERM_"];
+    const DROP: &[&str] = &[
+        "RUSTFLAGS",
+        "RUSTDOCFLAGS",
+        "RUSTC_WORKSPACE_WRAPPER",
+        "CARGO",
+        "CARGO_MAKEFLAGS",
+        "MAKEFLAGS",
+        "MFLAGS",
+    ];
+    if DROP.contains(&name) || name.starts_with("__CARGO") {
+        return true;
+    }
+    name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
+}
+
+fn run_timeout(secs: u32, program: &OsString, args: &[&str], dir: &Path) -> Output {
+    let mut cmd = Command::new("timeout");
+    cmd.arg("--kill-after=10").arg(secs.to_string()).arg(program).args(args);
+    cmd.current_dir(dir).stdin(Stdio::null());
+    for (name, _) in std::env::vars_os() {
+        if name.to_str().is_some_and(is_outer_build_var) {
+            cmd.env_remove(&name);
+        }
+    }
+    cmd.output().unwrap_or_else(|e| panic!("could not start `timeout {program:?} {}`: {e}", args.join(" ")))
+}
+
+fn describe(what: &str, out: &Output) -> String {
+    format!(
+        "{what} failed with status {:?}\n--- stdout ---\n{}\n--- stderr ---\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn qemu_available() -> bool {
+    Command::new("qemu-system-arm")
+        .arg("--version")
+        .stdin(Stdio::null())
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// One `result NAME ticks N gains A B C rms R saturated S faults F` line.
+#[derive(Debug)]
+struct RunLine {
+    ticks: u64,
+    gains: [f64; 3],
+    rms: f64,
+    saturated: u64,
+    faults: u64,
+}
+
+fn results(stdout: &str) -> BTreeMap<String, RunLine> {
+    let mut out = BTreeMap::new();
+    for line in stdout.lines() {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        if w.len() == 14 && w[0] == "result" {
+            let f = |s: &str| s.parse::<f64>().unwrap_or_else(|e| panic!("{line}: {s}: {e}"));
+            let n = |s: &str| s.parse::<u64>().unwrap_or_else(|e| panic!("{line}: {s}: {e}"));
+            out.insert(
+                w[1].to_string(),
+                RunLine {
+                    ticks: n(w[3]),
+                    gains: [f(w[5]), f(w[6]), f(w[7])],
+                    rms: f(w[9]),
+                    saturated: n(w[11]),
+                    faults: n(w[13]),
+                },
+            );
+        }
+    }
+    out
+}
+
+/// host-sim's nominal STA2 run in I32F32: final tracker gains and RMS error.
+fn host_sta2() -> ([f64; 3], f64) {
+    let spec =
+        RunSpec { precision: Precision::I32F32, ..RunSpec::new(ModeName::Sta2, ScenarioName::Nominal) };
+    let trace = simulate(&spec, Record::METRICS).unwrap();
+    let s = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
+    assert_eq!(s.ticks, 10_001);
+    ([s.tracker_gains[0], s.tracker_gains[1], s.tracker_gains[2]], s.rms_error_deg)
+}
+
+fn elf(target: &str) -> PathBuf {
+    firmware_dir().join("target").join(target).join("release/adaptrack-fixed")
+}
+
+fn build(target: &str) {
+    let out =
+        run_timeout(BUILD_TIMEOUT_S, &cargo(), &["build", "--release", "--target", target], &firmware_dir());
+    assert!(out.status.success(), "{}", describe(&format!("building firmware-fixed for {target}"), &out));
+}
+
+/// Runs the ELF on QEMU (with the counting plugin if `counts` is given); returns stdout.
+fn qemu(target: &str, cpu: &str, machine: &str, counts: Option<&Path>) -> String {
+    let elf = elf(target);
+    let elf_s = elf.to_string_lossy().into_owned();
+    let plugin_arg = counts.map(|c| format!("file={},elf={elf_s},out={}", plugin().display(), c.display()));
+    let mut args = vec![
+        "-cpu",
+        cpu,
+        "-machine",
+        machine,
+        "-nographic",
+        "-semihosting-config",
+        "enable=on,target=native",
+        "-icount",
+        "shift=0,align=off,sleep=off",
+    ];
+    if let Some(p) = &plugin_arg {
+        args.extend(["-plugin", p.as_str()]);
+    }
+    args.extend(["-kernel", elf_s.as_str()]);
+    let out = run_timeout(RUN_TIMEOUT_S, &OsString::from("qemu-system-arm"), &args, &firmware_dir());
+    assert!(out.status.success(), "{}", describe(&format!("firmware-fixed on QEMU {machine}"), &out));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Per-run instruction counts: `run NAME TICKS` lines give the order of the regions in `counts`.
+fn per_run_counts(stdout: &str, counts: &Path) -> Vec<(String, Vec<u64>)> {
+    let text = std::fs::read_to_string(counts).unwrap_or_else(|e| panic!("{}: {e}", counts.display()));
+    assert!(!text.lines().any(|l| l.starts_with("# error")), "plugin reported an error:\n{text}");
+    let all: Vec<u64> = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| l.trim().parse().unwrap())
+        .collect();
+    let mut lines = stdout.lines();
+    let calibration: usize = lines
+        .find_map(|l| l.strip_prefix("calibration "))
+        .expect("no calibration line")
+        .trim()
+        .parse()
+        .unwrap();
+    let marker_cost = *all[..calibration].iter().min().unwrap();
+    let mut at = calibration;
+    let mut runs = Vec::new();
+    for line in stdout.lines() {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        if w.len() == 3 && w[0] == "run" {
+            let n: usize = w[2].parse().unwrap();
+            let ticks = all[at..at + n].iter().map(|c| c - marker_cost).collect();
+            runs.push((w[1].to_string(), ticks));
+            at += n;
+        }
+    }
+    assert_eq!(at, all.len(), "regions and runs disagree");
+    runs
+}
+
+#[test]
+fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_and_fits_its_budgets() {
+    if std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1") {
+        eprintln!("fixed_firmware: skipped (ADAPTRACK_SKIP_QEMU=1)");
+        return;
+    }
+    assert!(
+        qemu_available(),
+        "qemu-system-arm is not installed. Install it with `apt-get update && apt-get install -y \
+         --no-install-recommends qemu-system-arm` (scripts/ci-fixed.sh does this), or set \
+         ADAPTRACK_SKIP_QEMU=1 to skip this test."
+    );
+    let (host_gains, host_rms) = host_sta2();
+    let have_plugin = plugin().exists();
+    if !have_plugin {
+        assert!(
+            std::env::var_os("ADAPTRACK_REQUIRE_ICOUNT").is_none(),
+            "the icount plugin is missing: build it with `cd tools/icount-plugin && cargo build --release`"
+        );
+        eprintln!("fixed_firmware: {} missing, instruction counts skipped", plugin().display());
+    }
+    for (target, cpu, machine) in BOARDS {
+        build(target);
+        let counts = std::env::temp_dir().join(format!("adaptrack-fixed-{cpu}-{}.txt", std::process::id()));
+        let stdout = qemu(target, cpu, machine, have_plugin.then_some(counts.as_path()));
+        let runs = results(&stdout);
+        let sta2 =
+            runs.get("sta2-i32f32").unwrap_or_else(|| panic!("no STA2 result on {machine}:\n{stdout}"));
+        println!("{cpu}: STA2 I32F32 {sta2:?}; host {host_gains:?} rms {host_rms:?}");
+        assert_eq!(sta2.ticks, 10_001);
+        assert_eq!((sta2.saturated, sta2.faults), (0, 0));
+        for (a, b) in sta2.gains.iter().zip(&host_gains) {
+            assert_eq!(a.to_bits(), b.to_bits(), "{cpu}: tracker gain {a} vs host {b}");
+        }
+        assert_eq!(sta2.rms.to_bits(), host_rms.to_bits(), "{cpu}: RMS {} vs host {host_rms}", sta2.rms);
+        for name in ["ota2-i32f32", "sta2-f32", "ota2-f32"] {
+            let r = runs.get(name).unwrap_or_else(|| panic!("no {name} result on {machine}:\n{stdout}"));
+            assert_eq!((r.saturated, r.faults), (0, 0), "{cpu} {name}: {r:?}");
+        }
+        if have_plugin {
+            for (name, ticks) in per_run_counts(&stdout, &counts) {
+                let (lo, hi) = (*ticks.iter().min().unwrap(), *ticks.iter().max().unwrap());
+                let mean = ticks.iter().sum::<u64>() as f64 / ticks.len() as f64;
+                let spread = (hi - lo) as f64 / hi as f64;
+                println!(
+                    "{cpu} {name:<12} ticks {:>5}: min {lo:>7} mean {mean:>9.0} max {hi:>7} spread {:.1}%",
+                    ticks.len(),
+                    100.0 * spread
+                );
+                let budget = BUDGETS
+                    .iter()
+                    .find(|(c, n, _)| *c == cpu && *n == name)
+                    .map(|b| b.2)
+                    .unwrap_or_else(|| panic!("no budget for {cpu} {name}"));
+                assert!(
+                    hi <= budget,
+                    "{cpu} {name}: dearest tick {hi} instructions, over the budget of {budget}"
+                );
+            }
+            let _ = std::fs::remove_file(&counts);
+        }
+    }
+}
