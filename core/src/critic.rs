@@ -321,7 +321,7 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
         let reset = !in_bounds | !safe;
         let p0 = SMatrix::<T, W, W>::identity() * rls.initial_covariance;
         let mut covariance = symmetric;
-        crate::linalg::commit_if(reset, &mut covariance, &p0);
+        crate::linalg::commit_if_opaque(reset, &mut covariance, &p0);
         RlsStep {
             critic: CriticStep { matrix: from_weights_unchecked::<T, D, W>(&w_next), td_error },
             covariance,

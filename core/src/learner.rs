@@ -18,7 +18,9 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::actor::LinearActor;
 use crate::critic::{Algorithm, CriticSettings, QuadraticCritic};
-use crate::linalg::{all_finite, all_within, any_saturated, commit_if, pick, stack, upper_within};
+use crate::linalg::{
+    all_finite, all_within, any_saturated, commit_if, commit_if_opaque, pick, stack, upper_within,
+};
 use crate::status::Status;
 
 /// How the actor moves toward the critic's greedy gain G.
@@ -183,7 +185,7 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> 
         let mut critic = *self.critic.matrix();
         commit_if(commit_critic, &mut critic, &step.matrix);
         self.critic.set_matrix(critic);
-        commit_if(commit_critic, &mut self.covariance, &covariance);
+        commit_if_opaque(commit_critic, &mut self.covariance, &covariance);
 
         let (target, guard_ok) = self.critic.greedy_gain::<S, M>(settings.control_guard);
         let rate = settings.actor_rate * actor_scale;

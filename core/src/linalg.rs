@@ -62,6 +62,37 @@ pub(crate) fn commit_if<T: Scalar, const R: usize, const C: usize>(
     }
 }
 
+/// Size up to which [`commit_if_opaque`] uses the plain select of [`commit_if`].
+const SMALL_COMMIT: usize = 16;
+
+/// [`commit_if`] for the large matrices (the RLS covariances). There LLVM unswitches the loop on
+/// the loop-invariant condition into a branch around the copy, however the select is written:
+/// measured on the Cortex-M4F, a tick that kept its weights ran 381 (10 x 10 covariance) and
+/// 1 878 (21 x 21) instructions fewer than one that committed them, a 12 to 13 % spread. Here the
+/// table index goes through `core::hint::black_box` once, so the optimiser can neither branch on
+/// it nor fold the table into a select: every entry costs the same six instructions either way.
+///
+/// Matrices of at most [`SMALL_COMMIT`] entries use [`commit_if`] (the timing tests check that
+/// they stay branch-free).
+#[inline]
+pub(crate) fn commit_if_opaque<T: Scalar, const R: usize, const C: usize>(
+    cond: bool,
+    dst: &mut SMatrix<T, R, C>,
+    src: &SMatrix<T, R, C>,
+) {
+    if R * C <= SMALL_COMMIT {
+        // A compile-time choice: the 1 x 1 placeholders of the loops without RLS.
+        commit_if(cond, dst, src);
+        return;
+    }
+    // The index is 0 or 1, but the optimiser cannot tell (nor that it came from a bool).
+    let index = core::hint::black_box(usize::from(cond)) & 1;
+    for (d, s) in dst.as_mut_slice().iter_mut().zip(entries(src)) {
+        let choices = [*d, *s];
+        *d = choices.get(index).copied().unwrap_or(*d);
+    }
+}
+
 /// True if any entry is a fixed-point NaR (never, for floats: the fold then compiles to nothing).
 #[inline]
 pub(crate) fn any_saturated<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {

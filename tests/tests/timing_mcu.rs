@@ -39,7 +39,8 @@ use std::time::Instant;
 /// Instruction budget of one tick on the Cortex-M4F, per run: the worst tick measured (net of
 /// the markers) plus 2 %, rounded up. Update this table after a core change (the test prints the
 /// measured figures); docs/BENCHMARKS.md quotes them. Measured at opt-level 3 on the core with the
-/// `Scalar` trait, contiguous-slice folds and entry-wise commits, all seven runs in one firmware:
+/// `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for the RLS covariances),
+/// all seven runs in one firmware:
 ///
 /// | run | cheapest | worst measured | spread | budget |
 /// | --- | ---: | ---: | ---: | ---: |
@@ -48,10 +49,10 @@ use std::time::Instant;
 /// | ota1 | 1 811 | 1 847 | 1.95 % | 1 884 |
 /// | ota2 | 1 817 | 1 853 | 1.94 % | 1 891 |
 /// | critic8x8 | 3 527 | 3 561 | 0.95 % | 3 633 |
-/// | rls-sta | 2 897 | 3 297 | 12.1 % | 3 363 |
-/// | rls-ota | 26 665 | 30 764 | 13.3 % | 31 380 |
+/// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 |
+/// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 |
 ///
-/// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 18 % of a 1 ms tick at 168 MHz counted as
+/// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
 const BUDGETS: [(&str, u64); 7] = [
     ("sta1", 889),
@@ -59,8 +60,8 @@ const BUDGETS: [(&str, u64); 7] = [
     ("ota1", 1_884),
     ("ota2", 1_891),
     ("critic8x8", 3_633),
-    ("rls-sta", 3_363),
-    ("rls-ota", 31_380),
+    ("rls-sta", 4_915),
+    ("rls-ota", 29_880),
 ];
 
 /// The runs without an optimizer (no state critic, so no optimizer guard to fire).
@@ -68,17 +69,6 @@ const TRACKER_ONLY: [&str; 3] = ["sta1", "sta2", "rls-sta"];
 
 /// Largest allowed spread, `(dearest - cheapest) / dearest`, over all the ticks of a run.
 const MAX_SPREAD: f64 = 0.05;
-
-/// The spread allowed for the `rls` preset's runs (beyond the paper). Their ticks with good input
-/// cost up to 13 % more than the ticks with a fault: somewhere in the recursive-least-squares path
-/// the work still depends on the data, and it has not been found yet. Until it is, this bound keeps
-/// the spread from growing; the paper's runs keep [`MAX_SPREAD`].
-const RLS_MAX_SPREAD: f64 = 0.15;
-
-/// The spread allowed for a run.
-fn max_spread(name: &str) -> f64 {
-    if name.starts_with("rls") { RLS_MAX_SPREAD } else { MAX_SPREAD }
-}
 
 /// SysTick cross-check: `40 * systick_counts` may differ from the plugin's count of the region by
 /// one SysTick count (the reads' phase) plus the few instructions of the SysTick reads and calls
@@ -396,7 +386,7 @@ fn every_tick_fits_its_budget_and_the_spread_is_at_most_5_percent() {
     for (name, _) in BUDGETS {
         let ticks = m.runs.get(name).unwrap_or_else(|| panic!("the firmware ran no {name}"));
         eprint!("{}", describe_run(name, ticks, budget(name)));
-        if let Err(e) = check_run(name, ticks, budget(name), max_spread(name)) {
+        if let Err(e) = check_run(name, ticks, budget(name), MAX_SPREAD) {
             problems.push(e);
         }
     }
