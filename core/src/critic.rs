@@ -97,6 +97,22 @@ pub struct CriticSettings<T> {
     pub rls: RlsSettings<T>,
 }
 
+impl<T: Scalar> CriticSettings<T> {
+    /// The factor `eta delta` of a gradient step, with `eta = rate * rate_scale`, divided by
+    /// `1 + norm2` when normalised (`norm2` is `|phi|^2`, or `|z|^4` for Algorithm 1).
+    ///
+    /// The division comes last, so that the factor keeps its relative precision when `eta` is
+    /// tiny: in fixed point, `eta` alone would be rounded to the format's resolution first (I32F32:
+    /// 2.3e-10 against a normalised rate of 4e-9 after a 70 degree reference jump, a 3 % error in
+    /// the step; `tests/tests/fixed_properties.rs` found it). For floats the two orders differ in
+    /// the last bit only.
+    #[inline]
+    pub(crate) fn step(&self, rate_scale: T, td_error: T, norm2: T) -> T {
+        let scaled = self.rate * rate_scale * td_error;
+        if self.normalized { scaled / (T::one() + norm2) } else { scaled }
+    }
+}
+
 /// The result of one recursive-least-squares step, not yet committed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RlsStep<T, const D: usize, const W: usize> {
@@ -220,11 +236,8 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
         let target = cost + settings.discount * self.value_upper(z_next);
         let td_error = self.value_upper(z) - target;
         let zz = z.dot(z);
-        let mut eta = settings.rate * rate_scale;
-        if settings.normalized {
-            eta /= T::one() + zz * zz;
-        }
-        let matrix = self.minus_symmetric(eta * td_error, |i, j| el(z, i) * el(z, j));
+        let step = settings.step(rate_scale, td_error, zz * zz);
+        let matrix = self.minus_symmetric(step, |i, j| el(z, i) * el(z, j));
         CriticStep { matrix, td_error }
     }
 
@@ -252,11 +265,8 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
             }
         }
         let td_error = half::<T>() * weighted - cost;
-        let mut eta = settings.rate * rate_scale;
-        if settings.normalized {
-            eta /= T::one() + norm2;
-        }
-        let matrix = self.minus_symmetric(eta * td_error, |i, j| {
+        let step = settings.step(rate_scale, td_error, norm2);
+        let matrix = self.minus_symmetric(step, |i, j| {
             let p = el(z, i) * el(z, j) - el(z_next, i) * el(z_next, j) * g;
             if i == j { p } else { p + p }
         });
@@ -281,11 +291,8 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
         let direction = p * two::<T>() - diag;
         // |phi|^2 over the upper triangle = (|G|_F^2 + sum G_ii^2) / 2.
         let norm2 = (T::norm_squared(&direction) + T::norm_squared(&diag)) * half;
-        let mut eta = settings.rate * rate_scale;
-        if settings.normalized {
-            eta /= T::one() + norm2;
-        }
-        CriticStep { matrix: self.matrix - direction * (eta * td_error), td_error }
+        let step = settings.step(rate_scale, td_error, norm2);
+        CriticStep { matrix: self.matrix - direction * step, td_error }
     }
 
     /// One recursive-least-squares step (see the [module docs](self)) with covariance `p` over the
@@ -458,6 +465,7 @@ mod tests {
     use super::*;
     use nalgebra::{Matrix2, Vector2};
     use proptest::prelude::*;
+    use proptest::test_runner::RngSeed;
 
     fn settings(algorithm: Algorithm, regressor: Regressor, normalized: bool) -> CriticSettings<f64> {
         CriticSettings {
@@ -610,7 +618,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: RngSeed::Fixed(5), .. ProptestConfig::default() })]
         #[test]
         fn basis_reproduces_the_quadratic_form(
             entries in proptest::collection::vec(-10.0f64..10.0, 21),

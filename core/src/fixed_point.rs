@@ -152,11 +152,62 @@ impl<F: FixedSigned> Mul for Fixed<F> {
     }
 }
 
-impl<F: FixedSigned> Div for Fixed<F> {
+/// Division of the formats [`Fixed`] supports, with the same work for every pair of operands.
+///
+/// The `fixed` crate's `checked_div` divides a double-width integer by compiler-builtins'
+/// `__divti3` / `__divdi3`, whose loops and fast paths depend on the operands: measured on the
+/// Cortex-M3, the three divisions of the tracker's greedy gain took 11 428 to 12 472 instructions
+/// from one tick to the next. [`FixedDivision::checked_div_fixed_work`] is a restoring long
+/// division of the magnitudes, one quotient bit an iteration, a fixed number of iterations, with
+/// the conditional subtraction done by a mask: its result is the `fixed` crate's (the quotient
+/// truncated toward zero; `None` for a zero divisor or a quotient out of range), checked by the
+/// unit tests against exact integer arithmetic.
+pub trait FixedDivision: Sized {
+    /// `self / rhs` truncated toward zero, or `None` if `rhs` is zero or the quotient does not fit.
+    fn checked_div_fixed_work(self, rhs: Self) -> Option<Self>;
+}
+
+macro_rules! fixed_division_impl {
+    ($fixed:ty, $bits:ty, $unsigned:ty, $frac:literal) => {
+        impl FixedDivision for $fixed {
+            #[inline]
+            fn checked_div_fixed_work(self, rhs: Self) -> Option<Self> {
+                const WIDTH: u32 = <$unsigned>::BITS;
+                let (a, b) = (self.to_bits(), rhs.to_bits());
+                let negative = (a < 0) ^ (b < 0);
+                let (a, d) = (a.unsigned_abs(), b.unsigned_abs());
+                // The dividend |a| 2^FRAC as two words: high (< 2^(WIDTH - FRAC)) and low.
+                let high = a >> (WIDTH - $frac);
+                let low = a << $frac;
+                // The quotient fits in WIDTH bits iff high < d (false for d = 0). The remainder
+                // stays below d <= 2^(WIDTH - 1), so shifting it left by one cannot overflow.
+                let fits = high < d;
+                // One word holds the dividend's low bits not yet brought down (at the top) and the
+                // quotient bits found so far (at the bottom): each step moves both along by one.
+                let mut remainder = high;
+                let mut quotient = low;
+                for _ in 0..WIDTH {
+                    remainder = (remainder << 1) | (quotient >> (WIDTH - 1));
+                    let take = <$unsigned>::from(remainder >= d);
+                    remainder = remainder.wrapping_sub(d & take.wrapping_neg());
+                    quotient = (quotient << 1) | take;
+                }
+                // |q| must be at most MAX (q = 2^(WIDTH-1) would be MIN, which is NaR anyway).
+                let magnitude = <$bits>::try_from(quotient).ok().filter(|_| fits)?;
+                Some(<$fixed>::from_bits(if negative { -magnitude } else { magnitude }))
+            }
+        }
+    };
+}
+
+fixed_division_impl!(I32F32, i64, u64, 32);
+fixed_division_impl!(I16F16, i32, u32, 16);
+
+impl<F: FixedSigned + FixedDivision> Div for Fixed<F> {
     type Output = Self;
     #[inline]
     fn div(self, rhs: Self) -> Self {
-        Self::binary(self, rhs, F::checked_div)
+        Self::binary(self, rhs, F::checked_div_fixed_work)
     }
 }
 
@@ -190,7 +241,7 @@ impl<F: FixedSigned> MulAssign for Fixed<F> {
     }
 }
 
-impl<F: FixedSigned> DivAssign for Fixed<F> {
+impl<F: FixedSigned + FixedDivision> DivAssign for Fixed<F> {
     #[inline]
     fn div_assign(&mut self, rhs: Self) {
         *self = *self / rhs;
@@ -347,6 +398,7 @@ scalar_impl!(I16F16, "i16f16", 4, 4);
 mod tests {
     use super::*;
     use proptest::prelude::*;
+    use proptest::test_runner::RngSeed;
 
     fn f(x: f64) -> Fix64 {
         Fix64::from_f64(x)
@@ -400,6 +452,19 @@ mod tests {
     }
 
     #[test]
+    fn fixed_work_division_matches_the_fixed_crate_at_the_edges() {
+        let edges =
+            [i64::MAX, i64::MIN + 1, 1, -1, 0, 1 << 32, -(1 << 32), 1 << 31, 3 << 32, 1 << 62, -(1 << 62)];
+        for a in edges {
+            for b in edges {
+                let (x, y) = (I32F32::from_bits(a), I32F32::from_bits(b));
+                let reference = x.checked_div(y).filter(|q| *q != I32F32::MIN);
+                assert_eq!(x.checked_div_fixed_work(y), reference, "{x} / {y}");
+            }
+        }
+    }
+
+    #[test]
     fn snapshot_bytes_round_trip() {
         let mut buf = [0u8; 8];
         f(-12.625).write_le(&mut buf);
@@ -408,11 +473,28 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 512, .. ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 512, rng_seed: RngSeed::Fixed(6), .. ProptestConfig::default() })]
         /// Any two bit patterns: every operation returns either the real result to within one unit
         /// in the last place, or NaR, and NaR exactly when the real result is out of range (or an
         /// operand was NaR, or the divisor zero). Never a wrapped value. The reference is exact
         /// integer arithmetic on the bits (i128).
+        /// The fixed-work division gives the `fixed` crate's result bit for bit (`F::MIN`, NaR,
+        /// counted as no result), in both formats.
+        #[test]
+        fn fixed_work_division_is_the_fixed_crates(a in any::<i64>(), b in any::<i64>(), small in any::<bool>()) {
+            // Small divisors and dividends too, where the quotient's range matters most.
+            let (a, b) = if small { (a >> 24, b >> 40) } else { (a, b) };
+            prop_assume!(a != i64::MIN && b != i64::MIN);
+            let (x, y) = (I32F32::from_bits(a), I32F32::from_bits(b));
+            let reference = x.checked_div(y).filter(|q| *q != I32F32::MIN);
+            prop_assert_eq!(x.checked_div_fixed_work(y), reference, "{} / {}", x, y);
+            let (a, b) = ((a >> 32) as i32, (b >> 32) as i32);
+            prop_assume!(a != i32::MIN && b != i32::MIN);
+            let (x, y) = (I16F16::from_bits(a), I16F16::from_bits(b));
+            let reference = x.checked_div(y).filter(|q| *q != I16F16::MIN);
+            prop_assert_eq!(x.checked_div_fixed_work(y), reference, "{} / {}", x, y);
+        }
+
         #[test]
         fn operations_are_exact_or_nar_never_wrapped(a in any::<i64>(), b in any::<i64>()) {
             let (x, y) = (Fixed(I32F32::from_bits(a)), Fixed(I32F32::from_bits(b)));

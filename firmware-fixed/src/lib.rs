@@ -17,6 +17,7 @@
 #![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 pub mod markers;
+pub mod stress;
 
 use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status, TickReport, WingController, presets};
 use nalgebra::SVector;

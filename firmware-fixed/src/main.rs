@@ -5,7 +5,10 @@
 //! Runs, with the wing simulated on the MCU (f64, soft float where there is no FPU):
 //! 1. the nominal STA2 scenario in I32F32, 10 001 ticks, and prints its result;
 //! 2. for the instruction counts, [`TIMING_TICKS`] ticks each of OTA2 in I32F32, and of STA2 and
-//!    OTA2 in `f32` (soft float on M0/M3, the FPU on M4F).
+//!    OTA2 in `f32` (soft float on M0/M3, the FPU on M4F);
+//! 3. the stress runs of STA2 and OTA2 in I32F32 (`adaptrack_fixed::stress`: saturation, the
+//!    guards firing, bad input), each followed by a `stress NAME ticks N saturated ...` line that
+//!    counts the ticks of each condition.
 //!
 //! Every controller `tick` is bracketed by the markers `adaptrack_tick_begin` /
 //! `adaptrack_tick_end`, so that the instruction-counting plugin (`tools/icount-plugin`) yields
@@ -46,6 +49,7 @@ mod firmware {
     use adaptrack::fixed_point::Fix64;
     use adaptrack::{Mode, Scalar, TickReport, WingController};
     use adaptrack_fixed::markers::measured;
+    use adaptrack_fixed::stress::{SEGMENT_TICKS, run_stress};
     use adaptrack_fixed::{NOMINAL_TICKS, RunResult, run};
     use cortex_m_rt::{ExceptionFrame, entry, exception};
     use cortex_m_semihosting::{debug, hio};
@@ -117,6 +121,31 @@ mod firmware {
         result
     }
 
+    /// The stress run (saturation, guards, bad input) for `mode`: its ticks, then the number of
+    /// ticks that showed each condition.
+    fn stress<T: Scalar>(line: &mut Line, name: &str, mode: Mode) {
+        let _ = write!(line, "run {name} {}", 3 * SEGMENT_TICKS);
+        line.flush();
+        let c = match run_stress::<T>(mode, timed::<T>) {
+            Ok(counts) => counts,
+            Err(e) => fail(format_args!("{name}: invalid configuration: {e}")),
+        };
+        let _ = write!(
+            line,
+            "stress {name} ticks {} saturated {} tracker-guard {} optimizer-guard {} \
+             measurement-fault {} reference-fault {} holding {} neutral {}",
+            c.ticks,
+            c.saturated,
+            c.tracker_guard,
+            c.optimizer_guard,
+            c.measurement_fault,
+            c.reference_fault,
+            c.holding,
+            c.neutral
+        );
+        line.flush();
+    }
+
     #[entry]
     fn main() -> ! {
         static mut LINE: Line = Line::new();
@@ -135,6 +164,8 @@ mod firmware {
         one::<Fix64>(line, "ota2-i32f32", Mode::TrackerAndOptimizer, super::TIMING_TICKS);
         one::<f32>(line, "sta2-f32", Mode::TrackerOnly, super::TIMING_TICKS);
         one::<f32>(line, "ota2-f32", Mode::TrackerAndOptimizer, super::TIMING_TICKS);
+        stress::<Fix64>(line, "sta2-i32f32-stress", Mode::TrackerOnly);
+        stress::<Fix64>(line, "ota2-i32f32-stress", Mode::TrackerAndOptimizer);
         let _ = write!(line, "done");
         line.flush();
         if sta2.saturated_ticks != 0 || sta2.fault_ticks != 0 {

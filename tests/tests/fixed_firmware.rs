@@ -8,7 +8,9 @@
 //!
 //! With the instruction-counting plugin (`tools/icount-plugin`, built by `scripts/ci-fixed.sh` or
 //! `cd tools/icount-plugin && cargo build --release`) it also counts every tick's instructions and
-//! checks each run's dearest tick against its budget ([`BUDGETS`]); without the plugin that part is
+//! checks each run's dearest tick against its budget ([`BUDGETS`]) and every I32F32 run's spread
+//! against 5 % ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad input)
+//! included ([`STRESS_CONDITIONS`] checks that each condition occurred); without the plugin that part is
 //! skipped with a message, unless `ADAPTRACK_REQUIRE_ICOUNT=1` (CI sets it) makes it a failure.
 //!
 //! Needs `qemu-system-arm` and the two targets (`scripts/ci-fixed.sh` installs them). Fails with a
@@ -31,17 +33,96 @@ const BOARDS: [(&str, &str, &str); 2] =
     [("thumbv6m-none-eabi", "cortex-m0", "microbit"), ("thumbv7m-none-eabi", "cortex-m3", "lm3s6965evb")];
 
 /// Budgets: the dearest tick of each run may take at most this many instructions (the markers'
-/// own cost subtracted), per core. About 10 % above what was measured (see firmware-fixed/README.md).
-const BUDGETS: [(&str, &str, u64); 8] = [
-    ("cortex-m0", "sta2-i32f32", 182_000),
-    ("cortex-m0", "ota2-i32f32", 482_000),
+/// own cost subtracted), per core. I32F32: the measured worst plus 2 %, rounded up (its work does
+/// not depend on the data, see [`MAX_FIXED_SPREAD`]); soft-float `f32`: about 10 % above the
+/// measured worst, as compiler-builtins' soft-float routines take data-dependent paths (their
+/// spread, 10 to 27 %, is printed, not asserted). Measured figures: firmware-fixed/README.md.
+const BUDGETS: [(&str, &str, u64); 12] = [
+    ("cortex-m0", "sta2-i32f32", 156_936),
+    ("cortex-m0", "ota2-i32f32", 452_194),
     ("cortex-m0", "sta2-f32", 33_000),
     ("cortex-m0", "ota2-f32", 82_000),
-    ("cortex-m3", "sta2-i32f32", 38_000),
-    ("cortex-m3", "ota2-i32f32", 76_000),
+    ("cortex-m0", "sta2-i32f32-stress", 157_028),
+    ("cortex-m0", "ota2-i32f32-stress", 452_301),
+    ("cortex-m3", "sta2-i32f32", 28_380),
+    ("cortex-m3", "ota2-i32f32", 74_963),
     ("cortex-m3", "sta2-f32", 19_000),
     ("cortex-m3", "ota2-f32", 49_000),
+    ("cortex-m3", "sta2-i32f32-stress", 28_450),
+    ("cortex-m3", "ota2-i32f32-stress", 75_034),
 ];
+
+/// The stress runs (`firmware-fixed/src/stress.rs`: saturation, the guards, bad input) and the
+/// conditions each must show on some of its ticks and not on all, as the `stress` line counts them.
+const STRESS_CONDITIONS: [(&str, &[&str]); 2] = [
+    (
+        "sta2-i32f32-stress",
+        &["saturated", "tracker-guard", "measurement-fault", "reference-fault", "holding", "neutral"],
+    ),
+    (
+        "ota2-i32f32-stress",
+        &[
+            "saturated",
+            "tracker-guard",
+            "optimizer-guard",
+            "measurement-fault",
+            "reference-fault",
+            "holding",
+            "neutral",
+        ],
+    ),
+];
+
+/// Checks that every stress run printed its counts and that each condition occurred.
+fn check_stress_conditions(cpu: &str, stdout: &str) -> Result<(), String> {
+    for (name, conditions) in STRESS_CONDITIONS {
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with(&format!("stress {name} ")))
+            .ok_or_else(|| format!("{cpu}: no `stress {name}` line"))?;
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let count = |key: &str| -> Option<u64> {
+            words.iter().position(|w| *w == key).and_then(|i| words.get(i + 1)).and_then(|v| v.parse().ok())
+        };
+        let ticks = count("ticks").ok_or_else(|| format!("{cpu}: no tick count in `{line}`"))?;
+        for condition in conditions.iter() {
+            match count(condition) {
+                Some(n) if n > 0 && n < ticks => {}
+                other => return Err(format!("{cpu} {name}: {condition} on {other:?} of {ticks} ticks")),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Largest allowed spread `(dearest - cheapest) / dearest` over every tick of an I32F32 run, as
+/// for the Cortex-M4F runs of `timing_mcu.rs` (measured: at most 0.31 %, since the fixed-point
+/// division does the same work for every operand).
+const MAX_FIXED_SPREAD: f64 = 0.05;
+
+/// The budget and, for fixed point, the spread checks of one run.
+fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
+    let (Some(&lo), Some(&hi)) = (ticks.iter().min(), ticks.iter().max()) else {
+        return Err(format!("{cpu} {name}: no ticks counted"));
+    };
+    let budget = BUDGETS
+        .iter()
+        .find(|(c, n, _)| *c == cpu && *n == name)
+        .map(|b| b.2)
+        .ok_or_else(|| format!("no budget for {cpu} {name}"))?;
+    if hi > budget {
+        return Err(format!("{cpu} {name}: dearest tick {hi} instructions, over the budget of {budget}"));
+    }
+    let spread = (hi - lo) as f64 / hi as f64;
+    if name.contains("i32f32") && spread > MAX_FIXED_SPREAD {
+        return Err(format!(
+            "{cpu} {name}: spread {:.2} % (ticks {lo} to {hi}), over {:.0} %",
+            100.0 * spread,
+            100.0 * MAX_FIXED_SPREAD
+        ));
+    }
+    Ok(())
+}
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -219,7 +300,7 @@ fn per_run_counts(stdout: &str, counts: &Path) -> Vec<(String, Vec<u64>)> {
 }
 
 #[test]
-fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_and_fits_its_budgets() {
+fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budgets_and_spread() {
     if std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1") {
         eprintln!("fixed_firmware: skipped (ADAPTRACK_SKIP_QEMU=1)");
         return;
@@ -239,6 +320,7 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_and_fits_its_b
         );
         eprintln!("fixed_firmware: {} missing, instruction counts skipped", plugin().display());
     }
+    let mut problems = Vec::new();
     for (target, cpu, machine) in BOARDS {
         build(target);
         let counts = std::env::temp_dir().join(format!("adaptrack-fixed-{cpu}-{}.txt", std::process::id()));
@@ -257,6 +339,9 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_and_fits_its_b
             let r = runs.get(name).unwrap_or_else(|| panic!("no {name} result on {machine}:\n{stdout}"));
             assert_eq!((r.saturated, r.faults), (0, 0), "{cpu} {name}: {r:?}");
         }
+        if let Err(e) = check_stress_conditions(cpu, &stdout) {
+            problems.push(e);
+        }
         if have_plugin {
             for (name, ticks) in per_run_counts(&stdout, &counts) {
                 let (lo, hi) = (*ticks.iter().min().unwrap(), *ticks.iter().max().unwrap());
@@ -267,17 +352,35 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_and_fits_its_b
                     ticks.len(),
                     100.0 * spread
                 );
-                let budget = BUDGETS
-                    .iter()
-                    .find(|(c, n, _)| *c == cpu && *n == name)
-                    .map(|b| b.2)
-                    .unwrap_or_else(|| panic!("no budget for {cpu} {name}"));
-                assert!(
-                    hi <= budget,
-                    "{cpu} {name}: dearest tick {hi} instructions, over the budget of {budget}"
-                );
+                if let Err(e) = check_counts(cpu, &name, &ticks) {
+                    problems.push(e);
+                }
             }
             let _ = std::fs::remove_file(&counts);
         }
     }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+/// The checks are not vacuous: a budget below the worst tick, an I32F32 run whose ticks differ by
+/// more than 5 %, or a stress run in which a condition never (or always) occurred, fails;
+/// soft-float runs are held to their budget only.
+#[test]
+fn the_fixed_point_checks_fail_over_the_budget_or_the_spread() {
+    assert!(check_counts("cortex-m3", "sta2-i32f32", &[28_000, 28_100]).is_ok());
+    assert!(check_counts("cortex-m3", "sta2-i32f32", &[28_000, 28_381]).unwrap_err().contains("budget"));
+    assert!(check_counts("cortex-m3", "sta2-i32f32", &[26_000, 28_000]).unwrap_err().contains("spread"));
+    assert!(check_counts("cortex-m3", "sta2-f32", &[12_000, 18_000]).is_ok());
+    assert!(check_counts("cortex-m9", "sta2-f32", &[1]).unwrap_err().contains("no budget"));
+    assert!(
+        check_counts("cortex-m0", "ota2-i32f32-stress", &[400_000, 443_000]).unwrap_err().contains("spread")
+    );
+    let all = "ticks 3000 saturated 852 tracker-guard 749 optimizer-guard 744 measurement-fault 99 \
+               reference-fault 3 holding 72 neutral 30";
+    let good = format!("stress sta2-i32f32-stress {all}\nstress ota2-i32f32-stress {all}\n");
+    assert!(check_stress_conditions("cortex-m3", &good).is_ok());
+    let no_guard = good.replace("optimizer-guard 744", "optimizer-guard 0");
+    assert!(check_stress_conditions("cortex-m3", &no_guard).unwrap_err().contains("optimizer-guard"));
+    let always = good.replacen("saturated 852", "saturated 3000", 1);
+    assert!(check_stress_conditions("cortex-m3", &always).unwrap_err().contains("saturated"));
 }

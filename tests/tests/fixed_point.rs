@@ -3,7 +3,7 @@
 //!
 //! - STA2 and OTA2 in I32F32 (`--precision i32f32`) stay bounded, never saturate, and their RMS
 //!   errors are within 1e-4 (relative) of f64's on the nominal and the uncertain scenario (measured:
-//!   4e-7 nominal, 1.4e-5 uncertain).
+//!   5e-8 nominal, 1.7e-7 uncertain; 4e-7 and 1.4e-5 before the step was divided last).
 //! - The ranges of every signal and weight in f64 runs (`cargo test --test fixed_point -- --nocapture`
 //!   prints them) fit I32F32 with a margin; they do not all fit I16F16 (`|phi|^2` and the step).
 //! - What fixed point can and cannot carry, with numbers: the exact state Q-function at Ts = 1 ms

@@ -23,6 +23,7 @@ use adaptrack::fixed_point::Fix64;
 use adaptrack::{Algorithm, Mode, Scalar, Status, TickReport, WingController, presets};
 use nalgebra::SVector;
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 const WARM_UP: usize = 50;
 
@@ -102,7 +103,7 @@ fn check_tick(r: &TickReport<Fix64, 1>, c: &WingController<Fix64>) -> Result<(),
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, rng_seed: RngSeed::Fixed(3), .. ProptestConfig::default() })]
 
     #[test]
     fn an_edge_tick_saturates_visibly_and_never_wraps(mode in mode(), (entries, reference) in input()) {
@@ -138,7 +139,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 64, rng_seed: RngSeed::Fixed(4), .. ProptestConfig::default() })]
 
     #[test]
     fn runs_of_edge_ticks_keep_every_invariant(

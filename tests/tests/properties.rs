@@ -9,6 +9,7 @@ use adaptrack::safety::CommandRange;
 use adaptrack::{Algorithm, Controller, Mode, Status, WingConfig, WingController, presets};
 use nalgebra::{RealField, SVector};
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
 
 const LIMIT: f64 = 20.0;
 
@@ -63,7 +64,7 @@ fn wild() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, rng_seed: RngSeed::Fixed(1), .. ProptestConfig::default() })]
 
     #[test]
     fn arbitrary_inputs_never_break_the_invariants_f64(
@@ -115,7 +116,7 @@ fn closed_loop(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: RngSeed::Fixed(2), .. ProptestConfig::default() })]
 
     /// Bursts of bad samples during the first 1.5 s, then 3 s of clean samples: the final second
     /// tracks within 0.5 deg of what the same controller does with no bad samples at all.

@@ -39,16 +39,17 @@ use std::time::Instant;
 /// Instruction budget of one tick on the Cortex-M4F, per run: the worst tick measured (net of
 /// the markers) plus 2 %, rounded up. Update this table after a core change (the test prints the
 /// measured figures); docs/BENCHMARKS.md quotes them. Measured at opt-level 3 on the core with the
-/// `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for the RLS covariances),
+/// `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for the RLS covariances), the
+/// gradient step's factor divided last,
 /// all seven runs in one firmware:
 ///
 /// | run | cheapest | worst measured | spread | budget |
 /// | --- | ---: | ---: | ---: | ---: |
 /// | sta1 | 854 | 871 | 1.95 % | 889 |
 /// | sta2 | 853 | 870 | 1.95 % | 888 |
-/// | ota1 | 1 811 | 1 847 | 1.95 % | 1 884 |
-/// | ota2 | 1 817 | 1 853 | 1.94 % | 1 891 |
-/// | critic8x8 | 3 527 | 3 561 | 0.95 % | 3 633 |
+/// | ota1 | 1 800 | 1 836 | 1.96 % | 1 873 |
+/// | ota2 | 1 799 | 1 835 | 1.96 % | 1 872 |
+/// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 |
 /// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 |
 /// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 |
 ///
@@ -57,9 +58,9 @@ use std::time::Instant;
 const BUDGETS: [(&str, u64); 7] = [
     ("sta1", 889),
     ("sta2", 888),
-    ("ota1", 1_884),
-    ("ota2", 1_891),
-    ("critic8x8", 3_633),
+    ("ota1", 1_873),
+    ("ota2", 1_872),
+    ("critic8x8", 3_637),
     ("rls-sta", 4_915),
     ("rls-ota", 29_880),
 ];

@@ -1,0 +1,232 @@
+//! The timing stress run of the fixed-point firmware: the conditions of the Cortex-M4F timing
+//! runs (`firmware-timing/`, issue 6) for any scalar of the core, so that the instruction counts
+//! of the FPU-less builds also cover saturation, the `H_cc` guard firing and bad input.
+//!
+//! Three segments of [`SEGMENT_TICKS`] ticks, each with a fresh controller (the robust preset,
+//! Algorithm 2, built in `f64` and converted with `ControllerConfig::cast` as everywhere else):
+//! - **steady**: the nominal wing and reference, limits that never act;
+//! - **saturation**: actuator limits `+-`[`TIGHT_LIMIT`], which clip most of the transient;
+//! - **guard**: the wing at rest, then a [`WING_STEP_DEG`] step at tick [`STEP_AT`], with raised
+//!   guards (the tracker's at [`TRACKER_GUARD`], just under its initial control entry 1; the state
+//!   critic's at [`OPTIMIZER_GUARD`] with its control entry at twice that, tiny weights Q and R and
+//!   a weak initial roll feedback, so that its control entry falls through the guard) and critic
+//!   updates that fail the guard committed, so that the guard fires.
+//!
+//! Every segment has the same bad-input schedule ([`fault_at`]): single non-finite samples (NaR in
+//! fixed point, NaN or an infinity in `f32`), a 30-tick burst (20 held, 10 neutral) and a
+//! non-finite reference. The numbers are firmware-timing's, so the two measure the same thing.
+
+use adaptrack::safety::{ActuatorConfig, CommandRange};
+use adaptrack::{
+    Algorithm, ConfigError, Mode, Scalar, Status, TickReport, WingConfig, WingController, presets,
+};
+use nalgebra::{SMatrix, SVector};
+
+/// Ticks per segment (1 s at 1 kHz).
+pub const SEGMENT_TICKS: u32 = 1_000;
+
+/// The actuator limit of the steady and guard segments: above any command of the runs.
+pub const WIDE_LIMIT: f64 = 1.0e3;
+
+/// The actuator limit of the saturation segment.
+pub const TIGHT_LIMIT: f64 = 10.0;
+
+/// The tracker critic's guard in the guard segment.
+pub const TRACKER_GUARD: f64 = 0.99;
+
+/// The state critic's guard in the guard segment (its control entry starts at twice this).
+pub const OPTIMIZER_GUARD: f64 = 1.0e-8;
+
+/// The optimizer's initial gain on the tracked state in the guard segment.
+pub const OPTIMIZER_INITIAL_GAIN: f64 = -0.2;
+
+/// The state critic's weights Q and R (scaled identities) in the guard segment.
+pub const GUARD_SEGMENT_WEIGHT: f64 = 1.0e-6;
+
+/// The tick of the guard segment's reference step.
+pub const STEP_AT: u32 = 200;
+
+/// The guard segment's reference step, degrees.
+pub const WING_STEP_DEG: f64 = 20.0;
+
+/// The segments, in the order they run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Segment {
+    /// Nominal learning.
+    Steady,
+    /// Tight actuator limits.
+    Saturation,
+    /// Raised guards.
+    Guard,
+}
+
+impl Segment {
+    /// Every segment, in order.
+    pub const ALL: [Segment; 3] = [Segment::Steady, Segment::Saturation, Segment::Guard];
+}
+
+/// What a tick's input is made to be.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Fault {
+    /// The plant's measurement and the reference.
+    None,
+    /// Entry `index` of the measurement replaced by `value` (NaN or an infinity, NaR in fixed point).
+    Measurement {
+        /// Which state.
+        index: usize,
+        /// The bad value, converted with `Scalar::from_f64`.
+        value: f64,
+    },
+    /// The reference replaced by NaN (NaR).
+    Reference,
+}
+
+/// The bad-input schedule of every segment, by tick within the segment (firmware-timing's).
+pub fn fault_at(k: u32, tracked: usize) -> Fault {
+    match k {
+        600 => Fault::Measurement { index: 1, value: f64::NAN },
+        650 => Fault::Measurement { index: tracked, value: f64::INFINITY },
+        700 => Fault::Measurement { index: 0, value: f64::NEG_INFINITY },
+        750..780 => Fault::Measurement { index: 2, value: f64::NAN },
+        850 => Fault::Reference,
+        _ => Fault::None,
+    }
+}
+
+/// The configuration of one segment for `mode`, in `T`.
+pub fn segment_config<T: Scalar>(mode: Mode, segment: Segment) -> WingConfig<T> {
+    let mut config = presets::wing_robust::<f64>(mode, Algorithm::Modified);
+    let limit = if segment == Segment::Saturation { TIGHT_LIMIT } else { WIDE_LIMIT };
+    config.actuator = ActuatorConfig {
+        limits: Some(CommandRange {
+            lower: SVector::<f64, 1>::new(-limit),
+            upper: SVector::<f64, 1>::new(limit),
+        }),
+        ..ActuatorConfig::unlimited()
+    };
+    if segment == Segment::Guard {
+        config.tracker.learning.control_guard = TRACKER_GUARD;
+        config.tracker.learning.reject_guard_failure = false;
+        let optimizer = &mut config.optimizer;
+        optimizer.learning.control_guard = OPTIMIZER_GUARD;
+        optimizer.learning.reject_guard_failure = false;
+        optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
+        optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
+        if let Some(cc) = optimizer.initial_critic.get_mut((5, 5)) {
+            *cc = 2.0 * OPTIMIZER_GUARD;
+        }
+        if let Some(k) = optimizer.initial_gain.get_mut(config.tracker.tracked_state) {
+            *k = OPTIMIZER_INITIAL_GAIN;
+        }
+    }
+    config.cast::<T>()
+}
+
+/// How many ticks of the stress run showed each condition (each must be above zero and below the
+/// tick count for the measurement to cover it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StressCounts {
+    /// Ticks run.
+    pub ticks: u32,
+    /// Ticks with [`Status::SATURATED`].
+    pub saturated: u32,
+    /// Ticks with [`Status::TRACKER_GUARD`].
+    pub tracker_guard: u32,
+    /// Ticks with [`Status::OPTIMIZER_GUARD`].
+    pub optimizer_guard: u32,
+    /// Ticks with [`Status::MEASUREMENT_FAULT`].
+    pub measurement_fault: u32,
+    /// Ticks with [`Status::REFERENCE_FAULT`].
+    pub reference_fault: u32,
+    /// Ticks with [`Status::HOLDING`].
+    pub holding: u32,
+    /// Ticks with [`Status::NEUTRAL`].
+    pub neutral: u32,
+}
+
+impl StressCounts {
+    fn record(&mut self, status: Status) {
+        let count = |flag: Status| u32::from(status.contains(flag));
+        self.ticks += 1;
+        self.saturated += count(Status::SATURATED);
+        self.tracker_guard += count(Status::TRACKER_GUARD);
+        self.optimizer_guard += count(Status::OPTIMIZER_GUARD);
+        self.measurement_fault += count(Status::MEASUREMENT_FAULT);
+        self.reference_fault += count(Status::REFERENCE_FAULT);
+        self.holding += count(Status::HOLDING);
+        self.neutral += count(Status::NEUTRAL);
+    }
+}
+
+/// Runs the three segments for `mode`, calling `tick` for each controller tick (the firmware puts
+/// its instruction-count markers around it).
+pub fn run_stress<T: Scalar>(
+    mode: Mode,
+    mut tick: impl FnMut(&mut WingController<T>, &SVector<T, 5>, T) -> TickReport<T, 1>,
+) -> Result<StressCounts, ConfigError> {
+    let mut counts = StressCounts::default();
+    for segment in Segment::ALL {
+        let mut controller = WingController::<T>::try_new(segment_config::<T>(mode, segment))?;
+        let tracked = controller.config().tracker.tracked_state;
+        let mut wing = if segment == Segment::Guard {
+            flexwing::Wing::new(flexwing::A_PAPER, flexwing::B_PAPER, [0.0; flexwing::STATES])
+        } else {
+            flexwing::Wing::nominal()
+        };
+        for k in 0..SEGMENT_TICKS {
+            let t = f64::from(k) * flexwing::TS_PAPER;
+            let reference_deg = if segment == Segment::Guard {
+                flexwing::reference::step_deg(t, f64::from(STEP_AT) * flexwing::TS_PAPER, WING_STEP_DEG)
+            } else {
+                flexwing::reference::nominal_deg(t)
+            };
+            let state = wing.state();
+            let mut x = SVector::<T, 5>::from_fn(|i, _| T::from_f64(state.get(i).copied().unwrap_or(0.0)));
+            let mut reference = T::from_f64(reference_deg * flexwing::RAD_PER_DEG);
+            match fault_at(k, tracked) {
+                Fault::None => {}
+                Fault::Measurement { index, value } => {
+                    if let Some(slot) = x.get_mut(index) {
+                        *slot = T::from_f64(value);
+                    }
+                }
+                Fault::Reference => reference = T::from_f64(f64::NAN),
+            }
+            let report = tick(&mut controller, &x, reference);
+            counts.record(report.status);
+            wing.step(report.command.get(0).copied().unwrap_or_else(T::zero).to_f64());
+        }
+    }
+    Ok(counts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use adaptrack::fixed_point::Fix64;
+
+    /// On the host, in I32F32 and f32: every condition occurs, on some ticks and not on all.
+    #[test]
+    fn every_condition_occurs_in_both_scalars() {
+        for mode in [Mode::TrackerOnly, Mode::TrackerAndOptimizer] {
+            let fixed = run_stress::<Fix64>(mode, |c, x, r| c.tick(x, r)).unwrap();
+            let float = run_stress::<f32>(mode, |c, x, r| c.tick(x, r)).unwrap();
+            for counts in [fixed, float] {
+                assert_eq!(counts.ticks, 3 * SEGMENT_TICKS);
+                let mut seen = [
+                    counts.saturated,
+                    counts.tracker_guard,
+                    counts.measurement_fault,
+                    counts.reference_fault,
+                    counts.holding,
+                    counts.neutral,
+                ]
+                .to_vec();
+                if mode == Mode::TrackerAndOptimizer {
+                    seen.push(counts.optimizer_guard);
+                }
+                assert!(seen.iter().all(|&n| n > 0 && n < counts.ticks), "{mode:?}: {counts:?}");
+            }
+        }
+    }
+}
