@@ -98,14 +98,15 @@ pub struct CriticSettings<T> {
 }
 
 impl<T: Scalar> CriticSettings<T> {
-    /// The factor `eta delta` of a gradient step, with `eta = rate * rate_scale`, divided by
-    /// `1 + norm2` when normalised (`norm2` is `|phi|^2`, or `|z|^4` for Algorithm 1).
+    /// The factor `eta delta` of a gradient step (module docs), computed as
+    /// `rate * rate_scale * delta`, divided by `1 + norm2` when normalised (`norm2` is `|phi|^2`,
+    /// or `|z|^4` for Algorithm 1), so that `eta = rate * rate_scale / (1 + norm2)`.
     ///
-    /// The division comes last, so that the factor keeps its relative precision when `eta` is
-    /// tiny: in fixed point, `eta` alone would be rounded to the format's resolution first (I32F32:
-    /// 2.3e-10 against a normalised rate of 4e-9 after a 70 degree reference jump, a 3 % error in
-    /// the step; `tests/tests/fixed_properties.rs` found it). For floats the two orders differ in
-    /// the last bit only.
+    /// The division comes last, so that the factor keeps its relative precision when the
+    /// normalised step `eta` is tiny: computed on its own, in fixed point, `eta` would be rounded
+    /// to a multiple of the format's resolution first (I32F32: 2.3e-10, against an `eta` of 4e-9
+    /// after a 70 degree reference jump, a 3 % error in the step; `tests/tests/fixed_properties.rs`
+    /// found it). For floats the two orders differ in the last bits only.
     #[inline]
     pub(crate) fn step(&self, rate_scale: T, td_error: T, norm2: T) -> T {
         let scaled = self.rate * rate_scale * td_error;

@@ -159,9 +159,10 @@ impl<F: FixedSigned> Mul for Fixed<F> {
 /// Cortex-M3, the three divisions of the tracker's greedy gain took 11 428 to 12 472 instructions
 /// from one tick to the next. [`FixedDivision::checked_div_fixed_work`] is a restoring long
 /// division of the magnitudes, one quotient bit an iteration, a fixed number of iterations, with
-/// the conditional subtraction done by a mask: its result is the `fixed` crate's (the quotient
-/// truncated toward zero; `None` for a zero divisor or a quotient out of range), checked by the
-/// unit tests against exact integer arithmetic.
+/// the conditional subtraction done by a mask. Its result is the `fixed` crate's `checked_div`
+/// (the quotient truncated toward zero; `None` for a zero divisor or a quotient out of range),
+/// except that a quotient of exactly `F::MIN` gives `None` here (it is NaR either way): the unit
+/// tests compare the two bit for bit, and [`Fixed`]'s `/` against exact i128 arithmetic.
 pub trait FixedDivision: Sized {
     /// `self / rhs` truncated toward zero, or `None` if `rhs` is zero or the quotient does not fit.
     fn checked_div_fixed_work(self, rhs: Self) -> Option<Self>;
@@ -474,10 +475,6 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 512, rng_seed: RngSeed::Fixed(6), .. ProptestConfig::default() })]
-        /// Any two bit patterns: every operation returns either the real result to within one unit
-        /// in the last place, or NaR, and NaR exactly when the real result is out of range (or an
-        /// operand was NaR, or the divisor zero). Never a wrapped value. The reference is exact
-        /// integer arithmetic on the bits (i128).
         /// The fixed-work division gives the `fixed` crate's result bit for bit (`F::MIN`, NaR,
         /// counted as no result), in both formats.
         #[test]
@@ -495,6 +492,10 @@ mod tests {
             prop_assert_eq!(x.checked_div_fixed_work(y), reference, "{} / {}", x, y);
         }
 
+        /// Any two bit patterns: every operation returns either the real result to within one unit
+        /// in the last place, or NaR, and NaR exactly when the real result is out of range (or an
+        /// operand was NaR, or the divisor zero). Never a wrapped value. The reference is exact
+        /// integer arithmetic on the bits (i128).
         #[test]
         fn operations_are_exact_or_nar_never_wrapped(a in any::<i64>(), b in any::<i64>()) {
             let (x, y) = (Fixed(I32F32::from_bits(a)), Fixed(I32F32::from_bits(b)));

@@ -1,8 +1,10 @@
 //! Small fixed-size linear-algebra helpers shared by the learning loops.
 //!
-//! Everything here has a trip count fixed by the const-generic sizes and no early exit, so a tick
-//! that calls it does the same work whatever the data; element access goes through `get`, which
-//! cannot panic (the fallback is unreachable for in-range indices and optimises away).
+//! Everything here has a trip count fixed by the const-generic sizes and no early exit, so in the
+//! source a tick that calls it does the same work whatever the data. The compiler may still turn a
+//! select into a branch ([`commit_if_opaque`] says where it did); what the compiled tick does is
+//! measured by the timing tests (`tests/tests/timing_mcu.rs`). Element access goes through `get`,
+//! which cannot panic (the fallback is unreachable for in-range indices and optimises away).
 
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
@@ -47,7 +49,10 @@ pub(crate) fn entries<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, 
 }
 
 /// Overwrites `dst` with `src` if `cond`, entry by entry with a select, so that committing and
-/// keeping cost the same (a whole-matrix `if` compiles to a branch around a copy).
+/// keeping cost the same (a whole-matrix `if` compiles to a branch around a copy). In the timing
+/// firmware LLVM keeps it branch-free for the critics (up to 8 x 8) and the gains: the ticks that
+/// keep their weights cost no less than those that commit them (the runs' spread is under 2 %).
+/// Not so for the RLS covariances: see [`commit_if_opaque`].
 #[inline]
 pub(crate) fn commit_if<T: Scalar, const R: usize, const C: usize>(
     cond: bool,
@@ -65,15 +70,17 @@ pub(crate) fn commit_if<T: Scalar, const R: usize, const C: usize>(
 /// Size up to which [`commit_if_opaque`] uses the plain select of [`commit_if`].
 const SMALL_COMMIT: usize = 16;
 
-/// [`commit_if`] for the large matrices (the RLS covariances). There LLVM unswitches the loop on
-/// the loop-invariant condition into a branch around the copy, however the select is written:
-/// measured on the Cortex-M4F, a tick that kept its weights ran 381 (10 x 10 covariance) and
-/// 1 878 (21 x 21) instructions fewer than one that committed them, a 12 to 13 % spread. Here the
+/// [`commit_if`] for the RLS covariances (the learner's commit and `rls_step`'s reset). There
+/// LLVM unswitches the loop on the loop-invariant condition into a branch around the copy, however
+/// the select is written (`core::hint::select_unpredictable` compiles to the same): measured on
+/// the Cortex-M4F, a tick that kept its weights ran 381 instructions fewer than one that committed
+/// them with the 10 x 10 covariance (rls-sta, 3 297 at most) and 1 878 fewer with the 10 x 10 and
+/// 21 x 21 ones (rls-ota, 30 764 at most), whose ticks spread by 12 and 13 % in all. Here the
 /// table index goes through `core::hint::black_box` once, so the optimiser can neither branch on
 /// it nor fold the table into a select: every entry costs the same six instructions either way.
 ///
-/// Matrices of at most [`SMALL_COMMIT`] entries use [`commit_if`] (the timing tests check that
-/// they stay branch-free).
+/// Matrices of at most [`SMALL_COMMIT`] entries (the 1 x 1 placeholders of the loops without RLS)
+/// use [`commit_if`].
 #[inline]
 pub(crate) fn commit_if_opaque<T: Scalar, const R: usize, const C: usize>(
     cond: bool,

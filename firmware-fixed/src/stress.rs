@@ -14,7 +14,9 @@
 //!
 //! Every segment has the same bad-input schedule ([`fault_at`]): single non-finite samples (NaR in
 //! fixed point, NaN or an infinity in `f32`), a 30-tick burst (20 held, 10 neutral) and a
-//! non-finite reference. The numbers are firmware-timing's, so the two measure the same thing.
+//! non-finite reference. The segments, the numbers and the schedule are those of
+//! `adaptrack-timing-scenario` (`timing-scenario/`), which firmware-timing uses too, so the two
+//! measure the same thing.
 
 use adaptrack::safety::{ActuatorConfig, CommandRange};
 use adaptrack::{
@@ -22,76 +24,10 @@ use adaptrack::{
 };
 use nalgebra::{SMatrix, SVector};
 
-/// Ticks per segment (1 s at 1 kHz).
-pub const SEGMENT_TICKS: u32 = 1_000;
-
-/// The actuator limit of the steady and guard segments: above any command of the runs.
-pub const WIDE_LIMIT: f64 = 1.0e3;
-
-/// The actuator limit of the saturation segment.
-pub const TIGHT_LIMIT: f64 = 10.0;
-
-/// The tracker critic's guard in the guard segment.
-pub const TRACKER_GUARD: f64 = 0.99;
-
-/// The state critic's guard in the guard segment (its control entry starts at twice this).
-pub const OPTIMIZER_GUARD: f64 = 1.0e-8;
-
-/// The optimizer's initial gain on the tracked state in the guard segment.
-pub const OPTIMIZER_INITIAL_GAIN: f64 = -0.2;
-
-/// The state critic's weights Q and R (scaled identities) in the guard segment.
-pub const GUARD_SEGMENT_WEIGHT: f64 = 1.0e-6;
-
-/// The tick of the guard segment's reference step.
-pub const STEP_AT: u32 = 200;
-
-/// The guard segment's reference step, degrees.
-pub const WING_STEP_DEG: f64 = 20.0;
-
-/// The segments, in the order they run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Segment {
-    /// Nominal learning.
-    Steady,
-    /// Tight actuator limits.
-    Saturation,
-    /// Raised guards.
-    Guard,
-}
-
-impl Segment {
-    /// Every segment, in order.
-    pub const ALL: [Segment; 3] = [Segment::Steady, Segment::Saturation, Segment::Guard];
-}
-
-/// What a tick's input is made to be.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Fault {
-    /// The plant's measurement and the reference.
-    None,
-    /// Entry `index` of the measurement replaced by `value` (NaN or an infinity, NaR in fixed point).
-    Measurement {
-        /// Which state.
-        index: usize,
-        /// The bad value, converted with `Scalar::from_f64`.
-        value: f64,
-    },
-    /// The reference replaced by NaN (NaR).
-    Reference,
-}
-
-/// The bad-input schedule of every segment, by tick within the segment (firmware-timing's).
-pub fn fault_at(k: u32, tracked: usize) -> Fault {
-    match k {
-        600 => Fault::Measurement { index: 1, value: f64::NAN },
-        650 => Fault::Measurement { index: tracked, value: f64::INFINITY },
-        700 => Fault::Measurement { index: 0, value: f64::NEG_INFINITY },
-        750..780 => Fault::Measurement { index: 2, value: f64::NAN },
-        850 => Fault::Reference,
-        _ => Fault::None,
-    }
-}
+pub use adaptrack_timing_scenario::{
+    Fault, GUARD_SEGMENT_WEIGHT, OPTIMIZER_GUARD, OPTIMIZER_INITIAL_GAIN, SEGMENT_TICKS, STEP_AT, Segment,
+    TIGHT_LIMIT, TRACKER_GUARD, WIDE_LIMIT, WING_STEP_DEG, fault_at,
+};
 
 /// The configuration of one segment for `mode`, in `T`.
 pub fn segment_config<T: Scalar>(mode: Mode, segment: Segment) -> WingConfig<T> {

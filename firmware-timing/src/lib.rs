@@ -48,30 +48,10 @@ use adaptrack::{
 };
 use nalgebra::{SMatrix, SVector};
 
-/// Ticks per segment (1 s at 1 kHz).
-pub const SEGMENT_TICKS: u32 = 1_000;
-
-/// The actuator limit of the steady and guard segments, `|U_T| <= WIDE_LIMIT`: above any command
-/// the runs produce, so it never acts (but the saturation code runs, as in every segment).
-pub const WIDE_LIMIT: f32 = 1.0e3;
-
-/// The actuator limit of the saturation segment: the wing's commands reach about 45 in the
-/// transient, so this clips most of the segment and leaves a hundred-odd ticks unclipped. (With the
-/// default `LimitedLearning::Freeze` nothing is learned from a saturated transition.)
-pub const TIGHT_LIMIT: f32 = 10.0;
-
-/// The tracker critic's guard in the guard segment: its control entry starts at 1 and falls below
-/// this within the first few hundred ticks of every run.
-pub const TRACKER_GUARD: f32 = 0.99;
-
-/// The state critic's guard in the guard segment, and its control entry at the start (twice the
-/// guard): learning moves an entry this small below the guard within the segment.
-pub const OPTIMIZER_GUARD: f32 = 1.0e-8;
-
-/// The optimizer's initial gain on the tracked state in the guard segment (a weak roll feedback),
-/// so that the state critic's control entries move at all: with a zero gain the optimizer's
-/// command is zero and its critic's control row never changes.
-pub const OPTIMIZER_INITIAL_GAIN: f32 = -0.2;
+pub use adaptrack_timing_scenario::{
+    Fault, GUARD_SEGMENT_WEIGHT, OPTIMIZER_GUARD, OPTIMIZER_INITIAL_GAIN, SEGMENT_TICKS, STEP_AT, Segment,
+    TIGHT_LIMIT, TRACKER_GUARD, WIDE_LIMIT, WING_STEP_DEG, fault_at,
+};
 
 /// States of the 8 x 8 run's plant.
 pub const CHAIN_STATES: usize = 7;
@@ -81,11 +61,6 @@ pub const CHAIN_TRACKED: usize = 5;
 
 /// The 8 x 8 run's reference step in the guard segment.
 pub const CHAIN_STEP: f32 = 0.2;
-
-/// The state critic's weights Q and R (scaled identities) in the guard segment: small enough that
-/// the Bellman target is dominated by the critic's own values, so that under Algorithm 1 too its
-/// control entry can fall (with the paper's weights the target's cost term keeps it rising).
-pub const GUARD_SEGMENT_WEIGHT: f32 = 1.0e-6;
 
 /// The `rls` runs' initial state-critic covariance `P_0 = p0 I`, instead of the preset's 1e10 (its
 /// trace bound stays 1e6 p0). In `f32` the preset's state critic does not learn: from
@@ -163,7 +138,7 @@ impl Run {
     pub fn tight_limit(self) -> f32 {
         match self {
             Run::Critic8x8 => CHAIN_TIGHT_LIMIT,
-            _ => TIGHT_LIMIT,
+            _ => TIGHT_LIMIT as f32,
         }
     }
 
@@ -171,7 +146,7 @@ impl Run {
     pub fn limit(self, segment: Segment) -> f32 {
         match segment {
             Segment::Saturation => self.tight_limit(),
-            Segment::Steady | Segment::Guard => WIDE_LIMIT,
+            Segment::Steady | Segment::Guard => WIDE_LIMIT as f32,
         }
     }
 
@@ -179,36 +154,11 @@ impl Run {
     pub fn has_optimizer(self) -> bool {
         self.mode().0 == Mode::TrackerAndOptimizer
     }
-}
 
-/// The three segments of every run, in order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Segment {
-    /// The robust preset, limits that never act: transient and steady learning.
-    Steady,
-    /// Tight limits: saturated ticks and unsaturated ones.
-    Saturation,
-    /// Raised guards: ticks before and after `H_cc` falls below the guard.
-    Guard,
-}
-
-impl Segment {
-    /// Every segment, in order.
-    pub const ALL: [Segment; 3] = [Segment::Steady, Segment::Saturation, Segment::Guard];
-
-    /// The name printed by the firmware and used by the tests.
-    pub fn label(self) -> &'static str {
-        match self {
-            Segment::Steady => "steady",
-            Segment::Saturation => "saturation",
-            Segment::Guard => "guard",
-        }
-    }
-
-    /// The flags this segment of `run` must show on some ticks and not on others (so that the
+    /// The flags one segment of this run must show on some ticks and not on others (so that the
     /// measurement is not vacuous), besides the bad-input flags every segment shows.
-    pub fn condition(self, run: Run) -> Status {
-        match (self, run.has_optimizer()) {
+    pub fn condition(self, segment: Segment) -> Status {
+        match (segment, self.has_optimizer()) {
             (Segment::Steady, _) => Status::NONE,
             (Segment::Saturation, _) => Status::SATURATED,
             (Segment::Guard, false) => Status::TRACKER_GUARD,
@@ -227,36 +177,6 @@ pub const FAULT_FLAGS: [Status; 5] = [
     Status::NEUTRAL,
     Status::LEARNING_SKIPPED,
 ];
-
-/// What the input of a tick is made to be, on top of the plant's measurement.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Fault {
-    /// The plant's measurement and the reference, unchanged.
-    None,
-    /// Entry `index` of the measurement replaced by `value` (NaN or an infinity).
-    Measurement {
-        /// Which state.
-        index: usize,
-        /// The bad value.
-        value: f32,
-    },
-    /// The reference replaced by NaN.
-    Reference,
-}
-
-/// The fault schedule of every segment, by tick within the segment: single bad samples (NaN,
-/// +inf in the tracked state, -inf), a 30-tick NaN burst (the hold time is 20 ticks, so 20 held
-/// and 10 neutral), and one NaN reference.
-pub fn fault_at(k: u32, tracked: usize) -> Fault {
-    match k {
-        600 => Fault::Measurement { index: 1, value: f32::NAN },
-        650 => Fault::Measurement { index: tracked, value: f32::INFINITY },
-        700 => Fault::Measurement { index: 0, value: f32::NEG_INFINITY },
-        750..780 => Fault::Measurement { index: 2, value: f32::NAN },
-        850 => Fault::Reference,
-        _ => Fault::None,
-    }
-}
 
 /// Actuator limits `[-limit, limit]`, no rate limit.
 fn limits(limit: f32) -> ActuatorConfig<f32, 1> {
@@ -328,18 +248,18 @@ fn raise_guards<
 >(
     config: &mut ControllerConfig<f32, N, 1, D, NE, NC, NS, DE>,
 ) {
-    config.tracker.learning.control_guard = TRACKER_GUARD;
+    config.tracker.learning.control_guard = TRACKER_GUARD as f32;
     config.tracker.learning.reject_guard_failure = false;
     let optimizer = &mut config.optimizer;
-    optimizer.learning.control_guard = OPTIMIZER_GUARD;
+    optimizer.learning.control_guard = OPTIMIZER_GUARD as f32;
     optimizer.learning.reject_guard_failure = false;
-    optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
-    optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
+    optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT as f32;
+    optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT as f32;
     if let Some(cc) = optimizer.initial_critic.get_mut((N, N)) {
-        *cc = 2.0 * OPTIMIZER_GUARD;
+        *cc = 2.0 * OPTIMIZER_GUARD as f32;
     }
     if let Some(k) = optimizer.initial_gain.get_mut(config.tracker.tracked_state) {
-        *k = OPTIMIZER_INITIAL_GAIN;
+        *k = OPTIMIZER_INITIAL_GAIN as f32;
     }
 }
 
@@ -382,12 +302,6 @@ pub trait Plant<const N: usize> {
     /// The reference for the tracked state at tick `k` (the tracked state's units).
     fn reference(&self, k: u32) -> f32;
 }
-
-/// Tick of the guard segment at which its reference steps (the plant is at rest before it).
-pub const STEP_AT: u32 = 200;
-
-/// The wing's reference step in the guard segment, degrees.
-pub const WING_STEP_DEG: f64 = 20.0;
 
 /// The paper's wing (f64, Ts = 1 ms).
 #[derive(Clone, Copy, Debug)]
@@ -553,7 +467,7 @@ pub fn drive<const N: usize, C: RunController<N>, P: Plant<N>>(
             Fault::None => {}
             Fault::Measurement { index, value } => {
                 if let Some(slot) = x.get_mut(index) {
-                    *slot = value;
+                    *slot = value as f32;
                 }
             }
             Fault::Reference => reference = f32::NAN,
@@ -683,7 +597,7 @@ mod tests {
                         problems.push(format!("{name}: no tick with {flag}"));
                     }
                 }
-                let condition = segment.condition(run);
+                let condition = run.condition(segment);
                 for (flag, _) in Status::ALL.iter().filter(|(f, _)| condition.contains(*f)) {
                     let n = t.count(*flag);
                     // On some ticks and not on others, by a margin (guards only fire on learning ticks).

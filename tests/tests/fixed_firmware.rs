@@ -10,8 +10,9 @@
 //! `cd tools/icount-plugin && cargo build --release`) it also counts every tick's instructions and
 //! checks each run's dearest tick against its budget ([`BUDGETS`]) and every I32F32 run's spread
 //! against 5 % ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad input)
-//! included ([`STRESS_CONDITIONS`] checks that each condition occurred); without the plugin that part is
-//! skipped with a message, unless `ADAPTRACK_REQUIRE_ICOUNT=1` (CI sets it) makes it a failure.
+//! included; without the plugin the counts are skipped with a message, unless
+//! `ADAPTRACK_REQUIRE_ICOUNT=1` (CI sets it) makes it a failure. That each stress condition occurred
+//! ([`STRESS_CONDITIONS`]) is checked with or without the plugin.
 //!
 //! Needs `qemu-system-arm` and the two targets (`scripts/ci-fixed.sh` installs them). Fails with a
 //! clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
@@ -36,7 +37,7 @@ const BOARDS: [(&str, &str, &str); 2] =
 /// own cost subtracted), per core. I32F32: the measured worst plus 2 %, rounded up (its work does
 /// not depend on the data, see [`MAX_FIXED_SPREAD`]); soft-float `f32`: about 10 % above the
 /// measured worst, as compiler-builtins' soft-float routines take data-dependent paths (their
-/// spread, 10 to 27 %, is printed, not asserted). Measured figures: firmware-fixed/README.md.
+/// spread over all ticks, 14 to 30 %, is printed, not asserted). Measured figures: firmware-fixed/README.md.
 const BUDGETS: [(&str, &str, u64); 12] = [
     ("cortex-m0", "sta2-i32f32", 156_936),
     ("cortex-m0", "ota2-i32f32", 452_194),
@@ -345,10 +346,12 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budge
         if have_plugin {
             for (name, ticks) in per_run_counts(&stdout, &counts) {
                 let (lo, hi) = (*ticks.iter().min().unwrap(), *ticks.iter().max().unwrap());
-                let mean = ticks.iter().sum::<u64>() as f64 / ticks.len() as f64;
+                // The mean over the ticks after the first (which learns nothing), as the docs quote it.
+                let after_first = ticks.get(1..).unwrap_or(&[]);
+                let mean = after_first.iter().sum::<u64>() as f64 / after_first.len().max(1) as f64;
                 let spread = (hi - lo) as f64 / hi as f64;
                 println!(
-                    "{cpu} {name:<12} ticks {:>5}: min {lo:>7} mean {mean:>9.0} max {hi:>7} spread {:.1}%",
+                    "{cpu} {name:<12} ticks {:>5}: min {lo:>7} mean {mean:>9.0} max {hi:>7} spread {:.2}%",
                     ticks.len(),
                     100.0 * spread
                 );
