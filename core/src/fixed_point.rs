@@ -180,8 +180,9 @@ macro_rules! fixed_division_impl {
                 // The dividend |a| 2^FRAC as two words: high (< 2^(WIDTH - FRAC)) and low.
                 let high = a >> (WIDTH - $frac);
                 let low = a << $frac;
-                // The quotient fits in WIDTH bits iff high < d (false for d = 0). The remainder
-                // stays below d <= 2^(WIDTH - 1), so shifting it left by one cannot overflow.
+                // The quotient fits in WIDTH bits iff high < d (false for d = 0). When it does, the
+                // remainder stays below d <= 2^(WIDTH - 1), so shifting it left by one loses no bit;
+                // when it does not, bits shift out harmlessly and the result is discarded.
                 let fits = high < d;
                 // One word holds the dividend's low bits not yet brought down (at the top) and the
                 // quotient bits found so far (at the bottom): each step moves both along by one.
@@ -463,6 +464,15 @@ mod tests {
                 assert_eq!(x.checked_div_fixed_work(y), reference, "{x} / {y}");
             }
         }
+        let edges =
+            [i32::MAX, i32::MIN + 1, 1, -1, 0, 1 << 16, -(1 << 16), 1 << 15, 3 << 16, 1 << 30, -(1 << 30)];
+        for a in edges {
+            for b in edges {
+                let (x, y) = (I16F16::from_bits(a), I16F16::from_bits(b));
+                let reference = x.checked_div(y).filter(|q| *q != I16F16::MIN);
+                assert_eq!(x.checked_div_fixed_work(y), reference, "{x} / {y}");
+            }
+        }
     }
 
     #[test]
@@ -485,7 +495,9 @@ mod tests {
             let (x, y) = (I32F32::from_bits(a), I32F32::from_bits(b));
             let reference = x.checked_div(y).filter(|q| *q != I32F32::MIN);
             prop_assert_eq!(x.checked_div_fixed_work(y), reference, "{} / {}", x, y);
-            let (a, b) = ((a >> 32) as i32, (b >> 32) as i32);
+            // I16F16 operands of their own: full range, or small (the `small` shifts above would
+            // leave an I16F16 divisor of 0 or -1 only).
+            let (a, b) = if small { ((a >> 8) as i32, (b >> 8) as i32) } else { ((a >> 32) as i32, (b >> 32) as i32) };
             prop_assume!(a != i32::MIN && b != i32::MIN);
             let (x, y) = (I16F16::from_bits(a), I16F16::from_bits(b));
             let reference = x.checked_div(y).filter(|q| *q != I16F16::MIN);

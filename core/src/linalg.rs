@@ -79,16 +79,17 @@ const SMALL_COMMIT: usize = 16;
 /// table index goes through `core::hint::black_box` once, so the optimiser can neither branch on
 /// it nor fold the table into a select: every entry costs the same six instructions either way.
 ///
-/// Matrices of at most [`SMALL_COMMIT`] entries (the 1 x 1 placeholders of the loops without RLS)
-/// use [`commit_if`].
+/// Matrices of at most [`SMALL_COMMIT`] (16) entries, such as the 1 x 1 placeholders of the loops
+/// without RLS, use [`commit_if`].
 #[inline]
 pub(crate) fn commit_if_opaque<T: Scalar, const R: usize, const C: usize>(
     cond: bool,
     dst: &mut SMatrix<T, R, C>,
     src: &SMatrix<T, R, C>,
 ) {
-    if R * C <= SMALL_COMMIT {
-        // A compile-time choice: the 1 x 1 placeholders of the loops without RLS.
+    if const { R * C <= SMALL_COMMIT } {
+        // A compile-time choice: the 1 x 1 placeholders of the loops without RLS, and any
+        // covariance of at most 16 entries.
         commit_if(cond, dst, src);
         return;
     }

@@ -48,7 +48,8 @@ pub fn segment_config<T: Scalar>(mode: Mode, segment: Segment) -> WingConfig<T> 
         optimizer.learning.reject_guard_failure = false;
         optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
         optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT;
-        if let Some(cc) = optimizer.initial_critic.get_mut((5, 5)) {
+        // The state critic's control entry: D = N + 1 for the wing's one control.
+        if let Some(cc) = optimizer.initial_critic.get_mut((flexwing::STATES, flexwing::STATES)) {
             *cc = 2.0 * OPTIMIZER_GUARD;
         }
         if let Some(k) = optimizer.initial_gain.get_mut(config.tracker.tracked_state) {
