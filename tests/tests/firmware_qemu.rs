@@ -15,10 +15,10 @@
 //! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci-firmware.sh`
 //! installs both). Fails with a clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
 
+use adaptrack_tests::inner::{cargo, describe, qemu_available, repo, run};
 use std::collections::BTreeMap;
-use std::ffi::OsString;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::PathBuf;
+use std::process::Output;
 use std::time::Instant;
 
 use host_sim::metrics::summarize;
@@ -31,69 +31,12 @@ const BUILD_TIMEOUT_S: u32 = 1200;
 const RUN_TIMEOUT_S: u32 = 120;
 
 fn firmware_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("firmware-template")
-}
-
-/// The cargo that runs this test (same toolchain), or `cargo` from PATH.
-fn cargo() -> OsString {
-    std::env::var_os("CARGO")
-        .or_else(|| option_env!("CARGO").map(OsString::from))
-        .unwrap_or_else(|| "cargo".into())
-}
-
-/// True for variables of the outer cargo run that must not leak into the firmware's own build:
-/// target dir, target triple, flags, wrappers, profiles and the per-crate variables cargo sets for
-/// this test. Registry, network, home and terminal settings are kept.
-fn is_outer_build_var(name: &str) -> bool {
-    const KEEP: &[&str] =
-        &["CARGO_HOME", "CARGO_NET_", "CARGO_HTTP_", "CARGO_REGISTRIES_", "CARGO_REGISTRY_", "CARGO_TERM_"];
-    const DROP: &[&str] = &[
-        "RUSTFLAGS",
-        "RUSTDOCFLAGS",
-        "RUSTC_WORKSPACE_WRAPPER",
-        "CARGO",
-        "CARGO_MAKEFLAGS",
-        "MAKEFLAGS",
-        "MFLAGS",
-    ];
-    if DROP.contains(&name) || name.starts_with("__CARGO") {
-        return true;
-    }
-    name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
+    repo().join("firmware-template")
 }
 
 /// `timeout <secs> cargo <args>` in `firmware-template/`, with the outer build's variables removed.
 fn firmware_cargo(secs: u32, args: &[&str]) -> Output {
-    let mut cmd = Command::new("timeout");
-    cmd.arg("--kill-after=10").arg(secs.to_string()).arg(cargo()).args(args);
-    cmd.current_dir(firmware_dir()).stdin(Stdio::null());
-    for (name, _) in std::env::vars_os() {
-        if name.to_str().is_some_and(is_outer_build_var) {
-            cmd.env_remove(&name);
-        }
-    }
-    cmd.output().unwrap_or_else(|e| panic!("could not start `timeout cargo {}`: {e}", args.join(" ")))
-}
-
-fn describe(what: &str, out: &Output) -> String {
-    let code = match out.status.code() {
-        Some(124) => "124 (timed out)".to_string(),
-        Some(c) => c.to_string(),
-        None => "killed by a signal".to_string(),
-    };
-    format!(
-        "{what} failed with status {code}\n--- stdout ---\n{}\n--- stderr ---\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn qemu_available() -> bool {
-    Command::new("qemu-system-arm")
-        .arg("--version")
-        .stdin(Stdio::null())
-        .output()
-        .is_ok_and(|o| o.status.success())
+    run(&firmware_dir(), secs, cargo(), args)
 }
 
 /// `key -> [value, bits...]` for every `key value [0xbits]` line.

@@ -17,10 +17,9 @@
 //! Needs `qemu-system-arm` and the two targets (`scripts/ci-fixed.sh` installs them). Fails with a
 //! clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
 
+use adaptrack_tests::inner::{cargo, describe, qemu_available, repo, run};
 use std::collections::BTreeMap;
-use std::ffi::OsString;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
 
 use host_sim::metrics::summarize;
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
@@ -125,70 +124,12 @@ fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
     Ok(())
 }
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
 fn firmware_dir() -> PathBuf {
-    root().join("firmware-fixed")
+    repo().join("firmware-fixed")
 }
 
 fn plugin() -> PathBuf {
-    root().join("tools/icount-plugin/target/release/libadaptrack_icount_plugin.so")
-}
-
-fn cargo() -> OsString {
-    std::env::var_os("CARGO")
-        .or_else(|| option_env!("CARGO").map(OsString::from))
-        .unwrap_or_else(|| "cargo".into())
-}
-
-/// Variables of the outer cargo run that must not leak into the firmware's own build.
-fn is_outer_build_var(name: &str) -> bool {
-    const KEEP: &[&str] =
-        &["CARGO_HOME", "CARGO_NET_", "CARGO_HTTP_", "CARGO_REGISTRIES_", "CARGO_REGISTRY_", "CARGO_TERM_"];
-    const DROP: &[&str] = &[
-        "RUSTFLAGS",
-        "RUSTDOCFLAGS",
-        "RUSTC_WORKSPACE_WRAPPER",
-        "CARGO",
-        "CARGO_MAKEFLAGS",
-        "MAKEFLAGS",
-        "MFLAGS",
-    ];
-    if DROP.contains(&name) || name.starts_with("__CARGO") {
-        return true;
-    }
-    name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
-}
-
-fn run_timeout(secs: u32, program: &OsString, args: &[&str], dir: &Path) -> Output {
-    let mut cmd = Command::new("timeout");
-    cmd.arg("--kill-after=10").arg(secs.to_string()).arg(program).args(args);
-    cmd.current_dir(dir).stdin(Stdio::null());
-    for (name, _) in std::env::vars_os() {
-        if name.to_str().is_some_and(is_outer_build_var) {
-            cmd.env_remove(&name);
-        }
-    }
-    cmd.output().unwrap_or_else(|e| panic!("could not start `timeout {program:?} {}`: {e}", args.join(" ")))
-}
-
-fn describe(what: &str, out: &Output) -> String {
-    format!(
-        "{what} failed with status {:?}\n--- stdout ---\n{}\n--- stderr ---\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn qemu_available() -> bool {
-    Command::new("qemu-system-arm")
-        .arg("--version")
-        .stdin(Stdio::null())
-        .output()
-        .is_ok_and(|o| o.status.success())
+    repo().join("tools/icount-plugin/target/release/libadaptrack_icount_plugin.so")
 }
 
 /// One `result NAME ticks N gains A B C rms R saturated S faults F` line.
@@ -238,8 +179,7 @@ fn elf(target: &str) -> PathBuf {
 }
 
 fn build(target: &str) {
-    let out =
-        run_timeout(BUILD_TIMEOUT_S, &cargo(), &["build", "--release", "--target", target], &firmware_dir());
+    let out = run(&firmware_dir(), BUILD_TIMEOUT_S, cargo(), &["build", "--release", "--target", target]);
     assert!(out.status.success(), "{}", describe(&format!("building firmware-fixed for {target}"), &out));
 }
 
@@ -263,7 +203,7 @@ fn qemu(target: &str, cpu: &str, machine: &str, counts: Option<&Path>) -> String
         args.extend(["-plugin", p.as_str()]);
     }
     args.extend(["-kernel", elf_s.as_str()]);
-    let out = run_timeout(RUN_TIMEOUT_S, &OsString::from("qemu-system-arm"), &args, &firmware_dir());
+    let out = run(&firmware_dir(), RUN_TIMEOUT_S, "qemu-system-arm", &args);
     assert!(out.status.success(), "{}", describe(&format!("firmware-fixed on QEMU {machine}"), &out));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }

@@ -29,10 +29,9 @@
 //! installs both). Fails with a clear message when QEMU is missing, unless
 //! `ADAPTRACK_SKIP_QEMU=1`.
 
+use adaptrack_tests::inner::{cargo, describe, repo, run};
 use std::collections::BTreeMap;
-use std::ffi::OsString;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::Instant;
 
@@ -92,65 +91,6 @@ mod bits {
     pub const TRACKER_GUARD: u16 = 1 << 7;
     pub const OPTIMIZER_GUARD: u16 = 1 << 8;
     pub const SATURATED: u16 = 1 << 13;
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// The cargo that runs this test (same toolchain), or `cargo` from PATH.
-fn cargo() -> OsString {
-    std::env::var_os("CARGO")
-        .or_else(|| option_env!("CARGO").map(OsString::from))
-        .unwrap_or_else(|| "cargo".into())
-}
-
-/// True for variables of the outer cargo run that must not leak into the inner builds (as in
-/// tests/tests/firmware_qemu.rs): target dir, target triple, flags, wrappers, profiles and the
-/// per-crate variables. Registry, network, home and terminal settings are kept.
-fn is_outer_build_var(name: &str) -> bool {
-    const KEEP: &[&str] =
-        &["CARGO_HOME", "CARGO_NET_", "CARGO_HTTP_", "CARGO_REGISTRIES_", "CARGO_REGISTRY_", "CARGO_TERM_"];
-    const DROP: &[&str] = &[
-        "RUSTFLAGS",
-        "RUSTDOCFLAGS",
-        "RUSTC_WORKSPACE_WRAPPER",
-        "CARGO",
-        "CARGO_MAKEFLAGS",
-        "MAKEFLAGS",
-        "MFLAGS",
-    ];
-    if DROP.contains(&name) || name.starts_with("__CARGO") {
-        return true;
-    }
-    name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
-}
-
-/// `timeout <secs> <program> <args>` in `dir`, with the outer build's variables removed.
-fn run(dir: &Path, secs: u32, program: impl Into<OsString>, args: &[&str]) -> Output {
-    let program = program.into();
-    let mut cmd = Command::new("timeout");
-    cmd.arg("--kill-after=10").arg(secs.to_string()).arg(&program).args(args);
-    cmd.current_dir(dir).stdin(Stdio::null());
-    for (name, _) in std::env::vars_os() {
-        if name.to_str().is_some_and(is_outer_build_var) {
-            cmd.env_remove(&name);
-        }
-    }
-    cmd.output().unwrap_or_else(|e| panic!("could not start `timeout {program:?} {}`: {e}", args.join(" ")))
-}
-
-fn describe(what: &str, out: &Output) -> String {
-    let code = match out.status.code() {
-        Some(124) => "124 (timed out)".to_string(),
-        Some(c) => c.to_string(),
-        None => "killed by a signal".to_string(),
-    };
-    format!(
-        "{what} failed with status {code}\n--- stdout ---\n{}\n--- stderr ---\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
 }
 
 /// One measured tick.
