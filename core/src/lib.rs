@@ -54,6 +54,7 @@ mod linalg;
 pub mod optimizer;
 pub mod presets;
 pub mod probing;
+pub mod qlqt;
 pub mod safety;
 pub mod scalar;
 pub mod snapshot;

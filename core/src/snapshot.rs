@@ -161,33 +161,33 @@ pub fn crc32(bytes: &[u8]) -> u32 {
 }
 
 /// FNV-1a (32-bit) over the configuration's fields, in declaration order.
-struct ConfigHasher<T> {
-    hash: u32,
+pub(crate) struct ConfigHasher<T> {
+    pub(crate) hash: u32,
     _scalar: core::marker::PhantomData<T>,
 }
 
 impl<T: SnapshotScalar> ConfigHasher<T> {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self { hash: 0x811C_9DC5, _scalar: core::marker::PhantomData }
     }
-    fn bytes(&mut self, bytes: &[u8]) {
+    pub(crate) fn bytes(&mut self, bytes: &[u8]) {
         for b in bytes {
             self.hash ^= u32::from(*b);
             self.hash = self.hash.wrapping_mul(0x0100_0193);
         }
     }
-    fn byte(&mut self, b: u8) {
+    pub(crate) fn byte(&mut self, b: u8) {
         self.bytes(&[b]);
     }
-    fn u32(&mut self, v: u32) {
+    pub(crate) fn u32(&mut self, v: u32) {
         self.bytes(&v.to_le_bytes());
     }
-    fn scalar(&mut self, v: T) {
+    pub(crate) fn scalar(&mut self, v: T) {
         let mut buf = [0u8; 16];
         v.write_le(&mut buf);
         self.bytes(buf.get(..T::BYTES).unwrap_or(&[]));
     }
-    fn matrix<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>)
+    pub(crate) fn matrix<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>)
     where
         T: nalgebra::Scalar,
     {
@@ -236,20 +236,23 @@ impl<T: SnapshotScalar> ConfigHasher<T> {
 }
 
 /// Writes scalars one after another into a byte slice.
-struct Writer<'a, T> {
+pub(crate) struct Writer<'a, T> {
     out: &'a mut [u8],
     at: usize,
     _scalar: core::marker::PhantomData<T>,
 }
 
-impl<T: SnapshotScalar + nalgebra::Scalar> Writer<'_, T> {
-    fn scalar(&mut self, v: T) {
+impl<'a, T: SnapshotScalar + nalgebra::Scalar> Writer<'a, T> {
+    pub(crate) fn new(out: &'a mut [u8]) -> Self {
+        Self { out, at: 0, _scalar: core::marker::PhantomData }
+    }
+    pub(crate) fn scalar(&mut self, v: T) {
         if let Some(dst) = self.out.get_mut(self.at..) {
             v.write_le(dst);
         }
         self.at += T::BYTES;
     }
-    fn matrix<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>) {
+    pub(crate) fn matrix<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>) {
         for v in m.iter() {
             self.scalar(*v);
         }
@@ -257,19 +260,22 @@ impl<T: SnapshotScalar + nalgebra::Scalar> Writer<'_, T> {
 }
 
 /// Reads scalars one after another from a byte slice.
-struct Reader<'a, T> {
+pub(crate) struct Reader<'a, T> {
     bytes: &'a [u8],
     at: usize,
     _scalar: core::marker::PhantomData<T>,
 }
 
-impl<T: SnapshotScalar + Scalar> Reader<'_, T> {
-    fn scalar(&mut self) -> T {
+impl<'a, T: SnapshotScalar + Scalar> Reader<'a, T> {
+    pub(crate) fn new(bytes: &'a [u8]) -> Self {
+        Self { bytes, at: 0, _scalar: core::marker::PhantomData }
+    }
+    pub(crate) fn scalar(&mut self) -> T {
         let v = self.bytes.get(self.at..).and_then(T::read_le).unwrap_or_else(T::zero);
         self.at += T::BYTES;
         v
     }
-    fn matrix<const R: usize, const C: usize>(&mut self) -> SMatrix<T, R, C> {
+    pub(crate) fn matrix<const R: usize, const C: usize>(&mut self) -> SMatrix<T, R, C> {
         let mut m = SMatrix::<T, R, C>::zeros();
         for v in m.iter_mut() {
             *v = self.scalar();

@@ -67,6 +67,18 @@ flags! {
     /// critic or actor update, flagged `*_REJECTED`) or replaced (a command, `COMMAND_FAULT`).
     /// Never set for floats.
     FIXED_SATURATED = 17, "fixed-saturated";
+    /// Q-learning LQT ([`crate::qlqt`]): an evaluation window ended and its greedy gain was
+    /// adopted (it is on trial for the next window).
+    GAIN_ADOPTED = 18, "gain-adopted";
+    /// Q-learning LQT: the gain on trial did worse than the last good gain by more than the
+    /// revert factor; the last good gain was restored.
+    GAIN_REVERTED = 19, "gain-reverted";
+    /// Q-learning LQT: the window's greedy gain was refused (not finite, beyond the gain limit,
+    /// or the evaluated Q-function's curvature `H_uu` not above its guard); the gain was kept.
+    GAIN_REFUSED = 20, "gain-refused";
+    /// Q-learning LQT: the window's data did not excite every direction of the Q-function enough
+    /// (see [`crate::qlqt::evaluator`]); the gain was kept.
+    EXCITATION_LOW = 21, "excitation-low";
 }
 
 impl Status {

@@ -1,0 +1,561 @@
+//! Beyond the paper: a learner that converges to the optimal tracking law, by Q-learning of the
+//! discounted linear-quadratic tracker (LQT) on an augmented state, with no model of the plant or
+//! of the reference.
+//!
+//! # The problem it solves
+//! Plant `x_{k+1} = A x_k + B u_k` (unknown), tracked output `y_k = x_k[i]`, reference `r_k`.
+//! The learner forms, from measurements alone, the augmented state
+//! `s_k = [x_k; w_k; xi_k]`: the measured state, a reference state `w_k` of NR entries (the level
+//! of the reference and its scaled differences, [`reference`]) and, with NI = 1, the integral of
+//! the error `xi_{k+1} = xi_k + Ts (r_k - y_k)` for zero steady-state error on steps. If the
+//! reference comes from a linear generator of order NR, `s` evolves linearly,
+//! `s_{k+1} = T s_k + B_1 u_k`, and the discounted cost
+//! `sum_k gamma^k (S e_k^2 + M u_k^2 + S_i xi_k^2)`, `gamma = 1 - Ts / tau`, has a quadratic
+//! Q-function `Q(s, u) = z^T H z` over `z = [s; u]` (NZ = N + NR + NI + 1; 8 x 8 for the paper's
+//! wing with NR = 2). The optimal policy is `u = K s` with `K = -H_uu^{-1} H_us`: feedback on
+//! the state plus feedforward of the reference (the LQT gain).
+//!
+//! # How it learns (policy iteration, evaluated by least squares)
+//! - **Evaluate** the policy in force, `K_j`, over a window of ticks: every transition gives one
+//!   row of the Bellman equation `w . (basis(z_k) - gamma basis(z'_{k+1})) = c_k`, linear in the
+//!   P = NZ (NZ + 1) / 2 entries `w` of H. `z_k` holds the command as applied (with probing),
+//!   `z'_{k+1} = [s_{k+1}; K_j s_{k+1}]` the policy's: this is Q-learning, so the probing excites
+//!   the regressor without biasing the estimate. The rows are solved in square-root form
+//!   ([`evaluator`]): well conditioned enough for `f32` at a 1 ms sample time.
+//! - **Improve** at the end of each window: the candidate `K_{j+1} = -H_uu^{-1} H_us` is adopted
+//!   only when H is finite, `H_uu` positive, the gain bounded and the window excited enough; a
+//!   running cost reverts a gain that does worse than the last good one ([`supervisor`]).
+//! - **Probe** with seeded uniform noise in the command, whose amplitude decays each time the
+//!   gain has converged (down to a floor, so the learner keeps tracking a plant that changes) and
+//!   returns to its start after a revert.
+//!
+//! The states, the reference state, the integral and the command are divided by configured
+//! scales, so the learner works in well-conditioned units; gains are reported in physical units.
+//!
+//! # The tick
+//! One call per sample, in named phases: [`QLearner::tick`] runs *sanitize* (input checks),
+//! *observe* (error, reference state, augmented state), *learn* (end of window, Bellman row),
+//! *act* (policy plus probing, or a fallback controller's command before the first adopted gain),
+//! *protect* (safe command on faults, saturation, rate limit) and *remember* (the applied `z_k`,
+//! its cost, the integral). Every tick does the same work: the least-squares solve and the
+//! candidate gain are computed on every tick and used only at a window's end.
+//!
+//! ```
+//! use adaptrack::qlqt::LearnerConfig;
+//! use nalgebra::SVector;
+//!
+//! // A first-order lag x' = -x + u, tracked with integral action, sampled at 10 ms.
+//! let config = LearnerConfig::<f64, 1, 1, 1>::builder(0.01, 0).weights(1.0, 0.01).build()?;
+//! let mut learner = <adaptrack::learner_type!(f64, 1, 1, 1)>::try_new(config)?;
+//! let (a, b) = ((-0.01f64).exp(), 1.0 - (-0.01f64).exp());
+//! let mut x = 0.0;
+//! for _ in 0..3000 {
+//!     let report = learner.tick(&SVector::<f64, 1>::new(x), 1.0);
+//!     x = a * x + b * report.command;
+//! }
+//! assert!(learner.engaged()); // it adopted a gain of its own
+//! assert!((x - 1.0).abs() < 0.2);
+//! # Ok::<(), adaptrack::ConfigError>(())
+//! ```
+
+pub mod config;
+pub mod evaluator;
+pub mod reference;
+pub mod snapshot;
+pub mod supervisor;
+
+pub use config::{LearnerBuilder, LearnerConfig, PolicyGain, ProbingSchedule, SupervisorConfig};
+
+use crate::Scalar;
+use nalgebra::{SMatrix, SVector};
+
+use crate::config::ConfigError;
+use crate::critic::{from_weights, quadratic_basis};
+use crate::linalg::{all_finite, all_within, c, el, pick};
+use crate::safety::{check_inputs, shape_command};
+use crate::status::Status;
+use evaluator::QrEvaluator;
+use reference::ReferenceMemory;
+use supervisor::Supervisor;
+
+/// The learner's type for N measured states, NR reference states and NI integral states, with
+/// the derived sizes computed: `learner_type!(f32, 5, 2, 0)` is the paper's wing with an 8 x 8
+/// critic. The arguments must be constants (literals or const items).
+#[macro_export]
+macro_rules! learner_type {
+    ($t:ty, $n:expr, $nr:expr, $ni:expr) => {
+        $crate::qlqt::QLearner<
+            $t,
+            { $n },
+            { $nr },
+            { $ni },
+            { $n + $nr + $ni },
+            { $n + $nr + $ni + 1 },
+            { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
+        >
+    };
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LearnerReport<T> {
+    /// The command applied to the actuator (after the safe command, rate limit and saturation).
+    pub command: T,
+    /// The tracking error `r_k - y_k` (the plant's units); on a faulty sample, the last good one's.
+    pub tracking_error: T,
+    /// The Bellman residual of this tick's row under the window's current least-squares fit
+    /// (zero when nothing was learned).
+    pub td_error: T,
+    /// The excitation of the window so far ([`evaluator::QrEvaluator::excitation`]).
+    pub excitation: T,
+    /// What happened.
+    pub status: Status,
+}
+
+/// Values derived once from the configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Derived<T, const NS: usize> {
+    discount: T,
+    inverse_step: T,
+    /// Divisor of each entry of the physical augmented state.
+    scale: SVector<T, NS>,
+    /// Divisor of the stage cost (`S r_scale^2`).
+    cost_scale: T,
+    window_ticks: u32,
+    /// The supervisor's forgetting factor of the good cost per window, `1 - window / horizon`.
+    cost_memory: T,
+}
+
+/// The safe-command latch: the last good command and how long the inputs have been bad.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct SafeCommand<T> {
+    pub last_command: T,
+    pub held_command: T,
+    pub fault_ticks: u32,
+}
+
+/// The Q-learning LQT controller (see the [module docs](self)).
+///
+/// Const generics: N measured states, NR reference states, NI integral states (0 or 1), and the
+/// derived NS = N + NR + NI, NZ = NS + 1, P = NZ (NZ + 1) / 2, checked at compile time; name the
+/// type with [`learner_type!`](crate::learner_type) to have them computed.
+#[derive(Clone, Copy, Debug)]
+pub struct QLearner<
+    T,
+    const N: usize,
+    const NR: usize,
+    const NI: usize,
+    const NS: usize,
+    const NZ: usize,
+    const P: usize,
+> {
+    config: LearnerConfig<T, N, NR, NI>,
+    derived: Derived<T, NS>,
+    pub(crate) evaluator: QrEvaluator<T, P>,
+    pub(crate) supervisor: Supervisor<T, NS>,
+    pub(crate) references: ReferenceMemory<T, NR>,
+    pub(crate) integral: T,
+    pub(crate) last_z: SVector<T, NZ>,
+    pub(crate) last_cost: T,
+    pub(crate) last_measurement: SVector<T, N>,
+    pub(crate) last_reference: T,
+    pub(crate) memory_valid: bool,
+    pub(crate) transition_valid: bool,
+    pub(crate) window_tick: u32,
+    /// Ticks until the transitions touched by the last reference jump have passed.
+    pub(crate) jump_ticks: u32,
+    pub(crate) rng: u32,
+    pub(crate) amplitude: T,
+    pub(crate) latch: SafeCommand<T>,
+    pub(crate) weights: SVector<T, P>,
+    pub(crate) ticks: u64,
+}
+
+/// One tick's sanitized inputs.
+struct Inputs<T, const N: usize> {
+    x: SVector<T, N>,
+    reference: T,
+    ok: bool,
+    status: Status,
+}
+
+/// One tick's observation.
+struct Observation<T, const NR: usize, const NS: usize> {
+    error: T,
+    /// This sample starts a reference jump.
+    fresh_jump: bool,
+    /// This sample is part of a reference jump (it starts one, or one is still in the memory).
+    jump: bool,
+    references: ReferenceMemory<T, NR>,
+    s: SVector<T, NS>,
+}
+
+impl<
+    T: Scalar,
+    const N: usize,
+    const NR: usize,
+    const NI: usize,
+    const NS: usize,
+    const NZ: usize,
+    const P: usize,
+> QLearner<T, N, NR, NI, NS, NZ, P>
+{
+    const SIZES_OK: () = {
+        assert!(NS == N + NR + NI, "QLearner: NS must equal N + NR + NI");
+        assert!(NZ == NS + 1, "QLearner: NZ must equal NS + 1");
+        assert!(P == NZ * (NZ + 1) / 2, "QLearner: P must equal NZ (NZ + 1) / 2");
+    };
+
+    /// Validates the configuration and builds a learner at its initial gain. Without a fallback
+    /// controller ([`Self::tick_with_fallback`]) the initial gain acts from the first tick.
+    pub fn try_new(config: LearnerConfig<T, N, NR, NI>) -> Result<Self, ConfigError> {
+        let () = Self::SIZES_OK;
+        config.validate()?;
+        let derived = Self::derive(&config);
+        let initial = Self::scaled_gain(&config, &derived, &config.initial_gain);
+        Ok(Self {
+            evaluator: QrEvaluator::new(config.prior),
+            supervisor: Supervisor::new(initial, true),
+            references: ReferenceMemory::new(),
+            integral: T::zero(),
+            last_z: SVector::zeros(),
+            last_cost: T::zero(),
+            last_measurement: SVector::zeros(),
+            last_reference: T::zero(),
+            memory_valid: false,
+            transition_valid: false,
+            window_tick: 0,
+            jump_ticks: 0,
+            rng: config.probing.seed | 1,
+            amplitude: config.probing.amplitude,
+            latch: SafeCommand {
+                last_command: el(&config.safety.neutral_command, 0),
+                held_command: el(&config.safety.neutral_command, 0),
+                fault_ticks: 0,
+            },
+            weights: SVector::zeros(),
+            ticks: 0,
+            derived,
+            config,
+        })
+    }
+
+    /// Builds a learner that, until it adopts its first gain, applies the command of another
+    /// controller given to [`Self::tick_with_fallback`] (plus its initial gain's, usually zero):
+    /// bumpless engagement behind an existing, stabilising controller.
+    pub fn try_new_behind_fallback(config: LearnerConfig<T, N, NR, NI>) -> Result<Self, ConfigError> {
+        let mut learner = Self::try_new(config)?;
+        let initial = learner.supervisor.in_force;
+        learner.supervisor = Supervisor::new(initial, false);
+        Ok(learner)
+    }
+
+    fn derive(config: &LearnerConfig<T, N, NR, NI>) -> Derived<T, NS> {
+        let scale = SVector::<T, NS>::from_fn(|i, _| {
+            if i < N {
+                el(&config.state_scale, i)
+            } else if i < N + NR {
+                config.reference_scale
+            } else {
+                config.integral_scale
+            }
+        });
+        Derived {
+            discount: config.discount(),
+            inverse_step: T::one() / (config.reference_frequency * config.sample_time),
+            scale,
+            cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
+            window_ticks: config.window_ticks(),
+            cost_memory: (T::one() - config.window / config.horizon).max(T::zero()),
+        }
+    }
+
+    /// A physical gain in the learner's scaled units: `K_s = K D / u_scale`.
+    fn scaled_gain(
+        config: &LearnerConfig<T, N, NR, NI>,
+        derived: &Derived<T, NS>,
+        gain: &PolicyGain<T, N, NR, NI>,
+    ) -> SMatrix<T, 1, NS> {
+        SMatrix::<T, 1, NS>::from_fn(|_, j| {
+            let k = if j < N {
+                gain.state.get(j).copied()
+            } else if j < N + NR {
+                gain.reference.get(j - N).copied()
+            } else {
+                gain.integral.get(j - N - NR).copied()
+            };
+            k.unwrap_or_else(T::zero) * el(&derived.scale, j) / config.command_scale
+        })
+    }
+
+    fn physical_gain(&self, scaled: &SMatrix<T, 1, NS>) -> PolicyGain<T, N, NR, NI> {
+        let k = |j: usize| {
+            scaled.get(j).copied().unwrap_or_else(T::zero) * self.config.command_scale
+                / el(&self.derived.scale, j)
+        };
+        PolicyGain {
+            state: SMatrix::from_fn(|_, j| k(j)),
+            reference: SMatrix::from_fn(|_, j| k(N + j)),
+            integral: SMatrix::from_fn(|_, j| k(N + NR + j)),
+        }
+    }
+
+    /// The validated configuration.
+    pub fn config(&self) -> &LearnerConfig<T, N, NR, NI> {
+        &self.config
+    }
+
+    /// The gain in force, in physical units (`u = K_x x + K_w w + K_i xi`).
+    pub fn gain(&self) -> PolicyGain<T, N, NR, NI> {
+        self.physical_gain(self.supervisor.gain())
+    }
+
+    /// The last gain that passed its trial, in physical units: the one to persist.
+    pub fn good_gain(&self) -> PolicyGain<T, N, NR, NI> {
+        self.physical_gain(self.supervisor.good_gain())
+    }
+
+    /// True once the learner's own gain acts (always, without a fallback controller).
+    pub fn engaged(&self) -> bool {
+        self.supervisor.engaged()
+    }
+
+    /// The probing amplitude now (command units).
+    pub fn probing_amplitude(&self) -> T {
+        self.amplitude
+    }
+
+    /// The evaluated Q-function's kernel H of the window so far (scaled units).
+    pub fn critic_matrix(&self) -> SMatrix<T, NZ, NZ> {
+        from_weights(&self.weights)
+    }
+
+    /// Ticks run since construction.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// The current reference state `w` (physical units: the level, then the differences scaled by
+    /// `1 / (omega Ts)^j`), as the gain's feedforward part multiplies it.
+    pub fn reference_state(&self) -> SVector<T, NR> {
+        self.references.state(self.derived.inverse_step)
+    }
+
+    /// The integral of the tracking error (the tracked state's units times seconds).
+    pub fn integral(&self) -> T {
+        self.integral
+    }
+
+    /// One sample with no fallback controller: see [`Self::tick_with_fallback`].
+    pub fn tick(&mut self, measurement: &SVector<T, N>, reference: T) -> LearnerReport<T> {
+        self.tick_with_fallback(measurement, reference, T::zero())
+    }
+
+    /// One sample: `measurement` is `x_k`, `reference` is `r_k` (the tracked state's units), and
+    /// `fallback` the command another controller would apply, used (added to the initial gain's)
+    /// only until the learner adopts its first gain, or after a revert to that start (ignored by
+    /// a learner built with [`Self::try_new`]). Never fails and never panics; problems are in
+    /// [`LearnerReport::status`].
+    pub fn tick_with_fallback(
+        &mut self,
+        measurement: &SVector<T, N>,
+        reference: T,
+        fallback: T,
+    ) -> LearnerReport<T> {
+        let inputs = self.sanitize(measurement, reference);
+        let observation = self.observe(&inputs);
+        let (td_error, excitation, learn_status) = self.learn(&observation, inputs.ok);
+        let request = self.act(&observation, fallback, inputs.ok);
+        let (command, protect_status, limited, fault) = self.protect(request, inputs.ok);
+        self.remember(&inputs, &observation, command, limited, fault);
+        LearnerReport {
+            command,
+            tracking_error: observation.error,
+            td_error,
+            excitation,
+            status: inputs.status | learn_status | protect_status,
+        }
+    }
+
+    /// Sanitize: check the inputs; a bad sample is replaced by the last good one so that the
+    /// arithmetic stays finite (and is then neither learned from nor integrated).
+    fn sanitize(&self, measurement: &SVector<T, N>, reference: T) -> Inputs<T, N> {
+        let status = check_inputs(&self.config.safety, measurement, reference);
+        let ok = status.is_empty();
+        Inputs {
+            x: pick(ok, *measurement, self.last_measurement),
+            reference: pick(ok, reference, self.last_reference),
+            ok,
+            status,
+        }
+    }
+
+    /// Observe: the tracking error, the reference state and the scaled augmented state.
+    fn observe(&self, inputs: &Inputs<T, N>) -> Observation<T, NR, NS> {
+        let error = inputs.reference - el(&inputs.x, self.config.tracked_state);
+        let references = self.references.after(inputs.reference, !self.memory_valid);
+        let w = references.state(self.derived.inverse_step);
+        let jump_limit = self.config.reference_jump * self.config.reference_scale;
+        let plausible = references.jump(self.derived.inverse_step).abs() <= jump_limit;
+        let fresh_jump = !plausible;
+        let jump = fresh_jump | (self.jump_ticks > 0);
+        let s = SVector::<T, NS>::from_fn(|i, _| {
+            let v = if i < N {
+                el(&inputs.x, i)
+            } else if i < N + NR {
+                el(&w, i - N)
+            } else {
+                self.integral
+            };
+            v / el(&self.derived.scale, i)
+        });
+        Observation { error, fresh_jump, jump, references, s }
+    }
+
+    /// Learn: at a window's end let the supervisor judge the gain in force and the candidate;
+    /// then rotate the Bellman row of the transition k-1 -> k (under the policy now in force)
+    /// into the evaluation, starting a new window if this one ended.
+    fn learn(&mut self, obs: &Observation<T, NR, NS>, inputs_ok: bool) -> (T, T, Status) {
+        let cfg = &self.config;
+        // The least-squares fit and its greedy gain, every tick (the same work whether or not
+        // the window ends).
+        self.weights = self.evaluator.solve();
+        let h: SMatrix<T, NZ, NZ> = from_weights(&self.weights);
+        let h_uu = h.get((NS, NS)).copied().unwrap_or_else(T::zero);
+        let curvature_ok = h_uu > cfg.supervisor.curvature_guard;
+        let divisor = pick(curvature_ok, h_uu, T::one());
+        let candidate =
+            SMatrix::<T, 1, NS>::from_fn(|_, j| -h.get((NS, j)).copied().unwrap_or_else(T::zero) / divisor);
+        let excitation = self.evaluator.excitation();
+        let healthy = curvature_ok
+            & all_finite(&self.weights)
+            & all_finite(&candidate)
+            & all_within(&candidate, cfg.supervisor.gain_limit);
+        let excited =
+            (excitation >= cfg.supervisor.min_excitation) & (self.evaluator.rows() as usize >= 2 * P);
+
+        let end = self.window_tick.saturating_add(1) >= self.derived.window_ticks;
+        let learn = inputs_ok & self.transition_valid & !obs.jump;
+        let mut status = Status::NONE;
+        status.set_if(Status::LEARNING_SKIPPED, !learn);
+        if end {
+            let verdict = self.supervisor.end_window(
+                &cfg.supervisor,
+                self.derived.cost_memory,
+                &candidate,
+                healthy,
+                excited,
+            );
+            status = verdict.status;
+            let p = &cfg.probing;
+            let decayed = (self.amplitude * p.decay).max(p.floor);
+            self.amplitude = pick(verdict.converged, decayed, self.amplitude);
+            self.amplitude = pick(verdict.reverted, p.amplitude, self.amplitude);
+        }
+        self.window_tick = pick(end, 0, self.window_tick.saturating_add(1));
+
+        // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).
+        let u_next = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero);
+        let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
+        let phi: SVector<T, P> = quadratic_basis::<T, NZ, P>(&self.last_z)
+            - quadratic_basis::<T, NZ, P>(&z_next) * self.derived.discount;
+        let td_error = pick(learn, self.weights.dot(&phi) - self.last_cost, T::zero());
+        self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
+        (td_error, excitation, status)
+    }
+
+    /// Act: the policy's command plus probing; before the first adopted gain (behind a fallback
+    /// controller), the fallback's command is added.
+    fn act(&mut self, obs: &Observation<T, NR, NS>, fallback: T, inputs_ok: bool) -> T {
+        let mut x = self.rng;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        self.rng = x;
+        // 24 random bits to [-1, 1).
+        let unit: T = c(f64::from((x >> 8) as f32 / 8_388_608.0 - 1.0));
+        let noise = pick(inputs_ok, unit * self.amplitude, T::zero());
+        let policy = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero)
+            * self.config.command_scale;
+        let fallback = pick(self.supervisor.engaged(), T::zero(), fallback);
+        policy + fallback + noise
+    }
+
+    /// Protect: a fault (bad input or a non-finite command) holds the last good command for the
+    /// configured ticks, then applies the neutral command; then the rate limit and saturation.
+    fn protect(&mut self, request: T, inputs_ok: bool) -> (T, Status, bool, bool) {
+        let safety = &self.config.safety;
+        let mut status = Status::NONE;
+        let command_ok = request.is_finite();
+        status.set_if(Status::COMMAND_FAULT, inputs_ok & !command_ok);
+        let fault = !inputs_ok | !command_ok;
+        let fault_ticks = pick(fault, self.latch.fault_ticks.saturating_add(1), 0);
+        let holding = fault & (fault_ticks <= safety.hold_ticks);
+        let neutral = fault & !holding;
+        status.set_if(Status::HOLDING, holding);
+        status.set_if(Status::NEUTRAL, neutral);
+        let requested =
+            pick(holding, self.latch.held_command, pick(neutral, el(&safety.neutral_command, 0), request));
+        let (command, shaping) = shape_command(
+            &self.config.actuator,
+            &SVector::<T, 1>::new(requested),
+            &SVector::<T, 1>::new(self.latch.last_command),
+        );
+        let command = el(&command, 0);
+        status |= shaping;
+        self.latch.fault_ticks = fault_ticks;
+        self.latch.held_command = pick(fault, self.latch.held_command, command);
+        self.latch.last_command = command;
+        let limited = shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);
+        (command, status, limited, fault)
+    }
+
+    /// Remember: `z_k` with the command as applied, its stage cost, the integral (frozen while
+    /// the command is limited: anti-windup), and whether the next transition may be learned from.
+    fn remember(
+        &mut self,
+        inputs: &Inputs<T, N>,
+        obs: &Observation<T, NR, NS>,
+        command: T,
+        limited: bool,
+        fault: bool,
+    ) {
+        let cfg = &self.config;
+        let u = command / cfg.command_scale;
+        self.last_z = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u));
+        let xi = self.integral;
+        let cost = cfg.tracking_weight * obs.error * obs.error
+            + cfg.command_weight * command * command
+            + pick(NI > 0, cfg.integral_weight * xi * xi, T::zero());
+        self.last_cost = cost / self.derived.cost_scale;
+        self.supervisor.record_cost(self.last_cost, inputs.ok);
+        let integrate = (NI > 0) & inputs.ok & !limited;
+        self.integral = pick(integrate, xi + cfg.sample_time * obs.error, xi);
+        self.references = pick(inputs.ok, obs.references, self.references);
+        self.memory_valid = inputs.ok;
+        self.jump_ticks = pick(inputs.ok & obs.fresh_jump, NR as u32, self.jump_ticks.saturating_sub(1));
+        self.transition_valid = !fault & !limited;
+        self.last_measurement = inputs.x;
+        self.last_reference = inputs.reference;
+        self.ticks = self.ticks.wrapping_add(1);
+    }
+
+    /// Forgets the memories and the last transition (the gains are kept): the next tick starts as
+    /// the first one did. Use after the plant was restarted or the weights restored.
+    pub fn restart(&mut self) {
+        self.references = ReferenceMemory::new();
+        self.integral = T::zero();
+        self.memory_valid = false;
+        self.transition_valid = false;
+        self.window_tick = 0;
+        self.jump_ticks = 0;
+        self.evaluator = QrEvaluator::new(self.config.prior);
+        self.supervisor.cost_sum = T::zero();
+        self.supervisor.cost_count = 0;
+        let neutral = el(&self.config.safety.neutral_command, 0);
+        self.latch = SafeCommand { last_command: neutral, held_command: neutral, fault_ticks: 0 };
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,230 @@
+//! The supervisor: which gain is in force, which was the last good one, and the rule that adopts,
+//! accepts or reverts a gain at the end of each evaluation window.
+//!
+//! At the end of a window (the data of one policy, the gain in force):
+//! 1. if the gain in force is on trial, its window's mean stage cost is compared with the good
+//!    cost, a running maximum of the last good gains' window costs that forgets by a factor
+//!    `memory` per window (so that a cost that varies with the reference, such as a sinusoid's
+//!    phase, is compared with its recent peaks, not with its last trough): above
+//!    `revert_factor` times it, the trial gain is dropped and the last good
+//!    gain (and whether the learner was engaged with it) is restored, flag
+//!    [`Status::GAIN_REVERTED`]; otherwise the trial gain becomes the last good one;
+//! 2. if not reverted, the gain in force (now good) folds its window's cost into the good cost,
+//!    and the window's candidate (the greedy gain of the evaluated Q-function) is adopted when it
+//!    is healthy and the window was excited enough ([`Status::GAIN_ADOPTED`]; it goes on trial);
+//!    otherwise [`Status::GAIN_REFUSED`] or [`Status::EXCITATION_LOW`] and the gain is kept.
+//!
+//! Flight autotuners work the same way: a gain that makes things worse is reverted, and only gains
+//! that have passed their trial are good (and may be persisted: [`Supervisor::good_gain`]).
+
+use crate::Scalar;
+use nalgebra::SMatrix;
+
+use crate::linalg::pick;
+use crate::qlqt::config::SupervisorConfig;
+use crate::status::Status;
+
+/// What the end of a window decided.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowVerdict {
+    /// The flags to report.
+    pub status: Status,
+    /// A candidate was adopted that differs from the previous gain by less than the convergence
+    /// tolerance.
+    pub converged: bool,
+    /// The trial gain was reverted.
+    pub reverted: bool,
+}
+
+/// The gains and the cost bookkeeping (see the [module docs](self)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Supervisor<T, const NS: usize> {
+    pub(crate) in_force: SMatrix<T, 1, NS>,
+    pub(crate) engaged: bool,
+    pub(crate) good: SMatrix<T, 1, NS>,
+    pub(crate) good_engaged: bool,
+    pub(crate) good_cost: T,
+    pub(crate) on_trial: bool,
+    pub(crate) cost_sum: T,
+    pub(crate) cost_count: u32,
+}
+
+impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
+    /// Starts with `initial` in force and good; engaged if the learner's own gain acts from the
+    /// start (no fallback controller).
+    pub fn new(initial: SMatrix<T, 1, NS>, engaged: bool) -> Self {
+        Self {
+            in_force: initial,
+            engaged,
+            good: initial,
+            good_engaged: engaged,
+            good_cost: T::max_finite(),
+            on_trial: false,
+            cost_sum: T::zero(),
+            cost_count: 0,
+        }
+    }
+
+    /// The gain in force (scaled units).
+    pub fn gain(&self) -> &SMatrix<T, 1, NS> {
+        &self.in_force
+    }
+
+    /// The last gain that passed its trial (scaled units).
+    pub fn good_gain(&self) -> &SMatrix<T, 1, NS> {
+        &self.good
+    }
+
+    /// True once the learner's own gain acts (rather than a fallback controller's command).
+    pub fn engaged(&self) -> bool {
+        self.engaged
+    }
+
+    /// True while the gain in force is on trial.
+    pub fn on_trial(&self) -> bool {
+        self.on_trial
+    }
+
+    /// Adds one tick's stage cost to the window's mean (when `counted`).
+    pub fn record_cost(&mut self, cost: T, counted: bool) {
+        self.cost_sum += pick(counted, cost, T::zero());
+        self.cost_count = self.cost_count.saturating_add(u32::from(counted));
+    }
+
+    /// The mean stage cost of the window so far (the largest finite value if it has no sample).
+    pub fn window_cost(&self) -> T {
+        let n = T::from_f64(f64::from(self.cost_count.max(1)));
+        pick(self.cost_count > 0, self.cost_sum / n, T::max_finite())
+    }
+
+    /// Ends a window: the rule of the [module docs](self); `memory` in [0, 1) is the good cost's
+    /// forgetting factor per window. `candidate` is the evaluated
+    /// Q-function's greedy gain, `healthy` says it is finite, bounded and its curvature positive,
+    /// `excited` that the window's excitation cleared the threshold.
+    pub fn end_window(
+        &mut self,
+        config: &SupervisorConfig<T>,
+        memory: T,
+        candidate: &SMatrix<T, 1, NS>,
+        healthy: bool,
+        excited: bool,
+    ) -> WindowVerdict {
+        let mut status = Status::NONE;
+        let cost = self.window_cost();
+        let acceptable = cost <= config.revert_factor * self.good_cost;
+        let worse = !acceptable;
+        let reverted = self.on_trial & worse;
+        if reverted {
+            self.in_force = self.good;
+            self.engaged = self.good_engaged;
+        } else {
+            self.good = self.in_force;
+            self.good_engaged = self.engaged;
+            let remembered = pick(self.good_cost < T::max_finite(), self.good_cost * memory, T::zero());
+            self.good_cost = cost.max(remembered);
+        }
+        self.on_trial = false;
+        status.set_if(Status::GAIN_REVERTED, reverted);
+        let adopt = !reverted & healthy & excited;
+        status.set_if(Status::GAIN_REFUSED, !reverted & !healthy);
+        status.set_if(Status::EXCITATION_LOW, !reverted & healthy & !excited);
+        status.set_if(Status::GAIN_ADOPTED, adopt);
+        let change = T::norm_squared(&(*candidate - self.in_force));
+        let size = T::norm_squared(&self.in_force);
+        let tol = config.convergence_tolerance;
+        let converged = adopt & (change <= tol * tol * size);
+        if adopt {
+            self.in_force = *candidate;
+            self.engaged = true;
+            self.on_trial = true;
+        }
+        self.cost_sum = T::zero();
+        self.cost_count = 0;
+        WindowVerdict { status, converged, reverted }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Matrix1x2;
+
+    fn config() -> SupervisorConfig<f64> {
+        SupervisorConfig {
+            revert_factor: 2.0,
+            convergence_tolerance: 0.01,
+            min_excitation: 1e-6,
+            gain_limit: 1e6,
+            curvature_guard: 1e-12,
+        }
+    }
+
+    fn window(s: &mut Supervisor<f64, 2>, cost: f64, ticks: u32) {
+        for _ in 0..ticks {
+            s.record_cost(cost, true);
+        }
+        s.record_cost(1e9, false);
+    }
+
+    #[test]
+    fn adopts_accepts_and_reverts_by_the_window_costs() {
+        let k0 = Matrix1x2::new(0.0, 0.0);
+        let k1 = Matrix1x2::new(-1.0, 0.5);
+        let k2 = Matrix1x2::new(-3.0, 2.0);
+        let mut s = Supervisor::new(k0, false);
+        // Window 1 under the fallback: cost 4; candidate k1 is adopted and goes on trial.
+        window(&mut s, 4.0, 10);
+        let v = s.end_window(&config(), 0.0, &k1, true, true);
+        assert_eq!(v.status, Status::GAIN_ADOPTED);
+        assert!(s.on_trial() && s.engaged() && *s.gain() == k1 && s.good_cost == 4.0);
+        // Window 2 with k1: cost 7 <= 2 x 4, so k1 is accepted; candidate k2 adopted.
+        window(&mut s, 7.0, 10);
+        let v = s.end_window(&config(), 0.0, &k2, true, true);
+        assert_eq!(v.status, Status::GAIN_ADOPTED);
+        assert_eq!(*s.good_gain(), k1);
+        assert_eq!(s.good_cost, 7.0);
+        // Window 3 with k2: cost 14.5 > 2 x 7: reverted to k1, candidate ignored.
+        window(&mut s, 14.5, 10);
+        let v = s.end_window(&config(), 0.0, &k0, true, true);
+        assert!(v.reverted && v.status == Status::GAIN_REVERTED);
+        assert_eq!(*s.gain(), k1);
+        assert!(!s.on_trial() && s.engaged());
+    }
+
+    #[test]
+    fn a_revert_to_the_start_disengages_and_bad_candidates_are_refused() {
+        let k0 = Matrix1x2::new(0.0, 0.0);
+        let mut s = Supervisor::new(k0, false);
+        window(&mut s, 1.0, 5);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.0), true, true);
+        window(&mut s, 2.5, 5);
+        let v = s.end_window(&config(), 0.0, &k0, true, true);
+        assert!(v.reverted && !s.engaged() && *s.gain() == k0);
+        // Unhealthy, then unexcited candidates are not adopted.
+        window(&mut s, 1.0, 5);
+        assert_eq!(
+            s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), false, true).status,
+            Status::GAIN_REFUSED
+        );
+        window(&mut s, 1.0, 5);
+        assert_eq!(
+            s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), true, false).status,
+            Status::EXCITATION_LOW
+        );
+        assert_eq!(*s.gain(), k0);
+    }
+
+    #[test]
+    fn convergence_is_a_small_relative_change() {
+        let k = Matrix1x2::new(10.0, -10.0);
+        let mut s = Supervisor::new(k, true);
+        window(&mut s, 1.0, 3);
+        // |dk| / |k| = 0.1 / 14.14 < 0.01.
+        assert!(s.end_window(&config(), 0.0, &Matrix1x2::new(10.1, -10.0), true, true).converged);
+        window(&mut s, 1.0, 3);
+        assert!(!s.end_window(&config(), 0.0, &Matrix1x2::new(11.0, -10.0), true, true).converged);
+        // A window without a counted sample never counts as better than the good cost.
+        let v = s.end_window(&config(), 0.0, &k, true, true);
+        assert!(v.reverted);
+    }
+}

@@ -1,0 +1,266 @@
+//! The learner's tests: the exact update of one tick by hand, convergence to the DARE gain on
+//! small plants, the supervisor's revert in a closed loop, faults and snapshots.
+
+use super::*;
+use nalgebra::{SMatrix, SVector};
+
+type Lag = crate::learner_type!(f64, 1, 1, 0);
+
+/// The discounted LQT gain of `x+ = a x + b u`, `y = x`, constant reference (`r+ = r`), stage
+/// cost `S (r - x)^2 + M u^2`, over `s = [x; r]`, by iterating the Riccati equation.
+fn lag_lqt_gain(a: f64, b: f64, s: f64, m: f64, gamma: f64) -> [f64; 2] {
+    let t = SMatrix::<f64, 2, 2>::new(a, 0.0, 0.0, 1.0);
+    let b1 = SMatrix::<f64, 2, 1>::new(b, 0.0);
+    let q = SMatrix::<f64, 2, 2>::new(s, -s, -s, s);
+    let mut p = q;
+    for _ in 0..200_000 {
+        let g = m + gamma * (b1.transpose() * p * b1)[(0, 0)];
+        let k = -(gamma * b1.transpose() * p * t) / g;
+        let next = q + gamma * t.transpose() * p * t
+            - gamma * gamma * t.transpose() * p * b1 * b1.transpose() * p * t / g;
+        if (next - p).abs().max() < 1e-13 {
+            return [k[(0, 0)], k[(0, 1)]];
+        }
+        p = next;
+    }
+    panic!("the Riccati iteration did not converge");
+}
+
+fn lag_config(a_cont: f64, ts: f64) -> LearnerConfig<f64, 1, 1, 0> {
+    let _ = a_cont;
+    LearnerConfig::<f64, 1, 1, 0>::builder(ts, 0).weights(1.0, 0.05).window(2.0).horizon(5.0).build().unwrap()
+}
+
+/// Levels that change every `hold` seconds (a seeded sequence in [-1, 1]).
+fn level(k: usize, ts: f64, hold: f64) -> f64 {
+    let segment = (k as f64 * ts / hold) as u32;
+    let h = segment.wrapping_mul(2_654_435_761).rotate_left(7) ^ 0x9E37_79B9;
+    (h % 2001) as f64 / 1000.0 - 1.0
+}
+
+#[test]
+fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() {
+    let config = lag_config(-1.0, 0.01);
+    let mut learner = Lag::try_new(config).unwrap();
+    let r0 = learner.tick(&SVector::<f64, 1>::new(0.5), 1.0);
+    assert!(r0.status.contains(Status::LEARNING_SKIPPED));
+    assert_eq!(learner.evaluator.rows(), 0);
+    // Tick 0: s_0 = [0.5 / 1, 1 / 1] (scales 1), u_0 = the probing noise alone (zero gain);
+    // cost_0 = (S e^2 + M u^2) / (S r_scale^2) with e = 0.5.
+    let u0 = r0.command;
+    assert!(u0.abs() <= 0.2 && u0 != 0.0);
+    let z0 = SVector::<f64, 3>::new(0.5, 1.0, u0);
+    let cost0 = (0.25 + 0.05 * u0 * u0) / 1.0;
+    assert!((learner.last_cost - cost0).abs() < 1e-15);
+    // Tick 1: z'_1 = [s_1; K s_1] with K = 0, so phi = basis(z_0) - gamma basis([0.4, 1, 0]).
+    let r1 = learner.tick(&SVector::<f64, 1>::new(0.4), 1.0);
+    assert!(!r1.status.contains(Status::LEARNING_SKIPPED));
+    let gamma = 1.0 - 0.01 / 5.0;
+    let z1 = SVector::<f64, 3>::new(0.4, 1.0, 0.0);
+    let basis = |z: &SVector<f64, 3>| {
+        SVector::<f64, 6>::from([
+            z[0] * z[0],
+            2.0 * z[0] * z[1],
+            2.0 * z[0] * z[2],
+            z[1] * z[1],
+            2.0 * z[1] * z[2],
+            z[2] * z[2],
+        ])
+    };
+    let phi = basis(&z0) - basis(&z1) * gamma;
+    let mut want = QrEvaluator::<f64, 6>::new(config.prior);
+    want.add_row(&phi, cost0, true, false, config.prior);
+    assert_eq!(learner.evaluator, want);
+    // Its TD error is the residual under the (empty) fit: -cost_0.
+    assert!((r1.td_error + cost0).abs() < 1e-15);
+}
+
+fn converge_on_lag(a_cont: f64, b_cont: f64, ts: f64, seconds: f64) -> ([f64; 2], [f64; 2], u32) {
+    let config = lag_config(a_cont, ts);
+    let mut learner = Lag::try_new(config).unwrap();
+    let a = (a_cont * ts).exp();
+    let b = b_cont * (a - 1.0) / a_cont;
+    let mut x = 0.0;
+    let mut adopted = 0;
+    let steps = (seconds / ts) as usize;
+    for k in 0..steps {
+        let report = learner.tick(&SVector::<f64, 1>::new(x), level(k, ts, 0.7));
+        adopted += u32::from(report.status.contains(Status::GAIN_ADOPTED));
+        x = a * x + b * report.command;
+    }
+    let gain = learner.gain();
+    let want = lag_lqt_gain(a, b, 1.0, 0.05, config.discount());
+    ([gain.state[0], gain.reference[0]], want, adopted)
+}
+
+fn relative_error(got: [f64; 2], want: [f64; 2]) -> f64 {
+    let d = ((got[0] - want[0]).powi(2) + (got[1] - want[1]).powi(2)).sqrt();
+    d / (want[0].powi(2) + want[1].powi(2)).sqrt()
+}
+
+#[test]
+fn converges_to_the_discounted_lqt_gain_of_a_stable_lag() {
+    // x' = -2 x + 3 u at 10 ms, from a zero gain.
+    let (got, want, adopted) = converge_on_lag(-2.0, 3.0, 0.01, 40.0);
+    let err = relative_error(got, want);
+    assert!(err < 1e-3, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
+    assert!(adopted >= 5, "adopted {adopted}");
+}
+
+#[test]
+fn converges_on_a_marginally_stable_integrator_at_another_sample_time() {
+    // x' = 0.5 u (an integrator) at 2 ms: the same settings in seconds.
+    let (got, want, _) = converge_on_lag(-1e-9, 0.5, 0.002, 40.0);
+    let err = relative_error(got, want);
+    assert!(err < 1e-3, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
+}
+
+#[test]
+fn the_supervisor_reverts_a_gain_that_does_worse() {
+    let config = lag_config(-2.0, 0.01);
+    let mut learner = Lag::try_new(config).unwrap();
+    let (a, b) = ((-0.02f64).exp(), 1.5 * (1.0 - (-0.02f64).exp()));
+    let mut x = 0.0;
+    let mut k = 0usize;
+    let mut run = |learner: &mut Lag, ticks: usize| {
+        let mut status = Status::NONE;
+        for _ in 0..ticks {
+            let report = learner.tick(&SVector::<f64, 1>::new(x), level(k, 0.01, 0.7));
+            status |= report.status;
+            x = a * x + b * report.command;
+            k += 1;
+        }
+        status
+    };
+    run(&mut learner, 3000);
+    let good = learner.good_gain();
+    assert!(learner.engaged());
+    // Put a poor gain on trial (it ignores the reference and pushes the state away), as a
+    // window's candidate would be.
+    let window = learner.derived.window_ticks as usize;
+    let pending = window - learner.window_tick as usize;
+    run(&mut learner, pending); // the current window's end
+    let good_now = *learner.supervisor.gain();
+    learner.supervisor.in_force = SMatrix::<f64, 1, 2>::new(3.0, 0.0);
+    learner.supervisor.on_trial = true;
+    learner.supervisor.good = good_now;
+    let status = run(&mut learner, window);
+    assert!(status.contains(Status::GAIN_REVERTED), "{status}");
+    assert_eq!(*learner.supervisor.gain(), good_now);
+    assert!(good.is_finite());
+}
+
+#[test]
+fn bad_input_holds_then_goes_neutral_and_learns_nothing_from_it() {
+    let mut config = lag_config(-2.0, 0.01);
+    config.safety.hold_ticks = 2;
+    config.safety.neutral_command = SVector::<f64, 1>::new(0.25);
+    let mut learner = Lag::try_new(config).unwrap();
+    let mut x = 0.0;
+    let mut last = 0.0;
+    for k in 0..500 {
+        let r = learner.tick(&SVector::<f64, 1>::new(x), level(k, 0.01, 0.7));
+        last = r.command;
+        x = 0.98 * x + 0.03 * last;
+    }
+    let rows = learner.evaluator.rows();
+    let supervisor = learner.supervisor;
+    for k in 0..4 {
+        let r = learner.tick(&SVector::<f64, 1>::new(f64::NAN), 0.3);
+        assert!(r.status.contains(Status::MEASUREMENT_FAULT | Status::LEARNING_SKIPPED));
+        let want = if k < 2 { last } else { 0.25 };
+        assert_eq!(r.command, want, "tick {k}");
+        assert!(r.status.contains(if k < 2 { Status::HOLDING } else { Status::NEUTRAL }));
+    }
+    let r = learner.tick(&SVector::<f64, 1>::new(x), f64::INFINITY);
+    assert!(r.status.contains(Status::REFERENCE_FAULT));
+    assert_eq!(learner.evaluator.rows(), rows);
+    assert_eq!(learner.supervisor.gain(), supervisor.gain());
+    // The first good sample learns nothing (its predecessor was bad), the second does.
+    let r = learner.tick(&SVector::<f64, 1>::new(x), 0.3);
+    assert!(r.status.contains(Status::LEARNING_SKIPPED) && !r.status.is_fault());
+    learner.tick(&SVector::<f64, 1>::new(x), 0.3);
+    assert_eq!(learner.evaluator.rows(), rows + 1);
+}
+
+#[test]
+fn saturation_freezes_learning_and_the_integral() {
+    type WithIntegral = crate::learner_type!(f64, 1, 1, 1);
+    let config = LearnerConfig::<f64, 1, 1, 1>::builder(0.01, 0)
+        .weights(1.0, 0.05)
+        .command_limits(-0.1, 0.1)
+        .initial_gain(PolicyGain {
+            state: SMatrix::<f64, 1, 1>::new(-5.0),
+            reference: SMatrix::<f64, 1, 1>::new(5.0),
+            integral: SMatrix::<f64, 1, 1>::new(0.0),
+        })
+        .build()
+        .unwrap();
+    let mut learner = WithIntegral::try_new(config).unwrap();
+    learner.tick(&SVector::<f64, 1>::new(0.0), 1.0);
+    let r = learner.tick(&SVector::<f64, 1>::new(0.0), 1.0);
+    assert!(r.status.contains(Status::SATURATED));
+    assert_eq!(r.command, 0.1);
+    // The first tick integrated (its command was within the limits? no: it saturated too).
+    assert_eq!(learner.integral(), 0.0);
+    let r = learner.tick(&SVector::<f64, 1>::new(0.0), 1.0);
+    assert!(r.status.contains(Status::LEARNING_SKIPPED));
+    assert_eq!(learner.evaluator.rows(), 0);
+}
+
+#[test]
+fn snapshot_round_trip_and_every_bit_flip_is_refused() {
+    let config = lag_config(-2.0, 0.01);
+    let mut learner = Lag::try_new(config).unwrap();
+    let mut x = 0.0;
+    for k in 0..3000 {
+        let r = learner.tick(&SVector::<f64, 1>::new(x), level(k, 0.01, 0.7));
+        x = 0.98 * x + 0.03 * r.command;
+    }
+    let mut image = [0u8; Lag::SNAPSHOT_LEN];
+    learner.snapshot(&mut image).unwrap();
+    let mut restored = Lag::try_new(config).unwrap();
+    restored.restore(&image).unwrap();
+    assert_eq!(restored.gain(), learner.gain());
+    assert_eq!(restored.good_gain(), learner.good_gain());
+    assert_eq!(restored.engaged(), learner.engaged());
+    assert_eq!(restored.probing_amplitude(), learner.probing_amplitude());
+    let fresh = Lag::try_new(config).unwrap();
+    for bit in 0..image.len() * 8 {
+        let mut bad = image;
+        bad[bit / 8] ^= 1 << (bit % 8);
+        let mut target = fresh;
+        assert!(target.restore(&bad).is_err(), "bit {bit}");
+        assert_eq!(target.gain(), fresh.gain());
+    }
+    // Another configuration's image is refused.
+    let other = LearnerConfig::<f64, 1, 1, 0>::builder(0.01, 0).weights(2.0, 0.05).build().unwrap();
+    let mut target = Lag::try_new(other).unwrap();
+    assert_eq!(target.restore(&image), Err(crate::SnapshotError::ConfigurationMismatch));
+}
+
+#[test]
+fn builder_validation_names_the_field() {
+    let b = || LearnerConfig::<f64, 2, 1, 0>::builder(0.01, 0);
+    assert_eq!(
+        LearnerConfig::<f64, 2, 1, 0>::builder(0.0, 0).build(),
+        Err(ConfigError::OutOfRange("sample_time"))
+    );
+    assert_eq!(
+        LearnerConfig::<f64, 2, 1, 0>::builder(0.01, 2).build(),
+        Err(ConfigError::OutOfRange("tracked_state"))
+    );
+    assert_eq!(b().state_scales([1.0, f64::NAN]).build(), Err(ConfigError::NonFinite("state_scale")));
+    assert_eq!(b().weights(1.0, 0.0).build(), Err(ConfigError::OutOfRange("command_weight")));
+    assert_eq!(b().horizon(0.005).build(), Err(ConfigError::OutOfRange("horizon (must exceed sample_time)")));
+    assert!(matches!(b().window(0.1).build(), Err(ConfigError::OutOfRange(f)) if f.starts_with("window")));
+    assert_eq!(b().command_limits(1.0, -1.0).build(), Err(ConfigError::InvalidRange("actuator.limits")));
+    assert_eq!(
+        b().probing(0.1, 0.2, 1).build(),
+        Err(ConfigError::InvalidRange("probing.floor (above probing.amplitude)"))
+    );
+    let ok = b().command_limits(-2.0, 4.0).build().unwrap();
+    assert_eq!(ok.safety.neutral_command[0], 1.0);
+    assert_eq!(ok.window_ticks(), 200);
+    assert!((ok.discount() - 0.999).abs() < 1e-15);
+}
