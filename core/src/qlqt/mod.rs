@@ -44,17 +44,20 @@
 //! use adaptrack::qlqt::LearnerConfig;
 //! use nalgebra::SVector;
 //!
-//! // A first-order lag x' = -x + u, tracked with integral action, sampled at 10 ms.
+//! // A first-order lag x' = -x + u, tracked with integral action, sampled at 10 ms; the
+//! // reference steps between -1 and 1 every 5 s.
 //! let config = LearnerConfig::<f64, 1, 1, 1>::builder(0.01, 0).weights(1.0, 0.01).build()?;
 //! let mut learner = <adaptrack::learner_type!(f64, 1, 1, 1)>::try_new(config)?;
 //! let (a, b) = ((-0.01f64).exp(), 1.0 - (-0.01f64).exp());
 //! let mut x = 0.0;
-//! for _ in 0..3000 {
-//!     let report = learner.tick(&SVector::<f64, 1>::new(x), 1.0);
+//! let mut reference = 1.0;
+//! for k in 0..6000 {
+//!     reference = if (k / 500) % 2 == 0 { 1.0 } else { -1.0 };
+//!     let report = learner.tick(&SVector::<f64, 1>::new(x), reference);
 //!     x = a * x + b * report.command;
 //! }
 //! assert!(learner.engaged()); // it adopted a gain of its own
-//! assert!((x - 1.0).abs() < 0.2);
+//! assert!((x - reference).abs() < 0.05, "x = {x}");
 //! # Ok::<(), adaptrack::ConfigError>(())
 //! ```
 
