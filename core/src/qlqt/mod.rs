@@ -44,10 +44,10 @@
 //! use adaptrack::qlqt::LearnerConfig;
 //! use nalgebra::SVector;
 //!
-//! // A first-order lag x' = -x + u, tracked with integral action, sampled at 10 ms; the
-//! // reference steps between -1 and 1 every 5 s.
-//! let config = LearnerConfig::<f64, 1, 1, 1>::builder(0.01, 0).weights(1.0, 0.01).build()?;
-//! let mut learner = <adaptrack::learner_type!(f64, 1, 1, 1)>::try_new(config)?;
+//! // A first-order lag x' = -x + u sampled at 10 ms; the reference steps between -1 and 1
+//! // every 5 s (NR = 1: a level), no integral state.
+//! let config = LearnerConfig::<f64, 1, 1, 0>::builder(0.01, 0).weights(1.0, 0.01).build()?;
+//! let mut learner = <adaptrack::learner_type!(f64, 1, 1, 0)>::try_new(config)?;
 //! let (a, b) = ((-0.01f64).exp(), 1.0 - (-0.01f64).exp());
 //! let mut x = 0.0;
 //! let mut reference = 1.0;
@@ -455,6 +455,9 @@ impl<
             self.amplitude = pick(verdict.converged, decayed, self.amplitude);
             self.amplitude = pick(verdict.reverted, p.amplitude, self.amplitude);
         }
+        let cut_short = self.supervisor.check_trial(&cfg.supervisor, self.derived.window_ticks);
+        status.set_if(Status::GAIN_REVERTED, cut_short);
+        self.amplitude = pick(cut_short, cfg.probing.amplitude, self.amplitude);
         self.window_tick = pick(end, 0, self.window_tick.saturating_add(1));
 
         // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).

@@ -91,6 +91,22 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         self.cost_count = self.cost_count.saturating_add(u32::from(counted));
     }
 
+    /// Reverts a gain on trial at once, before its window ends, when the window's cost so far
+    /// already exceeds what the whole window may cost (`revert_factor` times the good cost times
+    /// the window's length): a destabilising gain is caught within a fraction of a window.
+    /// Returns true if it reverted.
+    pub fn check_trial(&mut self, config: &SupervisorConfig<T>, window_ticks: u32) -> bool {
+        let budget = config.revert_factor * self.good_cost * T::from_f64(f64::from(window_ticks));
+        let within = self.cost_sum <= budget;
+        let revert = self.on_trial & !within;
+        if revert {
+            self.in_force = self.good;
+            self.engaged = self.good_engaged;
+            self.on_trial = false;
+        }
+        revert
+    }
+
     /// The mean stage cost of the window so far (the largest finite value if it has no sample).
     pub fn window_cost(&self) -> T {
         let n = T::from_f64(f64::from(self.cost_count.max(1)));
@@ -212,6 +228,22 @@ mod tests {
             Status::EXCITATION_LOW
         );
         assert_eq!(*s.gain(), k0);
+    }
+
+    #[test]
+    fn a_trial_is_cut_short_once_it_spends_the_window_budget() {
+        let k0 = Matrix1x2::new(0.0, 0.0);
+        let mut s = Supervisor::new(k0, true);
+        window(&mut s, 1.0, 10);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 0.0), true, true);
+        // Budget: 2 x 1 x 10 ticks = 20.
+        s.record_cost(15.0, true);
+        assert!(!s.check_trial(&config(), 10));
+        s.record_cost(6.0, true);
+        assert!(s.check_trial(&config(), 10));
+        assert_eq!(*s.gain(), k0);
+        assert!(!s.on_trial());
+        assert!(!s.check_trial(&config(), 10));
     }
 
     #[test]
