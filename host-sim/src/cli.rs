@@ -111,6 +111,9 @@ pub struct SweepArgs {
     /// Modes to run (repeatable; default: the four learned modes).
     #[arg(long = "mode", value_enum)]
     pub modes: Vec<ModeName>,
+    /// Start every run of the Q-learning LQT modes from this learner snapshot (`run --save`).
+    #[arg(long, value_name = "FILE")]
+    pub restore: Option<PathBuf>,
     /// Shared options.
     #[command(flatten)]
     pub batch: BatchArgs,
@@ -236,6 +239,41 @@ pub struct RunArgs {
     /// 0.5 s), `spike` (outliers on the roll sensor), `saturation` (actuator clipped to +-5).
     #[arg(long, value_enum)]
     pub fault: Option<FaultKind>,
+    /// Learner options (`--mode qlqt` and `qlqt-ota`).
+    #[command(flatten)]
+    pub learner: LearnerArgs,
+    /// Write the learner's snapshot at the end of the run to this file.
+    #[arg(long, value_name = "FILE")]
+    pub save: Option<PathBuf>,
+}
+
+/// Options of the Q-learning LQT modes.
+#[derive(Args, Debug, Clone, Default)]
+pub struct LearnerArgs {
+    /// The learner's initial policy gain over [x; w] = [v_l, p, r, phi, psi, phi_d, rate]:
+    /// seven numbers K1,...,K7 (default zero).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "K1,...,K7")]
+    pub initial_gain: Option<Vec<f64>>,
+    /// At time T seconds, scale the plant's continuous B (`b=F@T`: an actuator losing
+    /// effectiveness) or A (`a=F@T`: the dynamics changing in flight) by F.
+    #[arg(long, value_parser = crate::sim::PlantChange::parse, value_name = "a=F@T|b=F@T")]
+    pub change: Option<crate::sim::PlantChange>,
+    /// Start the learner from this snapshot (written by `run --save`).
+    #[arg(long, value_name = "FILE")]
+    pub restore: Option<PathBuf>,
+}
+
+impl LearnerArgs {
+    fn apply(&self, spec: RunSpec) -> Result<RunSpec> {
+        let restore = match &self.restore {
+            Some(path) => Some(std::fs::read(path).with_context(|| format!("reading {}", path.display()))?),
+            None => None,
+        };
+        if (self.initial_gain.is_some() || restore.is_some()) && !spec.mode.is_qlqt() {
+            anyhow::bail!("--initial-gain and --restore apply to --mode qlqt and qlqt-ota only");
+        }
+        Ok(RunSpec { initial_gain: self.initial_gain.clone(), change: self.change, restore, ..spec })
+    }
 }
 
 /// Arguments of `poles`.
@@ -259,7 +297,10 @@ pub fn write_run(trace: &Trace, summary: &Summary, dir: &Path) -> Result<()> {
 
 fn run_one(spec: &RunSpec) -> Result<(Trace, Summary)> {
     let trace = simulate(spec, Record::ALL).with_context(|| format!("running {}", spec.mode.label()))?;
-    let summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
+    let mut summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
+    if spec.mode.is_qlqt() {
+        summary.qlqt = Some(crate::qlqt::report(spec, &trace)?);
+    }
     Ok((trace, summary))
 }
 
@@ -293,14 +334,44 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<Vec<Summary>> {
 
 /// `run`: one experiment.
 pub fn run(args: &RunArgs) -> Result<Summary> {
-    let spec = RunSpec { fault: args.fault, ..args.common.spec(args.mode)? };
+    let spec = args.learner.apply(RunSpec { fault: args.fault, ..args.common.spec(args.mode)? })?;
     let dir = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("out/run-{}-{}", args.mode.label(), args.common.scenario.label()))
     });
     ensure_dir(&dir)?;
-    let (trace, summary) = run_one(&spec)?;
+    let (trace, summary) = if let Some(path) = &args.save {
+        if !spec.mode.is_qlqt() {
+            anyhow::bail!("--save applies to --mode qlqt and qlqt-ota only");
+        }
+        let mut policy = crate::sim::build_policy(&spec)?;
+        let trace = crate::sim::simulate_with(&spec, policy.as_mut(), Record::ALL)?;
+        let image = policy.snapshot().context("the learner made no snapshot")?;
+        std::fs::write(path, &image).with_context(|| format!("writing {}", path.display()))?;
+        let mut summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
+        summary.qlqt = Some(crate::qlqt::report(&spec, &trace)?);
+        (trace, summary)
+    } else {
+        run_one(&spec)?
+    };
     write_run(&trace, &summary, &dir)?;
     println!("{}", table::comparison(std::slice::from_ref(&summary)));
+    if let Some(q) = &summary.qlqt {
+        let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
+        println!("policy gain K = [{}]", fmt(&q.policy_gain));
+        if let Some(k) = &q.lqt_gain {
+            println!("LQT gain      = [{}]", fmt(k));
+        }
+        let opt = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
+        println!(
+            "gain error {} converged_s {} reconverged_s {} frozen_jtrk_ratio {} adopted {} reverted {}",
+            opt(q.gain_error_rel),
+            opt(q.converged_s),
+            opt(q.reconverged_s),
+            opt(q.frozen_jtrk_ratio),
+            q.adopted,
+            q.reverted
+        );
+    }
     if let Some(f) = &summary.fault {
         println!(
             "fault {}: {} corrupted samples, {} flagged as faults; RMS error {:.4} deg during, {:.4} deg after; recovered {}",
@@ -388,7 +459,10 @@ pub fn compare(args: &CompareArgs) -> Result<()> {
 pub fn sweep(args: &SweepArgs) -> Result<()> {
     check_json_target(&args.batch.json)?;
     let modes = if args.modes.is_empty() { ModeName::LEARNED.to_vec() } else { args.modes.clone() };
-    let spec = batch_spec(args.scenario, 0, &args.batch)?;
+    let mut spec = batch_spec(args.scenario, 0, &args.batch)?;
+    if let Some(path) = &args.restore {
+        spec.restore = Some(std::fs::read(path).with_context(|| format!("reading {}", path.display()))?);
+    }
     let result = experiments::sweep(&spec, &modes, args.seeds as usize)?;
     println!(
         "{} scenario, seeds 0..{}, {} preset, {} precision: {:.1} s on {} threads",

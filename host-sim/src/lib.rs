@@ -16,6 +16,7 @@ pub mod plant;
 pub mod plots;
 pub mod poles;
 pub mod policy;
+pub mod qlqt;
 pub mod scenario;
 pub mod sim;
 pub mod table;

@@ -82,6 +82,9 @@ pub struct Summary {
     pub limited_ticks: usize,
     /// What an injected fault did (null without one).
     pub fault: Option<FaultSummary>,
+    /// The Q-learning LQT modes' learning report (absent for the other modes).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub qlqt: Option<crate::qlqt::QlqtSummary>,
 }
 
 /// The effect of an injected fault.
@@ -265,6 +268,7 @@ pub fn summarize(
         guard_ticks: count((adaptrack::Status::TRACKER_GUARD | adaptrack::Status::OPTIMIZER_GUARD).bits()),
         limited_ticks: count((adaptrack::Status::SATURATED | adaptrack::Status::RATE_LIMITED).bits()),
         fault: trace.fault.map(|kind| fault_summary(trace, kind)),
+        qlqt: None,
     }
 }
 

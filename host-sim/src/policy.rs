@@ -48,6 +48,14 @@ pub trait Policy {
     fn state_value(&self) -> Option<f64> {
         None
     }
+    /// A snapshot of what the policy learned (None if it cannot make one).
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Restores a snapshot made by [`Policy::snapshot`].
+    fn restore(&mut self, _image: &[u8]) -> anyhow::Result<()> {
+        anyhow::bail!("this controller cannot restore a snapshot")
+    }
 }
 
 fn to_f64<T: Scalar>(x: T) -> f64 {

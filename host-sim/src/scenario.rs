@@ -28,11 +28,25 @@ pub enum ModeName {
     Fixed3,
     /// Baseline: model-free policy iteration with batch least squares (the paper's comparison).
     PiLs,
+    /// Beyond the paper: the Q-learning LQT learner alone (`adaptrack::qlqt`, an 8 x 8 critic
+    /// over `[x; w; u]`).
+    Qlqt,
+    /// Beyond the paper: the paper's tracker (STA2) as the stabilising behaviour with the
+    /// Q-learning LQT learner as its optimizer, which takes over once it adopts a gain.
+    QlqtOta,
 }
 
 impl ModeName {
     /// The four learned modes of the paper, in table order.
     pub const LEARNED: [ModeName; 4] = [ModeName::Sta1, ModeName::Sta2, ModeName::Ota1, ModeName::Ota2];
+
+    /// The Q-learning LQT modes.
+    pub const QLQT: [ModeName; 2] = [ModeName::Qlqt, ModeName::QlqtOta];
+
+    /// True for the Q-learning LQT modes.
+    pub fn is_qlqt(self) -> bool {
+        Self::QLQT.contains(&self)
+    }
 
     /// The four baselines, in table order.
     pub const BASELINES: [ModeName; 4] = [ModeName::Lqt, ModeName::Pid, ModeName::Fixed3, ModeName::PiLs];
@@ -61,6 +75,8 @@ impl ModeName {
             ModeName::Pid => "pid",
             ModeName::Fixed3 => "fixed3",
             ModeName::PiLs => "pi-ls",
+            ModeName::Qlqt => "qlqt",
+            ModeName::QlqtOta => "qlqt-ota",
         }
     }
 }

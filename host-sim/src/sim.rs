@@ -69,6 +69,95 @@ pub struct RunSpec {
     pub overrides: Overrides,
     /// A fault to inject (see [`crate::faults`]).
     pub fault: Option<FaultKind>,
+    /// The Q-learning LQT learner's initial gain `[K_x; K_w]` (zero if None).
+    pub initial_gain: Option<Vec<f64>>,
+    /// A change of the plant during the run.
+    pub change: Option<PlantChange>,
+    /// A learner snapshot to start from.
+    pub restore: Option<Vec<u8>>,
+}
+
+/// Which continuous matrix a [`PlantChange`] scales.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum ChangedMatrix {
+    /// The drift A_c (dynamics changing in flight).
+    A,
+    /// The input B_c (an actuator losing effectiveness).
+    B,
+}
+
+/// At `at_s` seconds, scale the continuous A or B of the plant by `factor`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PlantChange {
+    /// The matrix scaled.
+    pub matrix: ChangedMatrix,
+    /// The factor.
+    pub factor: f64,
+    /// When, seconds.
+    pub at_s: f64,
+}
+
+impl PlantChange {
+    /// Parses `b=F@T` or `a=F@T`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let err = || format!("--change takes a=F@T or b=F@T (F a finite factor, T seconds >= 0), got '{s}'");
+        let (name, rest) = s.split_once('=').ok_or_else(err)?;
+        let (f, t) = rest.split_once('@').ok_or_else(err)?;
+        let matrix = match name.trim() {
+            "a" | "A" => ChangedMatrix::A,
+            "b" | "B" => ChangedMatrix::B,
+            _ => return Err(err()),
+        };
+        let factor: f64 = f.trim().parse().map_err(|_| err())?;
+        let at_s: f64 = t.trim().parse().map_err(|_| err())?;
+        if !(factor.is_finite() && at_s.is_finite() && at_s >= 0.0) {
+            return Err(err());
+        }
+        Ok(Self { matrix, factor, at_s })
+    }
+
+    /// The model after the change.
+    pub fn apply(&self, model: &ContinuousWing) -> ContinuousWing {
+        match self.matrix {
+            ChangedMatrix::A => ContinuousWing { a: model.a * self.factor, b: model.b },
+            ChangedMatrix::B => ContinuousWing { a: model.a, b: model.b * self.factor },
+        }
+    }
+}
+
+/// A plant that switches to a changed model at a given sample, keeping its state.
+struct ChangingPlant {
+    before: Box<dyn Plant>,
+    after: Option<DiscreteWing>,
+    changed: ContinuousWing,
+    ts: f64,
+    switch_at: usize,
+    k: usize,
+}
+
+impl Plant for ChangingPlant {
+    fn state(&self) -> State {
+        match &self.after {
+            Some(p) => p.state(),
+            None => self.before.state(),
+        }
+    }
+    fn step(&mut self, u: f64) {
+        if self.after.is_none() && self.k >= self.switch_at {
+            self.after = Some(DiscreteWing::new(&self.changed, self.ts, self.before.state()));
+        }
+        self.k += 1;
+        match self.after.as_mut() {
+            Some(p) => p.step(u),
+            None => self.before.step(u),
+        }
+    }
+    fn matrices(&self) -> (crate::plant::Drift, crate::plant::Input) {
+        match &self.after {
+            Some(p) => p.matrices(),
+            None => self.before.matrices(),
+        }
+    }
 }
 
 impl RunSpec {
@@ -86,6 +175,9 @@ impl RunSpec {
             initial_state: None,
             overrides: Overrides::default(),
             fault: None,
+            initial_gain: None,
+            change: None,
+            restore: None,
         }
     }
 }
@@ -230,8 +322,29 @@ fn build_learned<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>>
     })
 }
 
+fn build_qlqt<T: RealField + Copy + adaptrack::SnapshotScalar>(
+    spec: &RunSpec,
+    ts: f64,
+    reference: &Reference,
+) -> Result<Box<dyn Policy>> {
+    let config = crate::qlqt::wing_config::<T>(ts, reference, spec.initial_gain.as_deref())?;
+    let mut policy = crate::qlqt::QlqtPolicy::<T>::new(config, spec.mode == ModeName::QlqtOta)?;
+    if let Some(image) = &spec.restore {
+        policy.restore(image)?;
+    }
+    Ok(Box::new(policy))
+}
+
 /// The controller of a spec: a learned mode in the spec's precision, or a baseline (always f64).
 pub fn build_policy(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+    if spec.mode.is_qlqt() {
+        let (_, ts, _, _, reference) = timing(spec)?;
+        return match spec.precision {
+            Precision::F64 => build_qlqt::<f64>(spec, ts, &reference),
+            Precision::F32 => build_qlqt::<f32>(spec, ts, &reference),
+            _ => bail!("the Q-learning LQT modes run in f64 or f32"),
+        };
+    }
     if spec.mode.learned().is_some() {
         return match spec.precision {
             Precision::F64 => build_learned::<f64>(spec),
@@ -255,6 +368,21 @@ pub fn build_policy(spec: &RunSpec) -> Result<Box<dyn Policy>> {
 
 /// The plant of a spec.
 pub fn build_plant(spec: &RunSpec, scenario: &Scenario, ts: f64, x0: State) -> Box<dyn Plant> {
+    let base = base_plant(spec, scenario, ts, x0);
+    match spec.change {
+        Some(change) => Box::new(ChangingPlant {
+            before: base,
+            after: None,
+            changed: change.apply(&ContinuousWing::paper()),
+            ts,
+            switch_at: (change.at_s / ts).round() as usize,
+            k: 0,
+        }),
+        None => base,
+    }
+}
+
+fn base_plant(spec: &RunSpec, scenario: &Scenario, ts: f64, x0: State) -> Box<dyn Plant> {
     if scenario.perturbed {
         Box::new(UncertainWing::new(ContinuousWing::paper(), ts, x0, rng(spec.seed, Stream::Plant)))
     } else if ts == flexwing::TS_PAPER {

@@ -49,6 +49,9 @@ pub struct ProbingSchedule<T> {
     pub decay: T,
     /// Seed of the generator (any value; 0 is mapped to 1).
     pub seed: u32,
+    /// Angular frequency of the lowest of the probing sinusoids (rad/s); see
+    /// [`crate::qlqt::probing`]. Choose it within the plant's bandwidth.
+    pub frequency: T,
 }
 
 /// When the supervisor adopts, keeps or reverts a gain.
@@ -195,6 +198,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
             return Err(ConfigError::InvalidRange("probing.floor (above probing.amplitude)"));
         }
         positive(p.decay, "probing.decay")?;
+        positive(p.frequency, "probing.frequency")?;
         if p.decay > T::one() {
             return Err(ConfigError::OutOfRange("probing.decay (must be at most 1)"));
         }
@@ -271,7 +275,7 @@ pub struct LearnerBuilder<T, const N: usize, const NR: usize, const NI: usize> {
 impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder<T, N, NR, NI> {
     /// Defaults: every scale 1, weights S = 1 and M = 0.01, horizon 10 s, evaluation windows of
     /// 2 s, reference frequency 1 rad/s, probing at 20 % of the command scale decaying to 5 %,
-    /// revert at 3 x the good cost, excitation at least 1e-6, no limits, only finiteness
+    /// revert at 3 x the good cost, excitation at least 1e-9 (f64; 1e-4 in narrower types), no limits, only finiteness
     /// checked on the inputs.
     pub fn new(sample_time: T, tracked_state: usize) -> Self {
         let config = LearnerConfig {
@@ -288,12 +292,20 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             integral_weight: c(0.0),
             horizon: c(10.0),
             window: c(2.0),
-            prior: c(1e-12),
-            probing: ProbingSchedule { amplitude: c(0.2), floor: c(0.05), decay: c(0.5), seed: 0x5EED },
+            prior: c(1e-30),
+            probing: ProbingSchedule {
+                amplitude: c(0.2),
+                floor: c(0.05),
+                decay: c(0.5),
+                seed: 0x5EED,
+                frequency: c(5.0),
+            },
             supervisor: SupervisorConfig {
                 revert_factor: c(3.0),
                 convergence_tolerance: c(0.01),
-                min_excitation: c(1e-6),
+                // Below about 1e-9 the least squares cannot resolve the command's weights in f64;
+                // f32 resolves about sqrt of its precision worse: see docs/REPRODUCTION.md.
+                min_excitation: c(if T::NAME == "f64" { 1e-9 } else { 1e-4 }),
                 gain_limit: c(1e6),
                 curvature_guard: c(1e-12),
             },
@@ -318,9 +330,17 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
         self
     }
 
-    /// Angular frequency of the reference's fastest component (rad/s).
+    /// Angular frequency of the reference's fastest component (rad/s); the lowest probing
+    /// sinusoid defaults to 5 times it.
     pub fn reference_frequency(mut self, omega: T) -> Self {
         self.config.reference_frequency = omega;
+        self.config.probing.frequency = omega * c(5.0);
+        self
+    }
+
+    /// Angular frequency of the lowest probing sinusoid (rad/s).
+    pub fn probing_frequency(mut self, omega: T) -> Self {
+        self.config.probing.frequency = omega;
         self
     }
 

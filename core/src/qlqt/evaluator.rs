@@ -115,12 +115,14 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
         w
     }
 
-    /// The smallest `R_ii / |Phi_i|` over the columns (module docs): 0 for a column with no
-    /// energy, 1 at best.
-    pub fn excitation(&self) -> T {
+    /// The smallest `R_ii / |Phi_i|` over the columns from `first` on (module docs): 0 for a
+    /// column with no energy, 1 at best. The weights of those columns are determined by the part
+    /// of their columns orthogonal to all the earlier ones (back substitution solves them first),
+    /// so near-collinear earlier columns do not spoil them.
+    pub fn excitation(&self, first: usize) -> T {
         let tiny: T = c(1e-30);
         let mut worst = T::one();
-        for i in 0..P {
+        for i in first..P {
             let pivot = self.r_transposed.get((i, i)).copied().unwrap_or_else(T::zero);
             let energy = el(&self.column_energy, i);
             let ratio = pick(energy > tiny, pivot / energy.sqrt(), T::zero());
@@ -207,8 +209,8 @@ mod tests {
             scaled.add_row(&SVector::<f64, 2>::new(1e3 * phi[0], 1e-3 * phi[1]), 1.0, true, false, 1e-20);
             collinear.add_row(&SVector::<f64, 2>::new(phi[0], 2.0 * phi[0]), 1.0, true, false, 1e-20);
         }
-        assert!(e.excitation() > 0.5, "{}", e.excitation());
-        assert!((e.excitation() - scaled.excitation()).abs() < 1e-6);
-        assert!(collinear.excitation() < 1e-6, "{}", collinear.excitation());
+        assert!(e.excitation(0) > 0.5, "{}", e.excitation(0));
+        assert!((e.excitation(0) - scaled.excitation(0)).abs() < 1e-6);
+        assert!(collinear.excitation(0) < 1e-6, "{}", collinear.excitation(0));
     }
 }

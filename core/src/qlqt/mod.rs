@@ -63,6 +63,7 @@
 
 pub mod config;
 pub mod evaluator;
+pub mod probing;
 pub mod reference;
 pub mod snapshot;
 pub mod supervisor;
@@ -73,8 +74,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::ConfigError;
-use crate::critic::{from_weights, quadratic_basis};
-use crate::linalg::{all_finite, all_within, c, el, pick};
+use crate::linalg::{all_finite, all_within, el, pick};
 use crate::safety::{check_inputs, shape_command};
 use crate::status::Status;
 use evaluator::QrEvaluator;
@@ -97,6 +97,48 @@ macro_rules! learner_type {
             { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
         >
     };
+}
+
+/// Visits the index pairs `(i, j)`, `i <= j`, of an NZ x NZ symmetric kernel in the learner's
+/// basis order: the state-state pairs first (row-major upper triangle of the first NZ - 1 rows),
+/// then the state-command pairs `(i, NZ - 1)`, then the command's own `(NZ - 1, NZ - 1)`. The
+/// command's NZ weights, which alone decide the greedy gain, come last, so that the least squares
+/// determines them from what the state-state columns cannot explain
+/// ([`evaluator::QrEvaluator::excitation`]).
+pub fn for_each_pair<const NZ: usize>(mut visit: impl FnMut(usize, usize)) {
+    let ns = NZ.saturating_sub(1);
+    for i in 0..ns {
+        for j in i..ns {
+            visit(i, j);
+        }
+    }
+    for i in 0..NZ {
+        visit(i, ns);
+    }
+}
+
+/// The learner's quadratic basis: `z_i^2` for the pairs `(i, i)` and `2 z_i z_j` otherwise, in
+/// the order of [`for_each_pair`], so that `w . basis(z) = z^T H z`.
+///
+/// ```
+/// use adaptrack::qlqt::basis;
+/// use nalgebra::Vector3;
+/// // Order: (0,0), (0,1), (1,1), (0,2), (1,2), (2,2).
+/// let phi = basis::<f64, 3, 6>(&Vector3::new(1.0, 2.0, 3.0));
+/// assert_eq!(phi.as_slice(), &[1.0, 4.0, 4.0, 6.0, 12.0, 9.0]);
+/// ```
+pub fn basis<T: Scalar, const NZ: usize, const P: usize>(z: &SVector<T, NZ>) -> SVector<T, P> {
+    const { assert!(P == NZ * (NZ + 1) / 2, "basis: P must be NZ (NZ + 1) / 2") };
+    let mut phi = SVector::<T, P>::zeros();
+    let mut k = 0;
+    for_each_pair::<NZ>(|i, j| {
+        let v = el(z, i) * el(z, j);
+        if let Some(slot) = phi.get_mut(k) {
+            *slot = if i == j { v } else { v + v };
+        }
+        k += 1;
+    });
+    phi
 }
 
 /// What one tick did.
@@ -167,7 +209,7 @@ pub struct QLearner<
     pub(crate) window_tick: u32,
     /// Ticks until the transitions touched by the last reference jump have passed.
     pub(crate) jump_ticks: u32,
-    pub(crate) rng: u32,
+    pub(crate) probe: probing::ProbeSignal<T>,
     pub(crate) amplitude: T,
     pub(crate) latch: SafeCommand<T>,
     pub(crate) weights: SVector<T, P>,
@@ -229,7 +271,11 @@ impl<
             transition_valid: false,
             window_tick: 0,
             jump_ticks: 0,
-            rng: config.probing.seed | 1,
+            probe: probing::ProbeSignal::new(
+                config.probing.seed,
+                config.probing.frequency.to_f64(),
+                config.sample_time.to_f64(),
+            ),
             amplitude: config.probing.amplitude,
             latch: SafeCommand {
                 last_command: el(&config.safety.neutral_command, 0),
@@ -243,9 +289,11 @@ impl<
         })
     }
 
-    /// Builds a learner that, until it adopts its first gain, applies the command of another
-    /// controller given to [`Self::tick_with_fallback`] (plus its initial gain's, usually zero):
-    /// bumpless engagement behind an existing, stabilising controller.
+    /// Builds a learner that applies the command of another controller given to
+    /// [`Self::tick_with_fallback`] until its own gain has converged (two successive windows'
+    /// gains within the convergence tolerance), evaluating its policies off-policy meanwhile:
+    /// engagement behind an existing, stabilising controller. A revert to a gain from before the
+    /// engagement hands the command back to the fallback.
     pub fn try_new_behind_fallback(config: LearnerConfig<T, N, NR, NI>) -> Result<Self, ConfigError> {
         let mut learner = Self::try_new(config)?;
         let initial = learner.supervisor.in_force;
@@ -330,7 +378,19 @@ impl<
 
     /// The evaluated Q-function's kernel H of the window so far (scaled units).
     pub fn critic_matrix(&self) -> SMatrix<T, NZ, NZ> {
-        from_weights(&self.weights)
+        let mut h = SMatrix::<T, NZ, NZ>::zeros();
+        let mut k = 0;
+        for_each_pair::<NZ>(|i, j| {
+            let v = el(&self.weights, k);
+            k += 1;
+            if let Some(slot) = h.get_mut((i, j)) {
+                *slot = v;
+            }
+            if let Some(slot) = h.get_mut((j, i)) {
+                *slot = v;
+            }
+        });
+        h
     }
 
     /// Ticks run since construction.
@@ -355,9 +415,8 @@ impl<
     }
 
     /// One sample: `measurement` is `x_k`, `reference` is `r_k` (the tracked state's units), and
-    /// `fallback` the command another controller would apply, used (added to the initial gain's)
-    /// only until the learner adopts its first gain, or after a revert to that start (ignored by
-    /// a learner built with [`Self::try_new`]). Never fails and never panics; problems are in
+    /// `fallback` the command another controller would apply, used instead of the policy's until
+    /// the learner is engaged (ignored by a learner built with [`Self::try_new`]). Never fails and never panics; problems are in
     /// [`LearnerReport::status`].
     pub fn tick_with_fallback(
         &mut self,
@@ -423,13 +482,12 @@ impl<
         // The least-squares fit and its greedy gain, every tick (the same work whether or not
         // the window ends).
         self.weights = self.evaluator.solve();
-        let h: SMatrix<T, NZ, NZ> = from_weights(&self.weights);
-        let h_uu = h.get((NS, NS)).copied().unwrap_or_else(T::zero);
+        // The command's weights come last (see `for_each_pair`): H_us, then H_uu.
+        let h_uu = el(&self.weights, P - 1);
         let curvature_ok = h_uu > cfg.supervisor.curvature_guard;
         let divisor = pick(curvature_ok, h_uu, T::one());
-        let candidate =
-            SMatrix::<T, 1, NS>::from_fn(|_, j| -h.get((NS, j)).copied().unwrap_or_else(T::zero) / divisor);
-        let excitation = self.evaluator.excitation();
+        let candidate = SMatrix::<T, 1, NS>::from_fn(|_, j| -el(&self.weights, P - 1 - NS + j) / divisor);
+        let excitation = self.evaluator.excitation(P - NZ);
         let healthy = curvature_ok
             & all_finite(&self.weights)
             & all_finite(&candidate)
@@ -463,28 +521,22 @@ impl<
         // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).
         let u_next = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero);
         let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
-        let phi: SVector<T, P> = quadratic_basis::<T, NZ, P>(&self.last_z)
-            - quadratic_basis::<T, NZ, P>(&z_next) * self.derived.discount;
+        let phi: SVector<T, P> =
+            basis::<T, NZ, P>(&self.last_z) - basis::<T, NZ, P>(&z_next) * self.derived.discount;
         let td_error = pick(learn, self.weights.dot(&phi) - self.last_cost, T::zero());
         self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
         (td_error, excitation, status)
     }
 
-    /// Act: the policy's command plus probing; before the first adopted gain (behind a fallback
-    /// controller), the fallback's command is added.
+    /// Act: the policy's command plus probing; behind a fallback controller, the fallback's
+    /// command instead of the policy's until the learner is engaged.
     fn act(&mut self, obs: &Observation<T, NR, NS>, fallback: T, inputs_ok: bool) -> T {
-        let mut x = self.rng;
-        x ^= x << 13;
-        x ^= x >> 17;
-        x ^= x << 5;
-        self.rng = x;
-        // 24 random bits to [-1, 1).
-        let unit: T = c(f64::from((x >> 8) as f32 / 8_388_608.0 - 1.0));
+        let unit = self.probe.sample();
         let noise = pick(inputs_ok, unit * self.amplitude, T::zero());
         let policy = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero)
             * self.config.command_scale;
-        let fallback = pick(self.supervisor.engaged(), T::zero(), fallback);
-        policy + fallback + noise
+        let engaged = self.supervisor.engaged();
+        pick(engaged, policy, fallback) + noise
     }
 
     /// Protect: a fault (bad input or a non-finite command) holds the last good command for the

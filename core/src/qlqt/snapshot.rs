@@ -94,7 +94,7 @@ impl<
         header[7..10].copy_from_slice(&Self::sizes());
         header[10] = u8::from(s.engaged) | (u8::from(s.good_engaged) << 1) | (u8::from(s.on_trial) << 2);
         header[12..16].copy_from_slice(&self.config_hash().to_le_bytes());
-        header[16..20].copy_from_slice(&self.rng.to_le_bytes());
+        header[16..20].copy_from_slice(&self.probe.rng.to_le_bytes());
         let Some((head, rest)) = out.split_at_mut_checked(HEADER_LEN) else {
             return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: 0 });
         };
@@ -170,7 +170,7 @@ impl<
         s.engaged = flags & 1 != 0;
         s.good_engaged = flags & 2 != 0;
         s.on_trial = flags & 4 != 0;
-        self.rng = rng;
+        self.probe.rng = rng;
         self.amplitude = amplitude;
         self.restart();
         Ok(())

@@ -151,7 +151,9 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         let converged = adopt & (change <= tol * tol * size);
         if adopt {
             self.in_force = *candidate;
-            self.engaged = true;
+            // Behind a fallback controller, the learner takes over only once its gain has
+            // converged (the evaluation is off-policy, so it can iterate while the fallback acts).
+            self.engaged |= converged;
             self.on_trial = true;
         }
         self.cost_sum = T::zero();
@@ -192,7 +194,9 @@ mod tests {
         window(&mut s, 4.0, 10);
         let v = s.end_window(&config(), 0.0, &k1, true, true);
         assert_eq!(v.status, Status::GAIN_ADOPTED);
-        assert!(s.on_trial() && s.engaged() && *s.gain() == k1 && s.good_cost == 4.0);
+        assert!(s.on_trial() && *s.gain() == k1 && s.good_cost == 4.0);
+        // Not converged yet (a large change): the fallback still acts.
+        assert!(!s.engaged());
         // Window 2 with k1: cost 7 <= 2 x 4, so k1 is accepted; candidate k2 adopted.
         window(&mut s, 7.0, 10);
         let v = s.end_window(&config(), 0.0, &k2, true, true);
@@ -204,7 +208,11 @@ mod tests {
         let v = s.end_window(&config(), 0.0, &k0, true, true);
         assert!(v.reverted && v.status == Status::GAIN_REVERTED);
         assert_eq!(*s.gain(), k1);
-        assert!(!s.on_trial() && s.engaged());
+        assert!(!s.on_trial() && !s.engaged());
+        // A candidate within the convergence tolerance of the gain in force engages.
+        window(&mut s, 7.0, 10);
+        let v = s.end_window(&config(), 0.0, &Matrix1x2::new(-1.001, 0.5), true, true);
+        assert!(v.converged && s.engaged());
     }
 
     #[test]
@@ -213,9 +221,13 @@ mod tests {
         let mut s = Supervisor::new(k0, false);
         window(&mut s, 1.0, 5);
         s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.0), true, true);
+        window(&mut s, 1.0, 5);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.01), true, true);
+        assert!(s.engaged());
         window(&mut s, 2.5, 5);
         let v = s.end_window(&config(), 0.0, &k0, true, true);
-        assert!(v.reverted && !s.engaged() && *s.gain() == k0);
+        // Back to the last good gain, accepted before the learner engaged: the fallback acts.
+        assert!(v.reverted && *s.gain() == Matrix1x2::new(5.0, 5.0) && !s.engaged());
         // Unhealthy, then unexcited candidates are not adopted.
         window(&mut s, 1.0, 5);
         assert_eq!(
@@ -227,7 +239,7 @@ mod tests {
             s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), true, false).status,
             Status::EXCITATION_LOW
         );
-        assert_eq!(*s.gain(), k0);
+        assert_eq!(*s.gain(), Matrix1x2::new(5.0, 5.0));
     }
 
     #[test]

@@ -57,12 +57,13 @@ fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() 
     assert!(!r1.status.contains(Status::LEARNING_SKIPPED));
     let gamma = 1.0 - 0.01 / 5.0;
     let z1 = SVector::<f64, 3>::new(0.4, 1.0, 0.0);
+    // The learner's order: (0,0), (0,1), (1,1), (0,2), (1,2), (2,2).
     let basis = |z: &SVector<f64, 3>| {
         SVector::<f64, 6>::from([
             z[0] * z[0],
             2.0 * z[0] * z[1],
-            2.0 * z[0] * z[2],
             z[1] * z[1],
+            2.0 * z[0] * z[2],
             2.0 * z[1] * z[2],
             z[2] * z[2],
         ])
@@ -144,9 +145,17 @@ fn the_supervisor_reverts_a_gain_that_does_worse() {
     learner.supervisor.in_force = SMatrix::<f64, 1, 2>::new(3.0, 0.0);
     learner.supervisor.on_trial = true;
     learner.supervisor.good = good_now;
-    let status = run(&mut learner, window);
-    assert!(status.contains(Status::GAIN_REVERTED), "{status}");
-    assert_eq!(*learner.supervisor.gain(), good_now);
+    let mut reverted_after = None;
+    for tick in 0..window {
+        if run(&mut learner, 1).contains(Status::GAIN_REVERTED) {
+            reverted_after = Some(tick);
+            assert_eq!(*learner.supervisor.gain(), good_now);
+            break;
+        }
+    }
+    // The destabilising gain spends its window's budget long before the window ends.
+    let reverted_after = reverted_after.expect("the poor gain was not reverted");
+    assert!(reverted_after < window / 2, "reverted after {reverted_after} ticks");
     assert!(good.is_finite());
 }
 

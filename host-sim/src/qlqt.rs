@@ -1,0 +1,306 @@
+//! The Q-learning LQT learner of `adaptrack::qlqt` on the wing: its configuration for the
+//! paper's plant, the model-based LQT gain over the same augmented state (for comparison only),
+//! the frozen final policy, and the report of a run (gain error, convergence, frozen cost).
+//!
+//! The learner's augmented state is `[x; w]`, `w = [phi_d, (phi_d,k - phi_d,k-1) / (omega Ts)]`
+//! (rad), the 8 x 8 critic of the wing; its stage cost is the tracker cost jtrk's
+//! (`3 S e_deg^2 + M u^2`), discounted with the LQT baseline's `gamma = 1 - Ts / 10 s`.
+
+use anyhow::{Context, Result, bail};
+use nalgebra::{DMatrix, SVector};
+use serde::Serialize;
+
+use adaptrack::qlqt::{LearnerConfig, PolicyGain, reference::ReferenceMemory};
+use adaptrack::{RateScale, Scalar, SnapshotScalar, WingController, presets};
+
+use crate::baselines::lqt::components;
+use crate::linalg::{dare, lqr_gain};
+use crate::metrics::{JTRK_M, JTRK_S};
+use crate::plant::{ContinuousWing, State};
+use crate::policy::{Output, Policy};
+use crate::scenario::Reference;
+
+/// Reference states of the wing's learner (a level and a rate: one sinusoid).
+pub const NR: usize = 2;
+/// Entries of the learner's policy gain, `[K_x (5); K_w (2)]`.
+pub const GAIN_LEN: usize = 5 + NR;
+/// The wing's learner: 5 states, 2 reference states, no integral, an 8 x 8 critic.
+pub type WingLearner<T> = adaptrack::learner_type!(T, 5, 2, 0);
+
+/// The angular frequency that scales the reference's rate: the fastest component of the
+/// reference, or 2 pi / 10 s (the nominal reference's) when it has none.
+pub fn reference_frequency(reference: &Reference) -> f64 {
+    let fastest = components(reference).iter().map(|c| c.omega).fold(0.0, f64::max);
+    if fastest > 0.0 { fastest } else { 2.0 * std::f64::consts::PI / 10.0 }
+}
+
+/// The learner's configuration on the wing at `ts` (see the module docs), with an optional
+/// initial gain `[K_x; K_w]` (physical units).
+pub fn wing_config<T: Scalar>(
+    ts: f64,
+    reference: &Reference,
+    initial_gain: Option<&[f64]>,
+) -> Result<LearnerConfig<T, 5, NR, 0>> {
+    let t = T::from_f64;
+    let mut builder = LearnerConfig::<T, 5, NR, 0>::builder(t(ts), 3)
+        .state_scales([t(40.0), t(2.0), t(1.0), t(0.5), t(0.5)])
+        .reference_scale(t(25.0 * flexwing::RAD_PER_DEG))
+        .reference_frequency(t(reference_frequency(reference)))
+        .command_scale(t(20.0))
+        .weights(t(3.0 * JTRK_S * flexwing::DEG_PER_RAD * flexwing::DEG_PER_RAD), t(JTRK_M))
+        .horizon(t(10.0))
+        .window(t(1.0));
+    if let Some(k) = initial_gain {
+        if k.len() != GAIN_LEN || k.iter().any(|v| !v.is_finite()) {
+            bail!("--initial-gain takes {GAIN_LEN} finite numbers ([K_x (5); K_w (2)]), got {}", k.len());
+        }
+        builder = builder.initial_gain(PolicyGain {
+            state: nalgebra::SMatrix::from_fn(|_, j| t(k[j])),
+            reference: nalgebra::SMatrix::from_fn(|_, j| t(k[5 + j])),
+            integral: nalgebra::SMatrix::zeros(),
+        });
+    }
+    builder.build().map_err(|e| anyhow::anyhow!("invalid learner configuration: {e}"))
+}
+
+/// The gain `[K_x; K_w]` as a vector of f64.
+pub fn gain_vec<T: Scalar>(g: &PolicyGain<T, 5, NR, 0>) -> Vec<f64> {
+    g.state.iter().chain(g.reference.iter()).map(|v| v.to_f64()).collect()
+}
+
+/// The learner alone, or (`with_tracker`) behind the paper's tracker (STA2, robust preset) until
+/// its first gain is adopted.
+pub struct QlqtPolicy<T: Scalar> {
+    learner: WingLearner<T>,
+    tracker: Option<WingController<T>>,
+}
+
+impl<T: Scalar + nalgebra::RealField + SnapshotScalar> QlqtPolicy<T> {
+    /// Builds the policy.
+    pub fn new(config: LearnerConfig<T, 5, NR, 0>, with_tracker: bool) -> Result<Self> {
+        let invalid = |e: adaptrack::ConfigError| anyhow::anyhow!("invalid configuration: {e}");
+        if with_tracker {
+            let tracker = WingController::<T>::try_new(presets::wing_robust::<T>(
+                adaptrack::Mode::TrackerOnly,
+                adaptrack::Algorithm::Modified,
+            ))
+            .map_err(invalid)?;
+            Ok(Self {
+                learner: WingLearner::<T>::try_new_behind_fallback(config).map_err(invalid)?,
+                tracker: Some(tracker),
+            })
+        } else {
+            Ok(Self { learner: WingLearner::<T>::try_new(config).map_err(invalid)?, tracker: None })
+        }
+    }
+}
+
+impl<T: Scalar + nalgebra::RealField + SnapshotScalar> Policy for QlqtPolicy<T> {
+    fn tick(&mut self, x: &State, reference_rad: f64, _rates: RateScale<f64>) -> Output {
+        let xt = SVector::<T, 5>::from_fn(|i, _| <T as Scalar>::from_f64(x[i]));
+        let r = <T as Scalar>::from_f64(reference_rad);
+        let (fallback, tracker_status) = match self.tracker.as_mut() {
+            Some(tracker) => {
+                let report = tracker.tick(&xt, r);
+                (report.command[0], report.status.bits())
+            }
+            None => (T::zero(), 0),
+        };
+        let engaged = self.learner.engaged();
+        let report = self.learner.tick_with_fallback(&xt, r, fallback);
+        let command = report.command.to_f64();
+        let tracker = if engaged || self.tracker.is_none() { 0.0 } else { fallback.to_f64() };
+        Output {
+            command,
+            optimizer: command - tracker,
+            tracker,
+            tracker_td: 0.0,
+            optimizer_td: report.td_error.to_f64(),
+            status: report.status.bits() | (tracker_status & adaptrack::Status::FAULTS.bits()),
+        }
+    }
+    fn tracker_gain(&self) -> Vec<f64> {
+        gain_vec(&self.learner.gain())
+    }
+    fn optimizer_gain(&self) -> [f64; 5] {
+        let g = self.learner.gain();
+        [0, 1, 2, 3, 4].map(|i| g.state[i].to_f64())
+    }
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut image = vec![0u8; WingLearner::<T>::SNAPSHOT_LEN];
+        self.learner.snapshot(&mut image).ok()?;
+        Some(image)
+    }
+    fn restore(&mut self, image: &[u8]) -> Result<()> {
+        self.learner.restore(image).map_err(|e| anyhow::anyhow!("cannot restore the learner: {e}"))
+    }
+}
+
+/// A frozen policy `u = K_x x + K_w w` with the learner's reference state.
+pub struct FrozenPolicy {
+    gain: Vec<f64>,
+    memory: ReferenceMemory<f64, NR>,
+    inverse_step: f64,
+    started: bool,
+}
+
+impl FrozenPolicy {
+    /// The policy with gain `[K_x; K_w]` at sample time `ts` for `reference`.
+    pub fn new(gain: &[f64], ts: f64, reference: &Reference) -> Self {
+        Self {
+            gain: gain.to_vec(),
+            memory: ReferenceMemory::new(),
+            inverse_step: 1.0 / (reference_frequency(reference) * ts),
+            started: false,
+        }
+    }
+}
+
+impl Policy for FrozenPolicy {
+    fn tick(&mut self, x: &State, reference_rad: f64, _rates: RateScale<f64>) -> Output {
+        self.memory = self.memory.after(reference_rad, !self.started);
+        self.started = true;
+        let w = self.memory.state(self.inverse_step);
+        let u: f64 =
+            (0..5).map(|i| self.gain[i] * x[i]).sum::<f64>() + self.gain[5] * w[0] + self.gain[6] * w[1];
+        Output { command: u, optimizer: u, ..Output::default() }
+    }
+    fn tracker_gain(&self) -> Vec<f64> {
+        self.gain.clone()
+    }
+}
+
+/// The model-based discounted LQT gain `[K_x; K_w]` over the learner's augmented state for the
+/// wing `model` at `ts` and a reference that is one sinusoid (or a constant): the reference state
+/// `w` then evolves exactly linearly. None for references that NR = 2 cannot represent exactly.
+pub fn lqt_gain(model: &ContinuousWing, ts: f64, reference: &Reference) -> Result<Option<Vec<f64>>> {
+    let comps = components(reference);
+    if comps.len() > 1 || comps.iter().any(|c| c.decay != 0.0) {
+        return Ok(None);
+    }
+    let (a, b) = model.discretize(ts);
+    let omega = reference_frequency(reference);
+    let h = omega * ts;
+    let cs = h.cos();
+    let n = 5 + NR;
+    let mut aa = DMatrix::<f64>::zeros(n, n);
+    for i in 0..5 {
+        for j in 0..5 {
+            aa[(i, j)] = a[(i, j)];
+        }
+    }
+    if comps.iter().all(|c| c.omega == 0.0) {
+        // A constant: w0' = w0, w1' = 0.
+        aa[(5, 5)] = 1.0;
+    } else {
+        // r_{k+1} = 2 cos(h) r_k - r_{k-1}, r_{k-1} = w0 - h w1:
+        // w0' = (2 cos h - 1) w0 + h w1, w1' = (w0' - w0) / h.
+        aa[(5, 5)] = 2.0 * cs - 1.0;
+        aa[(5, 6)] = h;
+        aa[(6, 5)] = (2.0 * cs - 2.0) / h;
+        aa[(6, 6)] = 1.0;
+    }
+    let mut bb = DMatrix::<f64>::zeros(n, 1);
+    for i in 0..5 {
+        bb[(i, 0)] = b[i];
+    }
+    let mut c = DMatrix::<f64>::zeros(1, n);
+    c[(0, 3)] = -flexwing::DEG_PER_RAD;
+    c[(0, 5)] = flexwing::DEG_PER_RAD;
+    let q = c.transpose() * &c * (3.0 * JTRK_S);
+    let r = DMatrix::from_element(1, 1, JTRK_M);
+    let gamma = crate::baselines::lqt::discount(ts);
+    let p = dare(&aa, &bb, &q, &r, gamma).context("the augmented LQT Riccati equation did not converge")?;
+    let k = lqr_gain(&aa, &bb, &r, &p, gamma).context("singular augmented LQT gain")?;
+    Ok(Some((0..n).map(|j| k[(0, j)]).collect()))
+}
+
+/// `|a - b| / |b|`.
+pub fn relative_error(a: &[f64], b: &[f64]) -> f64 {
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+    d / b.iter().map(|y| y * y).sum::<f64>().sqrt()
+}
+
+/// The first time from which the gain stays within `band` (relative) of `target` (None if it
+/// is outside at the end), over the samples from `from_s` on.
+pub fn converged_time(t: &[f64], gains: &[Vec<f64>], target: &[f64], band: f64, from_s: f64) -> Option<f64> {
+    let mut since = None;
+    for (ti, g) in t.iter().zip(gains) {
+        if *ti < from_s {
+            continue;
+        }
+        if relative_error(g, target) <= band {
+            since.get_or_insert(*ti);
+        } else {
+            since = None;
+        }
+    }
+    since
+}
+
+/// What summary.json adds for a learner run.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct QlqtSummary {
+    /// The learned policy gain `[K_x (5); K_w (2)]` at the end (physical units).
+    pub policy_gain: Vec<f64>,
+    /// The model-based discounted LQT gain over the same augmented state (null when the
+    /// reference is not one sinusoid); after a `--change`, the changed plant's.
+    pub lqt_gain: Option<Vec<f64>>,
+    /// `|K - K_lqt| / |K_lqt|` at the end.
+    pub gain_error_rel: Option<f64>,
+    /// First time from which the gain error stays <= 0.05, s.
+    pub converged_s: Option<f64>,
+    /// The final policy frozen and rerun from t = 0: its jtrk over the LQT baseline's.
+    pub frozen_jtrk_ratio: Option<f64>,
+    /// With a change: time after it until the gain stays within 5 % of the new LQT gain, s.
+    pub reconverged_s: Option<f64>,
+    /// Windows whose gain was adopted, and gains reverted by the supervisor.
+    pub adopted: usize,
+    /// Gains reverted by the supervisor.
+    pub reverted: usize,
+}
+
+/// The learning report of a learner run (`trace` of `spec`): gains against the model-based LQT,
+/// convergence times, and the final policy frozen and rerun from t = 0 against the LQT baseline.
+pub fn report(spec: &crate::sim::RunSpec, trace: &crate::sim::Trace) -> Result<QlqtSummary> {
+    use crate::sim::{Record, simulate, simulate_with, timing};
+    let (_, ts, _, _, reference) = timing(spec)?;
+    let paper = ContinuousWing::paper();
+    let before = lqt_gain(&paper, ts, &reference)?;
+    let after = match spec.change {
+        Some(change) => lqt_gain(&change.apply(&paper), ts, &reference)?,
+        None => before.clone(),
+    };
+    let policy_gain = trace.tracker_gain.last().cloned().unwrap_or_default();
+    let until = spec.change.map_or(f64::INFINITY, |c| c.at_s);
+    let (t_before, g_before): (Vec<f64>, Vec<Vec<f64>>) = trace
+        .t
+        .iter()
+        .zip(&trace.tracker_gain)
+        .filter(|(t, _)| **t < until)
+        .map(|(t, g)| (*t, g.clone()))
+        .unzip();
+    let converged_s = before.as_ref().and_then(|k| converged_time(&t_before, &g_before, k, 0.05, 0.0));
+    let reconverged_s = match (spec.change, after.as_ref()) {
+        (Some(change), Some(k)) => {
+            converged_time(&trace.t, &trace.tracker_gain, k, 0.05, change.at_s).map(|t| t - change.at_s)
+        }
+        _ => None,
+    };
+    let mut frozen = FrozenPolicy::new(&policy_gain, ts, &reference);
+    let frozen_trace = simulate_with(spec, &mut frozen, Record::METRICS)?;
+    let lqt_spec = crate::sim::RunSpec { mode: crate::scenario::ModeName::Lqt, ..spec.clone() };
+    let lqt_trace = simulate(&lqt_spec, Record::METRICS)?;
+    let frozen_jtrk_ratio = crate::metrics::jtrk(&frozen_trace) / crate::metrics::jtrk(&lqt_trace);
+    let count = |flag: adaptrack::Status| trace.out.iter().filter(|o| o.status & flag.bits() != 0).count();
+    Ok(QlqtSummary {
+        gain_error_rel: after.as_ref().map(|k| relative_error(&policy_gain, k)),
+        policy_gain,
+        lqt_gain: after,
+        converged_s,
+        frozen_jtrk_ratio: Some(frozen_jtrk_ratio),
+        reconverged_s,
+        adopted: count(adaptrack::Status::GAIN_ADOPTED),
+        reverted: count(adaptrack::Status::GAIN_REVERTED),
+    })
+}
