@@ -29,7 +29,10 @@ mod firmware {
 
     use adaptrack::{Algorithm, Mode, WingController, presets};
     use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
-    use adaptrack_firmware::store::{RamStore, WeightStore};
+    use adaptrack_firmware::store::WeightStore;
+    use adaptrack_firmware::store::flash::FlashStore;
+    use adaptrack_firmware::store::gate::{SaveGate, SavePolicy};
+    use adaptrack_firmware::store::sim_flash::SimFlash;
     use adaptrack_firmware::summary::RunSummary;
     use adaptrack_firmware::task::{DeadlineMonitor, WingLoop};
     use adaptrack_firmware::{NOMINAL_TICKS, TICK_HZ};
@@ -54,8 +57,18 @@ mod firmware {
     /// A snapshot image of the wing controller.
     type Image = [u8; IMAGE_LEN];
 
-    /// Ticks between snapshots of the learned weights (1 s).
-    const SNAPSHOT_EVERY: u32 = TICK_HZ;
+    /// When to keep the learned weights: at most once a second, and only after a second with no
+    /// fault, rejection or guard (`SaveGate`'s rule). On a board, make the period minutes: flash
+    /// wears out (see README.md).
+    const SAVE_POLICY: SavePolicy = SavePolicy::new(TICK_HZ, TICK_HZ);
+
+    /// The flash the weights are kept in: QEMU's board has none to write, so a simulated NOR
+    /// flash in RAM (two 1 KiB pages of two records each, 4-byte words) stands in for it. It runs
+    /// the same `FlashStore` code as a board's internal flash, page erases included.
+    type Flash = SimFlash<2048, 4, 1024>;
+
+    /// The weight store.
+    type Store = FlashStore<&'static mut Flash>;
 
     /// Everything the control task owns. Built in `main`, then lent to the SysTick handler.
     struct App {
@@ -63,6 +76,8 @@ mod firmware {
         wing: SimulatedWing,
         reference: DegreesProfile,
         deadline: DeadlineMonitor,
+        /// Says when the weights are worth a snapshot (runs in the tick, costs a few integer ops).
+        gate: SaveGate,
         /// The true tracking error of the simulated plant (the harness's measurement, not the
         /// controller's): f64 roll against the f64 reference, as host-sim measures it.
         truth: flexwing::RmsAccumulator,
@@ -71,9 +86,12 @@ mod firmware {
     /// Hands the application from `main` to the SysTick handler (taken on its first run).
     static HANDOFF: Mutex<RefCell<Option<&'static mut App>>> = Mutex::new(RefCell::new(None));
 
-    /// The run's summary and the final snapshot, handed back by the SysTick handler after the last
-    /// tick.
-    static FINISHED: Mutex<RefCell<Option<(RunSummary, Image)>>> = Mutex::new(RefCell::new(None));
+    /// The run's summary and the final snapshot (if the weights were accepted: see
+    /// [`SAVE_POLICY`]), handed back by the SysTick handler after the last tick.
+    static FINISHED: Mutex<RefCell<Option<Finished>>> = Mutex::new(RefCell::new(None));
+
+    /// What the last tick hands back: the summary and the final snapshot, if accepted.
+    type Finished = (RunSummary, Option<Image>);
 
     /// A periodic snapshot taken by the SysTick handler, for `main` to write to the store in the
     /// background (on a board, flash writes are far too slow for the 1 kHz task).
@@ -83,9 +101,13 @@ mod firmware {
     fn main() -> ! {
         // cortex-m-rt turns these into `&'static mut`, safely (`main` runs once).
         static mut APP: Option<App> = None;
-        static mut STORE: RamStore<IMAGE_LEN> = RamStore::new();
+        static mut FLASH: Flash = Flash::new();
 
         logger::init();
+        let mut store: Store = match FlashStore::new(FLASH, IMAGE_LEN) {
+            Ok(store) => store,
+            Err((_, error)) => fail(format_args!("weight store does not fit the flash: {error}")),
+        };
         let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         let mut controller = match WingController::<f32>::try_new(config) {
             Ok(controller) => controller,
@@ -93,7 +115,7 @@ mod firmware {
         };
         // Come back with what was learned before the reset, if the store holds a valid image.
         let mut image = [0u8; IMAGE_LEN];
-        match STORE.load(&mut image) {
+        match store.load(&mut image) {
             Ok(Some(_)) => match controller.restore(&image) {
                 Ok(()) => {
                     controller.restart();
@@ -116,6 +138,7 @@ mod firmware {
             wing: SimulatedWing::nominal(),
             reference: DegreesProfile::nominal(),
             deadline: DeadlineMonitor::new(PERIOD),
+            gate: SaveGate::new(SAVE_POLICY),
             truth: flexwing::RmsAccumulator::new(),
         });
         critical_section::with(|cs| HANDOFF.borrow_ref_mut(cs).replace(app));
@@ -125,6 +148,7 @@ mod firmware {
         };
         start_tick(&mut core.SYST);
 
+        let mut saved = 0u32;
         loop {
             // Check and sleep with interrupts masked: a tick that becomes pending after the check
             // still wakes the WFI (and runs when the critical section ends), so no wake-up is lost.
@@ -136,10 +160,12 @@ mod firmware {
                 }
                 (finished, pending)
             });
-            if let Some(image) = pending
-                && let Err(error) = STORE.save(&image)
-            {
-                adaptrack::warn!("could not store a snapshot: {}", error);
+            // The flash writes (and page erases) happen here, in the idle loop, never in the tick.
+            if let Some(image) = pending {
+                match store.save(&image) {
+                    Ok(()) => saved += 1,
+                    Err(error) => adaptrack::warn!("could not store a snapshot: {}", error),
+                }
             }
             if let Some((summary, final_image)) = finished {
                 core.SYST.disable_interrupt();
@@ -151,15 +177,25 @@ mod firmware {
                     summary.max_tick_counts,
                     summary.period_counts
                 );
-                // On shutdown: store the final weights, then check that they would restore.
-                if let Err(error) = STORE.save(&final_image) {
-                    adaptrack::warn!("could not store the final snapshot: {}", error);
+                // On shutdown: store the final weights (if accepted), then check that they would
+                // restore.
+                match final_image.map(|image| store.save(&image)) {
+                    Some(Ok(())) => saved += 1,
+                    Some(Err(error)) => adaptrack::warn!("could not store the final snapshot: {}", error),
+                    None => {
+                        adaptrack::warn!("final weights not accepted (fault or rejection in the last second)")
+                    }
                 }
-                let restore_ok = restore_check(STORE, &summary);
-                adaptrack::info!("{} snapshots stored; restore check {}", STORE.saves(), restore_ok);
+                let restore_ok = restore_check(&mut store, &summary);
+                adaptrack::info!(
+                    "{} snapshots stored (newest record {:?}); restore check {}",
+                    saved,
+                    store.newest_sequence().ok().flatten(),
+                    restore_ok
+                );
                 let summary = RunSummary {
                     stack_bytes: stack_high_water(),
-                    snapshots_saved: STORE.saves(),
+                    snapshots_saved: saved,
                     restore_check_ok: restore_ok,
                     ..summary
                 };
@@ -174,7 +210,7 @@ mod firmware {
 
     /// What a reboot would do: load the stored image into a fresh controller, restore it, and
     /// compare the learned gains with the ones the run ended with.
-    fn restore_check(store: &mut RamStore<IMAGE_LEN>, summary: &RunSummary) -> bool {
+    fn restore_check(store: &mut impl WeightStore, summary: &RunSummary) -> bool {
         let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         let Ok(mut fresh) = WingController::<f32>::try_new(config) else { return false };
         let mut image = [0u8; IMAGE_LEN];
@@ -254,7 +290,9 @@ mod firmware {
             );
         }
 
-        if stats.ticks % SNAPSHOT_EVERY == 0 && stats.ticks < NOMINAL_TICKS {
+        // Offer the weights to the idle loop when the gate accepts them (the last tick's snapshot
+        // goes with the summary instead).
+        if app.gate.observe(outcome.report.status) && stats.ticks < NOMINAL_TICKS {
             let mut image = [0u8; IMAGE_LEN];
             if app.task.controller().snapshot(&mut image).is_ok() {
                 critical_section::with(|cs| PENDING_IMAGE.borrow_ref_mut(cs).replace(image));
@@ -285,7 +323,7 @@ mod firmware {
                 restore_check_ok: false,
             };
             let mut image = [0u8; IMAGE_LEN];
-            let _ = controller.snapshot(&mut image);
+            let image = (app.gate.is_quiet() && controller.snapshot(&mut image).is_ok()).then_some(image);
             critical_section::with(|cs| FINISHED.borrow_ref_mut(cs).replace((summary, image)));
         }
     }

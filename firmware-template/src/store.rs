@@ -1,10 +1,23 @@
-//! Persisting learned weights across resets: a [`WeightStore`] trait in the embedded-hal error
-//! style, and [`RamStore`], a store in RAM (what the template uses under QEMU; a board implements
-//! the trait over flash, EEPROM or FRAM).
+//! Persisting learned weights across resets and power loss.
+//!
+//! - [`WeightStore`]: the trait, in the embedded-hal error style (`ErrorType` and
+//!   `Error::kind()`): `save` an image, `load` the last one.
+//! - [`flash::FlashStore`]: the store for real flash, on any embedded-storage `NorFlash`: a log
+//!   of records (sequence number, length, CRC-32, commit word written last) over a ring of at
+//!   least two pages, so that the newest valid record wins and a save cut short by a power loss
+//!   is skipped. [`flash::FlashRegion`] confines it to part of a chip.
+//! - [`sim_flash::SimFlash`]: a NOR flash in RAM with NOR semantics and a power-cut hook; the
+//!   power-loss tests run on it, and the QEMU firmware keeps its weights in one (so the template
+//!   runs the same store code as a board).
+//! - [`gate::SaveGate`]: which snapshots to keep (only weights the learner accepted: no fault,
+//!   rejection or guard for the last second) and how often.
+//! - [`RamStore`]: the simplest store, an image in RAM.
 //!
 //! The images are `adaptrack` snapshots (`Controller::snapshot`): fixed length, with a magic
-//! number, version, configuration hash and CRC-32, so a store need not check them itself; restore
-//! rejects anything stale or corrupted and leaves the controller as it was.
+//! number, version, configuration hash and CRC-32 of their own; restore rejects anything stale
+//! (another configuration) or corrupted and leaves the controller as it was. The stores add their
+//! own framing so that they can tell a complete record from a torn one without knowing the
+//! format.
 //!
 //! ```
 //! use adaptrack_firmware::store::{RamStore, WeightStore};
@@ -15,6 +28,10 @@
 //! assert_eq!(store.load(&mut buf), Ok(Some(4)));
 //! assert_eq!(buf, [1, 2, 3, 4]);
 //! ```
+
+pub mod flash;
+pub mod gate;
+pub mod sim_flash;
 
 use core::fmt;
 
@@ -33,6 +50,8 @@ pub enum ErrorKind {
     TooLarge,
     /// The storage hardware (flash controller, bus) reported a failure.
     Hardware,
+    /// What was read back is not what was written (a failed write, or unreliable reads).
+    Corrupted,
     /// Another error; the driver's own error has the details.
     Other,
 }
@@ -48,6 +67,7 @@ impl fmt::Display for ErrorKind {
         f.write_str(match self {
             Self::TooLarge => "image does not fit",
             Self::Hardware => "storage hardware or driver failure",
+            Self::Corrupted => "read back differently from what was written",
             Self::Other => "other storage error",
         })
     }
@@ -65,6 +85,20 @@ pub trait WeightStore: ErrorType {
     fn save(&mut self, image: &[u8]) -> Result<(), Self::Error>;
     /// Copies the stored image into `buf`; `Ok(None)` if nothing is stored.
     fn load(&mut self, buf: &mut [u8]) -> Result<Option<usize>, Self::Error>;
+}
+
+impl<T: ErrorType + ?Sized> ErrorType for &mut T {
+    type Error = T::Error;
+}
+
+impl<T: WeightStore + ?Sized> WeightStore for &mut T {
+    fn save(&mut self, image: &[u8]) -> Result<(), Self::Error> {
+        T::save(self, image)
+    }
+
+    fn load(&mut self, buf: &mut [u8]) -> Result<Option<usize>, Self::Error> {
+        T::load(self, buf)
+    }
 }
 
 /// A store in RAM of capacity N bytes (survives nothing but shows the flow under QEMU).
