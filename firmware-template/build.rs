@@ -1,4 +1,4 @@
-//! Puts `memory.x` on the linker's search path and, for the bare-metal target only, passes the
+//! Puts `memory.x` on the binary's linker search path and, for the bare-metal target only, passes the
 //! cortex-m-rt (and, with the `defmt` feature, defmt) linker scripts. On the host (unit tests of the
 //! library) nothing is linked specially.
 
@@ -10,7 +10,9 @@ use std::path::PathBuf;
 fn main() -> io::Result<()> {
     let out = PathBuf::from(env::var_os("OUT_DIR").ok_or_else(|| io::Error::other("OUT_DIR not set"))?);
     fs::write(out.join("memory.x"), include_bytes!("memory.x"))?;
-    println!("cargo:rustc-link-search={}", out.display());
+    // For this package's binary only (`link-arg-bins`, not `link-search`, which would reach every
+    // crate that depends on this library, e.g. a board crate with a `memory.x` of its own).
+    println!("cargo:rustc-link-arg-bins=-L{}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");
 
