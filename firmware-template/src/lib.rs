@@ -15,8 +15,10 @@
 //!   actuator traits, and the scenario's reference, so that the whole closed loop runs on the MCU.
 //! - [`task`]: the body of the 1 kHz task (read, tick, write) and the run's statistics.
 //! - [`summary`]: the end-of-run report, readable and machine-readable (exact bit patterns).
-//! - [`store`]: persisting the learned weights across resets ([`store::WeightStore`], and a RAM
-//!   store for QEMU).
+//! - [`store`]: persisting the learned weights across resets and power loss
+//!   ([`store::WeightStore`]; [`store::flash::FlashStore`] on any embedded-storage `NorFlash`;
+//!   [`store::sim_flash::SimFlash`], the RAM flash QEMU uses; [`store::gate::SaveGate`], which
+//!   snapshots to keep).
 //!
 //! A real board replaces [`sim`] with drivers implementing the [`hal`] traits; [`task`] and the
 //! binary's timing code stay as they are.
