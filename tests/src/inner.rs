@@ -2,8 +2,17 @@
 //! `firmware-timing/`, `firmware-fixed/`) and `tools/icount-plugin/` are built by their own cargo,
 //! with the outer test run's build variables removed, and every child process runs under
 //! `timeout`, so that a hung QEMU cannot hang the test suite.
+//!
+//! Target directory: each workspace's own `target/`, unless `ADAPTRACK_INNER_TARGET_DIR` names one
+//! for all of them (`scripts/ci.sh` sets it to `target/inner/`, so that they share the crates they
+//! have in common); then the inner builds use that directory ([`target_dir`]), and reuse what the
+//! scripts built. The outer run's own `CARGO_TARGET_DIR` is not passed on.
+//!
+//! Skipping: [`skip`] prints a `SKIPPED` line past the test harness's capture and, when the
+//! environment variable `CI` is set, fails instead (nothing may be skipped silently in CI).
 
 use std::ffi::OsString;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
@@ -40,8 +49,70 @@ pub fn is_outer_build_var(name: &str) -> bool {
     name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
 }
 
+/// The target directory shared by the inner workspaces: `ADAPTRACK_INNER_TARGET_DIR`, made
+/// absolute against the repository root; `None` if it is not set (or empty).
+pub fn shared_target_dir() -> Option<PathBuf> {
+    let dir = PathBuf::from(std::env::var_os("ADAPTRACK_INNER_TARGET_DIR").filter(|d| !d.is_empty())?);
+    Some(if dir.is_absolute() { dir } else { repo().join(dir) })
+}
+
+/// Where [`run`] builds the workspace at `workspace`: the shared target directory if there is one,
+/// else the workspace's own `target/`.
+pub fn target_dir(workspace: &Path) -> PathBuf {
+    shared_target_dir().unwrap_or_else(|| workspace.join("target"))
+}
+
+/// The instruction-counting QEMU plugin (`tools/icount-plugin/`, release), built (or found up to
+/// date) by its own cargo: its path, or the build's failure message.
+pub fn build_icount_plugin() -> Result<PathBuf, String> {
+    let dir = repo().join("tools").join("icount-plugin");
+    let out = run(&dir, 1200, cargo(), &["build", "--release"]);
+    if !out.status.success() {
+        return Err(describe("`cargo build --release` in tools/icount-plugin/", &out));
+    }
+    Ok(target_dir(&dir).join("release").join("libadaptrack_icount_plugin.so"))
+}
+
+/// True when the environment variable `CI` is set (to anything): then nothing may be skipped.
+pub fn in_ci() -> bool {
+    std::env::var_os("CI").is_some()
+}
+
+/// A skip of `what` in test `test`, for reason `why`: fails (panics) when `CI` is set; otherwise
+/// prints a `SKIPPED` line straight to stderr (past the test harness's capture, so that it shows
+/// in a plain `cargo test`) and returns, for the caller to skip.
+pub fn skip(test: &str, what: &str, why: &str) {
+    match skip_message(in_ci(), test, what, why) {
+        Ok(message) => {
+            let _ = writeln!(std::io::stderr(), "\n{message}");
+        }
+        Err(failure) => panic!("{failure}"),
+    }
+}
+
+/// [`skip`]'s decision: the `SKIPPED` line to print, or, in CI, the failure.
+pub fn skip_message(ci: bool, test: &str, what: &str, why: &str) -> Result<String, String> {
+    if ci {
+        Err(format!("{test}: {what} would be skipped ({why}), but CI is set: nothing is skipped in CI"))
+    } else {
+        Ok(format!("SKIPPED {test}: {what} ({why}; this fails when CI is set)"))
+    }
+}
+
+/// True if `ADAPTRACK_SKIP_QEMU=1` asks to skip the QEMU test `test` (after [`skip`]'s message;
+/// fails instead when `CI` is set).
+pub fn skip_qemu(test: &str) -> bool {
+    let asked = std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1");
+    if asked {
+        skip(test, "the QEMU test", "ADAPTRACK_SKIP_QEMU=1");
+    }
+    asked
+}
+
 /// `timeout --kill-after=10 <secs> <program> <args>` in `dir`, stdin closed, with the outer
-/// build's variables removed. Panics (this is test code) only if `timeout` cannot be started.
+/// build's variables removed and `CARGO_TARGET_DIR` set to the shared target directory
+/// ([`shared_target_dir`]) if there is one. Panics (this is test code) only if `timeout` cannot be
+/// started.
 pub fn run(dir: &Path, secs: u32, program: impl Into<OsString>, args: &[&str]) -> Output {
     let program = program.into();
     let mut cmd = Command::new("timeout");
@@ -51,6 +122,9 @@ pub fn run(dir: &Path, secs: u32, program: impl Into<OsString>, args: &[&str]) -
         if name.to_str().is_some_and(is_outer_build_var) {
             cmd.env_remove(&name);
         }
+    }
+    if let Some(shared) = shared_target_dir() {
+        cmd.env("CARGO_TARGET_DIR", shared);
     }
     cmd.output().unwrap_or_else(|e| panic!("could not start `timeout {program:?} {}`: {e}", args.join(" ")))
 }
@@ -94,5 +168,13 @@ mod tests {
         {
             assert!(!is_outer_build_var(name), "{name}");
         }
+    }
+
+    #[test]
+    fn a_skip_fails_in_ci_and_says_so_outside() {
+        let failure = skip_message(true, "t", "the QEMU test", "ADAPTRACK_SKIP_QEMU=1").unwrap_err();
+        assert!(failure.contains("CI is set"), "{failure}");
+        let message = skip_message(false, "t", "the QEMU test", "ADAPTRACK_SKIP_QEMU=1").unwrap();
+        assert!(message.starts_with("SKIPPED t: the QEMU test"), "{message}");
     }
 }

@@ -12,10 +12,18 @@
 //! reference's `sin`, the RMS's `sqrt`) comes from `libm` on both sides, so the bit patterns must
 //! match exactly. A mismatch is reported with its size in ulps and as a relative difference.
 //!
-//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci-firmware.sh`
-//! installs both). Fails with a clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
+//! Deadline: the firmware counts overruns of its SysTick period, 25 000 counts of QEMU's 25 MHz
+//! clock; under `-icount shift=0` (1 instruction = 1 ns) that period is 1 000 000 instructions,
+//! a 1 GHz core. So the test also holds the task's worst time (`max_tick_counts`: controller tick,
+//! simulated plant and logging, from the start of the period) to the tick budget of a real board:
+//! 1 ms at 168 MHz, [`M4F_1MS`] instructions, i.e. 4 200 SysTick counts ([`check_deadline`]).
+//!
+//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci.sh` installs
+//! both). Fails with a clear message when QEMU is missing; `ADAPTRACK_SKIP_QEMU=1` skips it (with a
+//! `SKIPPED` line) except when `CI` is set, where a skip fails.
 
-use adaptrack_tests::inner::{cargo, describe, qemu_available, repo, run};
+use adaptrack_tests::goals::M4F_1MS;
+use adaptrack_tests::inner::{cargo, describe, qemu_available, repo, run, skip_qemu};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Output;
@@ -126,17 +134,45 @@ fn ulps_f64(a: f64, b: f64) -> u64 {
     u64::try_from(key(a).abs_diff(key(b))).unwrap_or(u64::MAX)
 }
 
+/// The deadline check: the task's worst time, `max_tick_counts` SysTick counts of a
+/// `period_counts`-count 1 ms period (so `1e6 / period_counts` instructions a count under
+/// `-icount shift=0`), within [`M4F_1MS`] instructions. Returns the worst in instructions.
+fn check_deadline(max_tick_counts: u64, period_counts: u64) -> Result<u64, String> {
+    if period_counts == 0 {
+        return Err("period_counts is 0".to_owned());
+    }
+    // Instructions, rounded up: 1 ms of virtual time is 1 000 000 instructions.
+    let worst = (max_tick_counts * 1_000_000).div_ceil(period_counts);
+    if worst > M4F_1MS {
+        return Err(format!(
+            "the firmware's worst task took {max_tick_counts} of {period_counts} SysTick counts, {worst} \
+             instructions: over the tick budget of 1 ms at 168 MHz ({M4F_1MS} instructions)"
+        ));
+    }
+    Ok(worst)
+}
+
+#[test]
+fn the_deadline_check_fails_over_1_ms_at_168_mhz() {
+    // 40 instructions a count: 4 200 counts is the budget exactly, 4 201 is over.
+    assert_eq!(check_deadline(519, 25_000), Ok(20_760));
+    assert_eq!(check_deadline(4_200, 25_000), Ok(168_000));
+    assert!(check_deadline(4_201, 25_000).unwrap_err().contains("over the tick budget"));
+    // Within the firmware's own 25 000-count period (no overrun) but over the budget.
+    assert!(check_deadline(24_000, 25_000).is_err());
+    assert!(check_deadline(1, 0).is_err());
+}
+
 #[test]
 fn firmware_on_qemu_matches_the_host_bit_for_bit() {
-    if std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1") {
-        eprintln!("firmware_qemu: skipped (ADAPTRACK_SKIP_QEMU=1)");
+    if skip_qemu("firmware_qemu") {
         return;
     }
     assert!(
         qemu_available(),
         "qemu-system-arm is not installed (or does not run). Install it with \
          `apt-get update && apt-get install -y --no-install-recommends qemu-system-arm` \
-         (scripts/ci-firmware.sh does this), or set ADAPTRACK_SKIP_QEMU=1 to skip this test."
+         (scripts/ci.sh does this), or set ADAPTRACK_SKIP_QEMU=1 to skip this test (outside CI)."
     );
 
     let started = Instant::now();
@@ -161,6 +197,10 @@ fn firmware_on_qemu_matches_the_host_bit_for_bit() {
     let fw_rms = f64_value(&values, "rms_error_deg", &stdout);
     assert_eq!(count(&values, "ticks", &stdout), 10_001, "the firmware ran the wrong number of ticks");
     assert_eq!(count(&values, "overruns", &stdout), 0, "deadline overruns on the emulated MCU:\n{stdout}");
+    let worst =
+        check_deadline(count(&values, "max_tick_counts", &stdout), count(&values, "period_counts", &stdout))
+            .unwrap_or_else(|e| panic!("{e}\n{stdout}"));
+    eprintln!("firmware_qemu: worst task {worst} instructions of the {M4F_1MS}-instruction deadline");
     assert_eq!(count(&values, "fault_ticks", &stdout), 0, "the controller flagged faults:\n{stdout}");
     // The weight store: a snapshot every second plus one on shutdown, and the last one restores.
     assert_eq!(count(&values, "snapshots_saved", &stdout), 11, "snapshots stored:\n{stdout}");

@@ -6,18 +6,22 @@
 //! `--precision i32f32` run, bit for bit: I32F32 arithmetic is integer arithmetic, the plant's f64
 //! arithmetic is IEEE-754 on both sides (soft float on the MCU), and `sin` comes from libm on both.
 //!
-//! With the instruction-counting plugin (`tools/icount-plugin`, built by `scripts/ci-fixed.sh` or
-//! `cd tools/icount-plugin && cargo build --release`) it also counts every tick's instructions and
-//! checks each run's dearest tick against its budget ([`BUDGETS`]) and every I32F32 run's spread
+//! With the instruction-counting plugin (`tools/icount-plugin`, which the test builds as
+//! `timing_mcu.rs` does) it also counts every tick's instructions and checks each run's dearest
+//! tick against its budget and its absolute goal ([`BUDGETS`]) and every I32F32 run's spread
 //! against 5 % ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad input)
-//! included; without the plugin the counts are skipped with a message, unless
-//! `ADAPTRACK_REQUIRE_ICOUNT=1` (CI sets it) makes it a failure. That each stress condition occurred
-//! ([`STRESS_CONDITIONS`]) is checked with or without the plugin.
+//! included. If the plugin does not build, the counts are skipped with a `SKIPPED` line, except
+//! when the environment variable `CI` is set (CI sets `CI=true`): there the skip fails. That each
+//! stress condition occurred ([`STRESS_CONDITIONS`]) is checked with or without the plugin.
 //!
-//! Needs `qemu-system-arm` and the two targets (`scripts/ci-fixed.sh` installs them). Fails with a
-//! clear message when QEMU is missing, unless `ADAPTRACK_SKIP_QEMU=1`.
+//! Needs `qemu-system-arm` and the two targets (`scripts/ci.sh` installs them). Fails with a clear
+//! message when QEMU is missing; `ADAPTRACK_SKIP_QEMU=1` skips it (with a `SKIPPED` line) except
+//! when `CI` is set, where a skip fails.
 
-use adaptrack_tests::inner::{cargo, describe, qemu_available, repo, run};
+use adaptrack_tests::goals::{M0_OTA2_1MS, M0_STA2_1MS, M3_OTA2_1MS, M3_STA2_1MS};
+use adaptrack_tests::inner::{
+    build_icount_plugin, cargo, describe, qemu_available, repo, run, skip, skip_qemu, target_dir,
+};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -32,24 +36,29 @@ const RUN_TIMEOUT_S: u32 = 300;
 const BOARDS: [(&str, &str, &str); 2] =
     [("thumbv6m-none-eabi", "cortex-m0", "microbit"), ("thumbv7m-none-eabi", "cortex-m3", "lm3s6965evb")];
 
-/// Budgets: the dearest tick of each run may take at most this many instructions (the markers'
-/// own cost subtracted), per core. I32F32: the measured worst plus 2 %, rounded up (its work does
-/// not depend on the data, see [`MAX_FIXED_SPREAD`]); soft-float `f32`: about 10 % above the
-/// measured worst, as compiler-builtins' soft-float routines take data-dependent paths (their
-/// spread over all ticks, 14 to 30 %, is printed, not asserted). Measured figures: firmware-fixed/README.md.
-const BUDGETS: [(&str, &str, u64); 12] = [
-    ("cortex-m0", "sta2-i32f32", 156_936),
-    ("cortex-m0", "ota2-i32f32", 452_194),
-    ("cortex-m0", "sta2-f32", 33_000),
-    ("cortex-m0", "ota2-f32", 82_000),
-    ("cortex-m0", "sta2-i32f32-stress", 157_028),
-    ("cortex-m0", "ota2-i32f32-stress", 452_301),
-    ("cortex-m3", "sta2-i32f32", 28_380),
-    ("cortex-m3", "ota2-i32f32", 74_963),
-    ("cortex-m3", "sta2-f32", 19_000),
-    ("cortex-m3", "ota2-f32", 49_000),
-    ("cortex-m3", "sta2-i32f32-stress", 28_450),
-    ("cortex-m3", "ota2-i32f32-stress", 75_034),
+/// Budgets and goals: the dearest tick of each run may take at most `budget` instructions (the
+/// markers' own cost subtracted), per core, and at most `goal`. The budget (the ratchet) is, for
+/// I32F32, the measured worst plus 2 %, rounded up (its work does not depend on the data, see
+/// [`MAX_FIXED_SPREAD`]); for soft-float `f32`, about 10 % above the measured worst, as
+/// compiler-builtins' soft-float routines take data-dependent paths (their spread over all ticks,
+/// 14 to 30 %, is printed, not asserted). Measured figures: firmware-fixed/README.md. The goal is
+/// fixed (issue 17): 1 ms at the clock README.md quotes for the controller on that core (STA2 and
+/// OTA2: M3 28 and 74 MHz, M0 154 and 444 MHz; [`adaptrack_tests::goals`]), for every run of it
+/// (soft-float and stress runs included); where it is below the budget, it is the binding check.
+/// One row per run: `(cpu, run, budget, goal)`.
+const BUDGETS: [(&str, &str, u64, u64); 12] = [
+    ("cortex-m0", "sta2-i32f32", 156_936, M0_STA2_1MS),
+    ("cortex-m0", "ota2-i32f32", 452_194, M0_OTA2_1MS),
+    ("cortex-m0", "sta2-f32", 33_000, M0_STA2_1MS),
+    ("cortex-m0", "ota2-f32", 82_000, M0_OTA2_1MS),
+    ("cortex-m0", "sta2-i32f32-stress", 157_028, M0_STA2_1MS),
+    ("cortex-m0", "ota2-i32f32-stress", 452_301, M0_OTA2_1MS),
+    ("cortex-m3", "sta2-i32f32", 28_380, M3_STA2_1MS),
+    ("cortex-m3", "ota2-i32f32", 74_963, M3_OTA2_1MS),
+    ("cortex-m3", "sta2-f32", 19_000, M3_STA2_1MS),
+    ("cortex-m3", "ota2-f32", 49_000, M3_OTA2_1MS),
+    ("cortex-m3", "sta2-i32f32-stress", 28_450, M3_STA2_1MS),
+    ("cortex-m3", "ota2-i32f32-stress", 75_034, M3_OTA2_1MS),
 ];
 
 /// The stress runs (`firmware-fixed/src/stress.rs`: saturation, the guards, bad input) and the
@@ -100,16 +109,23 @@ fn check_stress_conditions(cpu: &str, stdout: &str) -> Result<(), String> {
 /// division does the same work for every operand).
 const MAX_FIXED_SPREAD: f64 = 0.05;
 
-/// The budget and, for fixed point, the spread checks of one run.
+/// The budget, goal and, for fixed point, the spread checks of one run.
 fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
     let (Some(&lo), Some(&hi)) = (ticks.iter().min(), ticks.iter().max()) else {
         return Err(format!("{cpu} {name}: no ticks counted"));
     };
-    let budget = BUDGETS
+    let (budget, goal) = BUDGETS
         .iter()
-        .find(|(c, n, _)| *c == cpu && *n == name)
-        .map(|b| b.2)
+        .find(|(c, n, _, _)| *c == cpu && *n == name)
+        .map(|b| (b.2, b.3))
         .ok_or_else(|| format!("no budget for {cpu} {name}"))?;
+    if hi > goal {
+        return Err(format!(
+            "{cpu} {name}: dearest tick {hi} instructions, over the absolute goal of {goal} (1 ms at {} MHz; \
+             issue 17)",
+            goal / 1000
+        ));
+    }
     if hi > budget {
         return Err(format!("{cpu} {name}: dearest tick {hi} instructions, over the budget of {budget}"));
     }
@@ -126,10 +142,6 @@ fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
 
 fn firmware_dir() -> PathBuf {
     repo().join("firmware-fixed")
-}
-
-fn plugin() -> PathBuf {
-    repo().join("tools/icount-plugin/target/release/libadaptrack_icount_plugin.so")
 }
 
 /// One `result NAME ticks N gains A B C rms R saturated S faults F` line.
@@ -175,7 +187,7 @@ fn host_sta2() -> ([f64; 3], f64) {
 }
 
 fn elf(target: &str) -> PathBuf {
-    firmware_dir().join("target").join(target).join("release/adaptrack-fixed")
+    target_dir(&firmware_dir()).join(target).join("release/adaptrack-fixed")
 }
 
 fn build(target: &str) {
@@ -183,11 +195,13 @@ fn build(target: &str) {
     assert!(out.status.success(), "{}", describe(&format!("building firmware-fixed for {target}"), &out));
 }
 
-/// Runs the ELF on QEMU (with the counting plugin if `counts` is given); returns stdout.
-fn qemu(target: &str, cpu: &str, machine: &str, counts: Option<&Path>) -> String {
+/// Runs the ELF on QEMU (with the counting plugin at `plugin`, writing to `counts`, if given);
+/// returns stdout.
+fn qemu(target: &str, cpu: &str, machine: &str, counting: Option<(&Path, &Path)>) -> String {
     let elf = elf(target);
     let elf_s = elf.to_string_lossy().into_owned();
-    let plugin_arg = counts.map(|c| format!("file={},elf={elf_s},out={}", plugin().display(), c.display()));
+    let plugin_arg = counting
+        .map(|(plugin, counts)| format!("file={},elf={elf_s},out={}", plugin.display(), counts.display()));
     let mut args = vec![
         "-cpu",
         cpu,
@@ -242,30 +256,36 @@ fn per_run_counts(stdout: &str, counts: &Path) -> Vec<(String, Vec<u64>)> {
 
 #[test]
 fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budgets_and_spread() {
-    if std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1") {
-        eprintln!("fixed_firmware: skipped (ADAPTRACK_SKIP_QEMU=1)");
+    if skip_qemu("fixed_firmware") {
         return;
     }
     assert!(
         qemu_available(),
         "qemu-system-arm is not installed. Install it with `apt-get update && apt-get install -y \
-         --no-install-recommends qemu-system-arm` (scripts/ci-fixed.sh does this), or set \
-         ADAPTRACK_SKIP_QEMU=1 to skip this test."
+         --no-install-recommends qemu-system-arm` (scripts/ci.sh does this), or set \
+         ADAPTRACK_SKIP_QEMU=1 to skip this test (outside CI)."
     );
     let (host_gains, host_rms) = host_sta2();
-    let have_plugin = plugin().exists();
-    if !have_plugin {
-        assert!(
-            std::env::var_os("ADAPTRACK_REQUIRE_ICOUNT").is_none(),
-            "the icount plugin is missing: build it with `cd tools/icount-plugin && cargo build --release`"
-        );
-        eprintln!("fixed_firmware: {} missing, instruction counts skipped", plugin().display());
-    }
+    let plugin = match build_icount_plugin() {
+        Ok(plugin) if plugin.exists() => Some(plugin),
+        Ok(plugin) => {
+            skip("fixed_firmware", "the instruction counts", &format!("{} was not built", plugin.display()));
+            None
+        }
+        Err(e) => {
+            skip(
+                "fixed_firmware",
+                "the instruction counts",
+                &format!("the icount plugin did not build: {e}"),
+            );
+            None
+        }
+    };
     let mut problems = Vec::new();
     for (target, cpu, machine) in BOARDS {
         build(target);
         let counts = std::env::temp_dir().join(format!("adaptrack-fixed-{cpu}-{}.txt", std::process::id()));
-        let stdout = qemu(target, cpu, machine, have_plugin.then_some(counts.as_path()));
+        let stdout = qemu(target, cpu, machine, plugin.as_deref().map(|p| (p, counts.as_path())));
         let runs = results(&stdout);
         let sta2 =
             runs.get("sta2-i32f32").unwrap_or_else(|| panic!("no STA2 result on {machine}:\n{stdout}"));
@@ -283,7 +303,7 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budge
         if let Err(e) = check_stress_conditions(cpu, &stdout) {
             problems.push(e);
         }
-        if have_plugin {
+        if plugin.is_some() {
             for (name, ticks) in per_run_counts(&stdout, &counts) {
                 let (lo, hi) = (*ticks.iter().min().unwrap(), *ticks.iter().max().unwrap());
                 // The mean over the ticks after the first (which learns nothing), as the docs quote it.
@@ -305,13 +325,20 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budge
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
-/// The checks are not vacuous: a budget below the worst tick, an I32F32 run whose ticks differ by
-/// more than 5 %, or a stress run in which a condition never (or always) occurred, fails;
-/// soft-float runs are held to their budget only.
+/// The checks are not vacuous: a budget or an absolute goal below the worst tick, an I32F32 run
+/// whose ticks differ by more than 5 %, or a stress run in which a condition never (or always)
+/// occurred, fails; soft-float runs are held to their budget and goal only.
 #[test]
-fn the_fixed_point_checks_fail_over_the_budget_or_the_spread() {
-    assert!(check_counts("cortex-m3", "sta2-i32f32", &[28_000, 28_100]).is_ok());
-    assert!(check_counts("cortex-m3", "sta2-i32f32", &[28_000, 28_381]).unwrap_err().contains("budget"));
+fn the_fixed_point_checks_fail_over_the_budget_the_goal_or_the_spread() {
+    assert!(check_counts("cortex-m3", "sta2-i32f32", &[27_900, 28_000]).is_ok());
+    // The ratchet: the budget (28 380) is above the goal (28 000) here, so check it with a budget
+    // row below its goal.
+    assert!(check_counts("cortex-m3", "sta2-f32", &[18_000, 19_001]).unwrap_err().contains("budget"));
+    // The absolute goals: one instruction over 1 ms at the quoted clock fails, for every row.
+    for (cpu, name, _, goal) in BUDGETS {
+        let e = check_counts(cpu, name, &[goal, goal + 1]).unwrap_err();
+        assert!(e.contains("absolute goal"), "{cpu} {name}: {e}");
+    }
     assert!(check_counts("cortex-m3", "sta2-i32f32", &[26_000, 28_000]).unwrap_err().contains("spread"));
     assert!(check_counts("cortex-m3", "sta2-f32", &[12_000, 18_000]).is_ok());
     assert!(check_counts("cortex-m9", "sta2-f32", &[1]).unwrap_err().contains("no budget"));

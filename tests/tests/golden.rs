@@ -5,9 +5,14 @@
 //! bit differently.
 //!
 //! To regenerate after an intended change: `ADAPTRACK_BLESS=1 cargo test -p adaptrack-tests --test golden`
-//! (and say why in the commit).
+//! (and say why in the commit). Only the value `1` blesses (any other value compares, as unset),
+//! and never when the environment variable `CI` is set: there `ADAPTRACK_BLESS=1` fails the test,
+//! so that CI cannot rewrite the traces it is meant to check.
 
+use std::ffi::OsStr;
 use std::path::PathBuf;
+
+use adaptrack_tests::inner::in_ci;
 
 use host_sim::scenario::{ModeName, ScenarioName};
 use host_sim::sim::{Record, RunSpec, simulate};
@@ -43,10 +48,24 @@ fn fixture(mode: ModeName) -> PathBuf {
         .join(format!("fixtures/golden_{}_nominal_f64.csv", mode.label()))
 }
 
+/// Whether to rewrite the traces, from `ADAPTRACK_BLESS` and whether `CI` is set: only for
+/// exactly `1`, and an error (a failed test) for `1` in CI.
+fn bless(value: Option<&OsStr>, ci: bool) -> Result<bool, String> {
+    match value {
+        Some(v) if v == "1" && ci => {
+            Err("ADAPTRACK_BLESS=1 but CI is set: CI never rewrites the golden traces".to_owned())
+        }
+        Some(v) => Ok(v == "1"),
+        None => Ok(false),
+    }
+}
+
 fn check(mode: ModeName) {
     let got = rows(mode);
     let path = fixture(mode);
-    if std::env::var_os("ADAPTRACK_BLESS").is_some() {
+    let blessing =
+        bless(std::env::var_os("ADAPTRACK_BLESS").as_deref(), in_ci()).unwrap_or_else(|e| panic!("{e}"));
+    if blessing {
         let mut w = csv::Writer::from_path(&path).unwrap();
         for row in &got {
             w.write_record(row.iter().map(|v| format!("{v:e}"))).unwrap();
@@ -75,4 +94,17 @@ fn ota2_nominal_matches_the_golden_trace() {
 #[test]
 fn ota1_nominal_matches_the_golden_trace() {
     check(ModeName::Ota1);
+}
+
+#[test]
+fn only_adaptrack_bless_1_outside_ci_rewrites_the_traces() {
+    let v = |s: &'static str| Some(OsStr::new(s));
+    assert_eq!(bless(None, false), Ok(false));
+    assert_eq!(bless(v("1"), false), Ok(true));
+    for other in ["", "0", "true", "yes", "1 "] {
+        assert_eq!(bless(v(other), false), Ok(false), "{other:?}");
+        assert_eq!(bless(v(other), true), Ok(false), "{other:?}");
+    }
+    assert!(bless(v("1"), true).is_err());
+    assert_eq!(bless(None, true), Ok(false));
 }

@@ -14,54 +14,59 @@
 //! ticks (steady learning, saturation, the H_cc guard firing), every segment with NaN / +-inf
 //! measurements, a NaN burst that goes from holding to neutral, and a NaN reference.
 //!
-//! The tests assert, for each run: the worst tick is at or below its budget in [`BUDGETS`]; the
-//! spread between the cheapest and the dearest tick is at most [`MAX_SPREAD`] of the dearest; and
-//! every condition actually happened (so neither check is vacuous). A further test feeds the
-//! measured counts to the same checks with a budget one instruction below the worst tick and a
-//! spread limit below the measured spread, and requires both to fail.
+//! The tests assert, for each run: the worst tick is at or below its budget in [`BUDGETS`] (the
+//! ratchet: measured worst plus 2 %) and at or below its absolute goal there (issue 17: the OTA2
+//! tick within [`OTA2_GOAL`] instructions, every run within [`M4F_1MS`], 1 ms at 168 MHz at one
+//! instruction a cycle); the spread between the cheapest and the dearest tick is at most
+//! [`MAX_SPREAD`] of the dearest; and every condition actually happened (so neither check is
+//! vacuous). Further tests feed the measured counts to the same checks with a budget, and a goal,
+//! one instruction below the worst tick and a spread limit below the measured spread, and made-up
+//! ticks over each goal, and require every one to fail.
 //!
 //! Counts are instructions, not cycles: QEMU models no pipeline, flash wait states or FPU
 //! latencies. They repeat exactly from run to run. As a cross-check independent of the plugin,
 //! the firmware also reads SysTick around each tick: with `-icount shift=0` one count of the
 //! 25 MHz SysTick is 40 instructions, and the two measures must agree.
 //!
-//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci-timing.sh`
-//! installs both). Fails with a clear message when QEMU is missing, unless
-//! `ADAPTRACK_SKIP_QEMU=1`.
+//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci.sh` installs
+//! both). Fails with a clear message when QEMU is missing; `ADAPTRACK_SKIP_QEMU=1` skips it (with a
+//! `SKIPPED` line) except when `CI` is set, where a skip fails.
 
-use adaptrack_tests::inner::{cargo, describe, repo, run};
+use adaptrack_tests::goals::{M4F_1MS, OTA2_GOAL};
+use adaptrack_tests::inner::{build_icount_plugin, cargo, describe, repo, run, skip_qemu, target_dir};
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::Instant;
 
-/// Instruction budget of one tick on the Cortex-M4F, per run: the worst tick measured (net of
-/// the markers) plus 2 %, rounded up. Update this table after a core change (the test prints the
-/// measured figures); docs/BENCHMARKS.md quotes them. Measured at opt-level 3 on the core with the
-/// `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for the RLS covariances), the
-/// gradient step's factor divided last,
-/// all seven runs in one firmware:
+/// Instruction budget of one tick on the Cortex-M4F, per run, and its absolute goal. The budget
+/// (the ratchet) is the worst tick measured (net of the markers) plus 2 %, rounded up: update it
+/// after a core change (the test prints the measured figures); docs/BENCHMARKS.md quotes them. The
+/// goal is fixed (issue 17): [`OTA2_GOAL`] for OTA2, [`M4F_1MS`] for every run; a run over its goal
+/// fails however the budget is set. One row per run: `(run, budget, goal)`. Measured at opt-level 3
+/// on the core with the `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for
+/// the RLS covariances), the gradient step's factor divided last, all seven runs in one firmware:
 ///
-/// | run | cheapest | worst measured | spread | budget |
-/// | --- | ---: | ---: | ---: | ---: |
-/// | sta1 | 854 | 871 | 1.95 % | 889 |
-/// | sta2 | 853 | 870 | 1.95 % | 888 |
-/// | ota1 | 1 800 | 1 836 | 1.96 % | 1 873 |
-/// | ota2 | 1 799 | 1 835 | 1.96 % | 1 872 |
-/// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 |
-/// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 |
-/// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 |
+/// | run | cheapest | worst measured | spread | budget | goal |
+/// | --- | ---: | ---: | ---: | ---: | ---: |
+/// | sta1 | 854 | 871 | 1.95 % | 889 | 168 000 |
+/// | sta2 | 853 | 870 | 1.95 % | 888 | 168 000 |
+/// | ota1 | 1 800 | 1 836 | 1.96 % | 1 873 | 168 000 |
+/// | ota2 | 1 799 | 1 835 | 1.96 % | 1 872 | 2 000 |
+/// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 | 168 000 |
+/// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 | 168 000 |
+/// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 | 168 000 |
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
-const BUDGETS: [(&str, u64); 7] = [
-    ("sta1", 889),
-    ("sta2", 888),
-    ("ota1", 1_873),
-    ("ota2", 1_872),
-    ("critic8x8", 3_637),
-    ("rls-sta", 4_915),
-    ("rls-ota", 29_880),
+const BUDGETS: [(&str, u64, u64); 7] = [
+    ("sta1", 889, M4F_1MS),
+    ("sta2", 888, M4F_1MS),
+    ("ota1", 1_873, M4F_1MS),
+    ("ota2", 1_872, OTA2_GOAL),
+    ("critic8x8", 3_637, M4F_1MS),
+    ("rls-sta", 4_915, M4F_1MS),
+    ("rls-ota", 29_880, M4F_1MS),
 ];
 
 /// The runs without an optimizer (no state critic, so no optimizer guard to fire).
@@ -118,8 +123,7 @@ struct Measurement {
 fn measurement() -> Option<&'static Measurement> {
     static CELL: OnceLock<Option<Measurement>> = OnceLock::new();
     CELL.get_or_init(|| {
-        if std::env::var("ADAPTRACK_SKIP_QEMU").is_ok_and(|v| v == "1") {
-            eprintln!("timing_mcu: skipped (ADAPTRACK_SKIP_QEMU=1)");
+        if skip_qemu("timing_mcu") {
             return None;
         }
         Some(measure())
@@ -137,17 +141,10 @@ fn measure() -> Measurement {
         qemu_ok,
         "qemu-system-arm is not installed (or does not run). Install it with \
          `apt-get update && apt-get install -y --no-install-recommends qemu-system-arm` \
-         (scripts/ci-timing.sh does this), or set ADAPTRACK_SKIP_QEMU=1 to skip this test."
+         (scripts/ci.sh does this), or set ADAPTRACK_SKIP_QEMU=1 to skip this test (outside CI)."
     );
     let started = Instant::now();
-    let plugin_dir = repo().join("tools").join("icount-plugin");
-    let build = run(&plugin_dir, BUILD_TIMEOUT_S, cargo(), &["build", "--release"]);
-    assert!(
-        build.status.success(),
-        "{}",
-        describe("`cargo build --release` in tools/icount-plugin/", &build)
-    );
-    let plugin = plugin_dir.join("target/release/libadaptrack_icount_plugin.so");
+    let plugin = build_icount_plugin().unwrap_or_else(|e| panic!("{e}"));
 
     let firmware_dir = repo().join("firmware-timing");
     let build = run(&firmware_dir, BUILD_TIMEOUT_S, cargo(), &["build", "--release"]);
@@ -156,7 +153,7 @@ fn measure() -> Measurement {
         "{}\n(is the target installed? `rustup target add thumbv7em-none-eabihf`)",
         describe("`cargo build --release` in firmware-timing/", &build)
     );
-    let elf = firmware_dir.join("target/thumbv7em-none-eabihf/release/adaptrack-timing");
+    let elf = target_dir(&firmware_dir).join("thumbv7em-none-eabihf/release/adaptrack-timing");
     let built = started.elapsed();
 
     let counts_path =
@@ -262,16 +259,23 @@ fn extremes(ticks: &[Tick]) -> (u64, u64) {
     (min, max)
 }
 
-/// The budget and spread checks of one run (shared by the real test and the test of the test).
-fn check_run(name: &str, ticks: &[Tick], budget: u64, max_spread: f64) -> Result<(), String> {
+/// The budget, goal and spread checks of one run (shared by the real test and the tests of the
+/// test).
+fn check_run(name: &str, ticks: &[Tick], budget: u64, goal: u64, max_spread: f64) -> Result<(), String> {
     let (min, max) = extremes(ticks);
     let spread = (max - min) as f64 / max as f64;
     let mut problems = Vec::new();
+    let k = ticks.iter().position(|t| t.instructions == max).unwrap_or(0);
+    let status = ticks.get(k).map_or(0, |t| t.status);
     if max > budget {
-        let k = ticks.iter().position(|t| t.instructions == max).unwrap_or(0);
         problems.push(format!(
-            "{name}: the dearest tick (#{k}, status {:#06x}) took {max} instructions, over the budget of {budget}",
-            ticks[k].status
+            "{name}: the dearest tick (#{k}, status {status:#06x}) took {max} instructions, over the budget of {budget}"
+        ));
+    }
+    if max > goal {
+        problems.push(format!(
+            "{name}: the dearest tick (#{k}, status {status:#06x}) took {max} instructions, over the absolute \
+             goal of {goal} (issue 17; raising the budget does not help)"
         ));
     }
     if spread > max_spread {
@@ -310,24 +314,17 @@ fn describe_run(name: &str, ticks: &[Tick], budget: u64) -> String {
     s
 }
 
-fn budget(name: &str) -> u64 {
-    BUDGETS
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(_, b)| *b)
-        .unwrap_or_else(|| panic!("no budget for {name}"))
-}
-
 #[test]
 fn every_tick_fits_its_budget_and_the_spread_is_at_most_5_percent() {
     let Some(m) = measurement() else { return };
     assert_eq!(m.runs.len(), BUDGETS.len(), "runs: {:?}", m.runs.keys().collect::<Vec<_>>());
     let mut problems = Vec::new();
     eprintln!("timing_mcu: markers cost {} instructions (subtracted)", m.calibration);
-    for (name, _) in BUDGETS {
+    for (name, budget, goal) in BUDGETS {
         let ticks = m.runs.get(name).unwrap_or_else(|| panic!("the firmware ran no {name}"));
-        eprint!("{}", describe_run(name, ticks, budget(name)));
-        if let Err(e) = check_run(name, ticks, budget(name), MAX_SPREAD) {
+        eprint!("{}", describe_run(name, ticks, budget));
+        eprintln!("    absolute goal {goal} ({:.1} % used)", extremes(ticks).1 as f64 / goal as f64 * 100.0);
+        if let Err(e) = check_run(name, ticks, budget, goal, MAX_SPREAD) {
             problems.push(e);
         }
     }
@@ -383,24 +380,54 @@ fn every_run_passes_through_steady_state_saturation_the_guard_and_bad_input() {
 }
 
 #[test]
-fn the_checks_fail_when_the_budget_or_the_spread_limit_is_below_the_measurement() {
+fn the_checks_fail_when_the_budget_the_goal_or_the_spread_limit_is_below_the_measurement() {
     let Some(m) = measurement() else { return };
     for (name, ticks) in &m.runs {
         let (min, max) = extremes(ticks);
-        assert!(check_run(name, ticks, max, 1.0).is_ok(), "{name}: a budget equal to the worst tick passes");
-        let too_low = check_run(name, ticks, max - 1, 1.0);
+        assert!(
+            check_run(name, ticks, max, max, 1.0).is_ok(),
+            "{name}: a budget and a goal equal to the worst tick pass"
+        );
+        let too_low = check_run(name, ticks, max - 1, u64::MAX, 1.0);
         assert!(too_low.is_err(), "{name}: a budget of {} (worst {max}) did not fail", max - 1);
         eprintln!("timing_mcu {name}: budget {} -> {}", max - 1, too_low.unwrap_err());
+        let goal_too_low = check_run(name, ticks, u64::MAX, max - 1, 1.0);
+        assert!(
+            goal_too_low.as_ref().is_err_and(|e| e.contains("absolute goal")),
+            "{name}: a goal of {} (worst {max}) did not fail: {goal_too_low:?}",
+            max - 1
+        );
         let spread = (max - min) as f64 / max as f64;
         if spread > 0.0 {
-            assert!(check_run(name, ticks, u64::MAX, spread * 0.99).is_err(), "{name}: spread check");
+            assert!(
+                check_run(name, ticks, u64::MAX, u64::MAX, spread * 0.99).is_err(),
+                "{name}: spread check"
+            );
         }
     }
-    // And on made-up ticks: a 6 % spread fails the 5 % limit.
+}
+
+/// On made-up ticks (no QEMU needed): a 6 % spread fails the 5 % limit, a tick over its budget
+/// fails, and a tick over its absolute goal fails even with the budget raised to match it.
+#[test]
+fn the_checks_fail_on_made_up_ticks_over_the_spread_the_budget_or_the_goal() {
     let tick = |n| Tick { segment: 0, status: 0, instructions: n, raw: n, systick: 0 };
     let made_up = [tick(940), tick(1000)];
-    assert!(check_run("made-up", &made_up, 1000, MAX_SPREAD).unwrap_err().contains("spread"));
-    assert!(check_run("made-up", &made_up[1..], 999, MAX_SPREAD).unwrap_err().contains("budget"));
+    assert!(check_run("made-up", &made_up, 1000, M4F_1MS, MAX_SPREAD).unwrap_err().contains("spread"));
+    assert!(check_run("made-up", &made_up[1..], 999, M4F_1MS, MAX_SPREAD).unwrap_err().contains("budget"));
+    for (name, _, goal) in BUDGETS {
+        let at_goal = [tick(goal)];
+        assert!(
+            check_run(name, &at_goal, goal, goal, MAX_SPREAD).is_ok(),
+            "{name}: a tick at the goal passes"
+        );
+        let over = [tick(goal + 1)];
+        let e = check_run(name, &over, goal + 1, goal, MAX_SPREAD).unwrap_err();
+        assert!(e.contains("absolute goal") && !e.contains("budget of"), "{name}: {e}");
+    }
+    // The goals are issue 17's: OTA2 within 2 000 instructions, every run within 1 ms at 168 MHz.
+    assert_eq!(BUDGETS.iter().find(|r| r.0 == "ota2").map(|r| r.2), Some(2_000));
+    assert!(BUDGETS.iter().all(|r| r.2 <= 168_000), "{BUDGETS:?}");
 }
 
 #[test]
