@@ -1,36 +1,11 @@
 #!/usr/bin/env bash
-# Firmware checks: installs what the firmware needs on a fresh machine (qemu-system-arm, the
-# thumbv7em-none-eabihf target), then formats, lints, tests, builds and runs firmware-template/
-# (its own workspace) on QEMU's mps2-an386 (Cortex-M4F).
+# Firmware checks: formats, lints, tests, builds and runs firmware-template/ (its own workspace) on
+# QEMU's mps2-an386 (Cortex-M4F). Run on its own, it first installs what it needs (scripts/ci-lib.sh).
 # Usage: bash scripts/ci-firmware.sh        (scripts/ci.sh calls it before the host tests)
 set -euo pipefail
-cd "$(dirname "$0")/.."
-
-step() { printf '\n==> %s\n' "$*"; }
-as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
-
-step "set-up: qemu-system-arm"
-if ! command -v qemu-system-arm >/dev/null 2>&1; then
-  as_root apt-get update
-  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends qemu-system-arm
-fi
-qemu-system-arm --version
-
-step "set-up: Rust target and components"
-installed_targets="$(rustup target list --installed)"
-grep -qx thumbv7em-none-eabihf <<<"$installed_targets" || rustup target add thumbv7em-none-eabihf
-installed_components="$(rustup component list --installed)"
-for component in rustfmt clippy; do
-  grep -q "^$component" <<<"$installed_components" || rustup component add "$component"
-done
-host="$(rustc -vV | sed -n 's/^host: //p')"
-
-cd firmware-template
-# The firmware has its own workspace, target dir and target triple: do not let an outer setting
-# redirect or reconfigure it (the host test tests/tests/firmware_qemu.rs clears the same ones, so
-# it reuses this build).
-unset CARGO_TARGET_DIR CARGO_BUILD_TARGET_DIR CARGO_BUILD_TARGET RUSTFLAGS CARGO_ENCODED_RUSTFLAGS \
-  CARGO_BUILD_RUSTFLAGS RUSTDOCFLAGS
+# shellcheck source=ci-lib.sh
+. "$(dirname "$0")/ci-lib.sh"
+cd "$ci_root/firmware-template"
 
 step "firmware: cargo fmt --check"
 cargo fmt --check
@@ -49,9 +24,7 @@ step "firmware: release builds (defmt, no logging, default)"
 cargo build --release --no-default-features --features defmt
 cargo build --release --no-default-features
 cargo build --release
-
-elf=target/thumbv7em-none-eabihf/release/adaptrack-firmware
-if command -v llvm-size >/dev/null 2>&1; then llvm-size "$elf"; elif command -v size >/dev/null 2>&1; then size "$elf"; fi
+elf_size "$CARGO_TARGET_DIR/thumbv7em-none-eabihf/release/adaptrack-firmware"
 
 run_on_qemu() {
   local log
@@ -68,9 +41,13 @@ run_on_qemu() {
   rm -f "$log"
 }
 
-step "firmware: nominal OTA2 scenario on QEMU (log feature, semihosting)"
-run_on_qemu
-step "firmware: the same with the defmt feature (defmt-rtt; the summary still goes to semihosting)"
+# (tests/tests/firmware_qemu.rs runs the default build once more, compares it with the host bit for
+# bit and holds its worst task to 1 ms at 168 MHz.)
+step "firmware: the defmt build on QEMU (defmt-rtt; the summary still goes to semihosting)"
 run_on_qemu --no-default-features --features defmt
+if [ "${ADAPTRACK_CI_ALL:-}" != 1 ]; then
+  step "firmware: nominal OTA2 scenario on QEMU (log feature, semihosting)"
+  run_on_qemu
+fi
 
 step "firmware checks passed"

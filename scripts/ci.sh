@@ -1,40 +1,60 @@
 #!/usr/bin/env bash
-# The project's test command: installs what it needs on a fresh machine, then runs every check.
-# Usage: bash scripts/ci.sh        (CI runs it through .ci/run)
+# The project's test command: installs what it needs on a fresh machine (once, scripts/ci-lib.sh:
+# qemu-system-arm, the thumb targets, rustfmt and clippy), then runs every check, each test once.
+# The inner workspaces' checks (firmware-template/, firmware-timing/ and the icount plugin,
+# firmware-fixed/, fuzz/: scripts/ci-{firmware,timing,fixed,fuzz}.sh, one target directory
+# `target/inner/`) run while the host workspace is linted and its tests are built (in `target/`):
+# most of the firmware builds are single-threaded (codegen-units 1, fat LTO), so on two cores the
+# two halves overlap. Their output is prefixed `[inner]`. Then every host test runs, the QEMU tests
+# (host/firmware agreement, instruction budgets and goals) reusing the inner builds.
+# Usage: bash scripts/ci.sh        (CI runs it through .ci/run, with CI=true: then no test may skip)
 set -euo pipefail
-cd "$(dirname "$0")/.."
-
-step() { printf '\n==> %s\n' "$*"; }
-as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
-
-step "set-up: Rust targets and components"
-for target in thumbv7em-none-eabihf; do
-  rustup target list --installed | grep -qx "$target" || rustup target add "$target"
-done
-for component in rustfmt clippy; do
-  rustup component list --installed | grep -q "^$component" || rustup component add "$component"
-done
+# shellcheck source=ci-lib.sh
+. "$(dirname "$0")/ci-lib.sh"
+cd "$ci_root"
+# The step scripts leave the tests to `cargo test --workspace` below (each test runs once).
+export ADAPTRACK_CI_ALL=1
 
 step "cargo fmt --check"
 cargo fmt --all --check
 
-step "cargo clippy (all targets, -D warnings)"
-cargo clippy --workspace --all-targets -- -D warnings
+inner_checks() {
+  bash scripts/ci-firmware.sh
+  bash scripts/ci-timing.sh
+  bash scripts/ci-fixed.sh
+  bash scripts/ci-fuzz.sh
+}
+step "inner workspaces (prefixed [inner]): firmware-template, timing firmware and icount plugin, fixed point, fuzz"
+inner_log="$(mktemp)"
+(set -o pipefail; inner_checks 2>&1 | tee "$inner_log" | sed -u 's/^/[inner] /') &
+inner_pid=$!
+trap 'kill "$inner_pid" 2>/dev/null || true' EXIT
 
-step "firmware: QEMU, thumbv7em build, run, clippy, fmt"
-bash scripts/ci-firmware.sh
+# The host workspace builds into its own `target/`.
+(
+  unset CARGO_TARGET_DIR
+  step "cargo clippy (all targets, -D warnings)"
+  cargo clippy --workspace --all-targets -- -D warnings
+  step "host tests: build"
+  cargo test --workspace --no-run
+)
 
-step "timing: instructions per tick on the Cortex-M4F (QEMU + plugin), host wall clock"
-bash scripts/ci-timing.sh
+step "waiting for the inner workspaces' checks"
+if ! wait "$inner_pid"; then
+  echo "the inner workspaces' checks failed (their output, unprefixed, follows)" >&2
+  cat "$inner_log" >&2
+  exit 1
+fi
+trap - EXIT
+rm -f "$inner_log"
 
-step "fixed point: M0/M3 firmware under QEMU (microbit, lm3s6965evb), lints, the icount plugin"
-bash scripts/ci-fixed.sh
-
-step "host tests"
+unset CARGO_TARGET_DIR
+step "host tests (with the QEMU tests: host/firmware agreement, timing budgets and goals)"
 cargo test --workspace
 
-step "core for thumbv7em-none-eabihf (no default features, release)"
-cargo build -p adaptrack --release --no-default-features --target thumbv7em-none-eabihf
+# The core for thumbv7em-none-eabihf with no default features, in release: firmware-timing/ builds
+# exactly that (it depends on adaptrack with `default-features = false` and no features, with the
+# same dependency versions as Cargo.lock), so it is not built a second time here.
 
 step "rustdoc (-D warnings)"
 RUSTDOCFLAGS="-D warnings" cargo doc -p adaptrack -p flexwing --no-deps
