@@ -23,6 +23,7 @@ inner_checks() {
   bash scripts/ci-timing.sh
   bash scripts/ci-fixed.sh
   bash scripts/ci-fuzz.sh
+  bash scripts/ci-board.sh
 }
 step "inner workspaces (prefixed [inner]): firmware-template, timing firmware and icount plugin, fixed point, fuzz"
 inner_log="$(mktemp)"

@@ -1,0 +1,66 @@
+//! The Q-learning LQT learner on the wing, closed loop: it converges to the model-based
+//! augmented LQT gain, its frozen policy costs what the LQT costs, the combined mode stays
+//! bounded, and a snapshot carries the learned gain into a second run.
+
+use host_sim::qlqt::report;
+use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::sim::{Record, RunSpec, build_policy, simulate, simulate_with};
+
+fn spec(mode: ModeName) -> RunSpec {
+    RunSpec::new(mode, ScenarioName::Nominal)
+}
+
+#[test]
+fn the_learner_alone_reaches_the_lqt_gain_within_ten_seconds() {
+    let s = spec(ModeName::Qlqt);
+    let trace = simulate(&s, Record::METRICS).unwrap();
+    let q = report(&s, &trace).unwrap();
+    // Measured: converged from 7.0 s, gain error 1e-4, frozen policy 1.0000 x the LQT's.
+    let converged = q.converged_s.expect("never within 5 % of the LQT gain");
+    assert!(converged <= 8.0, "converged at {converged} s");
+    assert!(q.gain_error_rel.unwrap() < 2e-3, "{:?}", q.gain_error_rel);
+    assert!(q.frozen_jtrk_ratio.unwrap() < 1.002, "{:?}", q.frozen_jtrk_ratio);
+    assert_eq!(q.reverted, 0);
+}
+
+#[test]
+fn the_combined_mode_hands_over_once_converged_and_stays_bounded() {
+    let s = spec(ModeName::QlqtOta);
+    let trace = simulate(&s, Record::METRICS).unwrap();
+    assert!(host_sim::metrics::bounded(&trace));
+    let q = report(&s, &trace).unwrap();
+    // Measured: converged from 7.0 s (the tracker acts until then), gain error 3e-5.
+    assert!(q.converged_s.unwrap() <= 8.0, "{:?}", q.converged_s);
+    // Its tracking cost is the paper's tracker's within 5 % (measured +2.6 %: the handover).
+    let sta2 = simulate(&spec(ModeName::Sta2), Record::METRICS).unwrap();
+    let ratio = host_sim::metrics::jtrk(&trace) / host_sim::metrics::jtrk(&sta2);
+    assert!(ratio < 1.05, "combined / STA2 jtrk = {ratio}");
+}
+
+#[test]
+fn in_f32_the_learner_does_not_adopt_what_it_cannot_resolve() {
+    // f32 cannot resolve the command's weights at this excitation (about 1e-8 from a cold start):
+    // the learner keeps its initial gain rather than adopt garbage.
+    let s = RunSpec { precision: Precision::F32, ..spec(ModeName::Qlqt) };
+    let trace = simulate(&s, Record::METRICS).unwrap();
+    assert!(host_sim::metrics::bounded(&trace));
+    let adopted = trace.out.iter().filter(|o| o.status & adaptrack::Status::GAIN_ADOPTED.bits() != 0).count();
+    assert_eq!(adopted, 0);
+}
+
+#[test]
+fn a_second_run_restored_from_the_first_starts_at_the_learned_gain() {
+    let s = spec(ModeName::Qlqt);
+    let mut first = build_policy(&s).unwrap();
+    simulate_with(&s, first.as_mut(), Record::METRICS).unwrap();
+    let image = first.snapshot().unwrap();
+    let second = RunSpec { restore: Some(image.clone()), ..spec(ModeName::Qlqt) };
+    let trace = simulate(&second, Record::METRICS).unwrap();
+    let q = report(&second, &trace).unwrap();
+    assert_eq!(q.converged_s, Some(0.0), "the restored gain is within 5 % from the first tick");
+    // A corrupted image is refused with an error, not used.
+    let mut bad = image;
+    bad[30] ^= 4;
+    let broken = RunSpec { restore: Some(bad), ..spec(ModeName::Qlqt) };
+    assert!(build_policy(&broken).is_err());
+}
