@@ -178,9 +178,52 @@ fn critic8x8_ticks(c: &mut Criterion) {
     bench_ticks(c, "tick/critic8x8/f64", controller, &chain_trajectory::<f64>());
 }
 
+/// The Q-learning LQT learner on the wing (an 8 x 8 critic, 36 weights; the settings of
+/// `flexwing::learner::config` with 0.1 s windows, as in firmware-timing's `qlqt` run), replaying
+/// the OTA2 controller's trajectory.
+fn qlqt_ticks(c: &mut Criterion) {
+    fn config<T: adaptrack::Scalar>() -> adaptrack::qlqt::LearnerConfig<T, 5, 2, 0> {
+        let t = T::from_f64;
+        adaptrack::qlqt::LearnerConfig::<T, 5, 2, 0>::builder(t(1e-3), 3)
+            .state_scales([t(40.0), t(2.0), t(1.0), t(0.5), t(0.5)])
+            .reference_scale(t(0.4363))
+            .reference_frequency(t(0.6283))
+            .command_scale(t(20.0))
+            .weights(t(0.985), t(1e-4))
+            .window(t(0.1))
+            .build()
+            .expect("valid config")
+    }
+    let (mode, algorithm) = (Mode::TrackerAndOptimizer, Algorithm::Modified);
+    let inputs32 = wing_trajectory(
+        WingController::<f32>::try_new(presets::wing_robust(mode, algorithm)).expect("preset"),
+    );
+    let mut learner = <adaptrack::learner_type!(f32, 5, 2, 0)>::try_new(config::<f32>()).expect("valid");
+    let mut k = 0;
+    c.bench_function("tick/qlqt/f32", |b| {
+        b.iter(|| {
+            let (x, r) = &inputs32[k];
+            k = (k + 1) % inputs32.len();
+            black_box(learner.tick(black_box(x), black_box(*r)))
+        })
+    });
+    let inputs64 = wing_trajectory(
+        WingController::<f64>::try_new(presets::wing_robust(mode, algorithm)).expect("preset"),
+    );
+    let mut learner = <adaptrack::learner_type!(f64, 5, 2, 0)>::try_new(config::<f64>()).expect("valid");
+    let mut k = 0;
+    c.bench_function("tick/qlqt/f64", |b| {
+        b.iter(|| {
+            let (x, r) = &inputs64[k];
+            k = (k + 1) % inputs64.len();
+            black_box(learner.tick(black_box(x), black_box(*r)))
+        })
+    });
+}
+
 criterion_group! {
     name = ticks;
     config = Criterion::default().warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
-    targets = wing_ticks, critic8x8_ticks, rls_ticks
+    targets = wing_ticks, critic8x8_ticks, rls_ticks, qlqt_ticks
 }
 criterion_main!(ticks);

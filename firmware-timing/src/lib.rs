@@ -101,12 +101,16 @@ pub enum Run {
     /// The `rls` preset, tracker and optimizer: recursive-least-squares 4 x 4 and 6 x 6 critics (10
     /// and 21 weights), the optimizer's probing noise on.
     RlsOta,
+    /// The Q-learning LQT learner (`adaptrack::qlqt`) on the wing: an 8 x 8 critic over
+    /// `[x; w; u]`, 36 weights evaluated by square-root least squares, 0.1 s windows (so that each
+    /// segment ends ten of them: the supervisor's decisions are measured too).
+    Qlqt,
 }
 
 impl Run {
     /// Every run, in order.
-    pub const ALL: [Run; 7] =
-        [Run::Sta1, Run::Sta2, Run::Ota1, Run::Ota2, Run::Critic8x8, Run::RlsSta, Run::RlsOta];
+    pub const ALL: [Run; 8] =
+        [Run::Sta1, Run::Sta2, Run::Ota1, Run::Ota2, Run::Critic8x8, Run::RlsSta, Run::RlsOta, Run::Qlqt];
 
     /// The name printed by the firmware and used by the tests.
     pub fn label(self) -> &'static str {
@@ -118,6 +122,7 @@ impl Run {
             Run::Critic8x8 => "critic8x8",
             Run::RlsSta => "rls-sta",
             Run::RlsOta => "rls-ota",
+            Run::Qlqt => "qlqt",
         }
     }
 
@@ -130,6 +135,8 @@ impl Run {
             Run::Ota2 | Run::Critic8x8 => (Mode::TrackerAndOptimizer, Algorithm::Modified),
             Run::RlsSta => (Mode::TrackerOnly, Algorithm::RecursiveLeastSquares),
             Run::RlsOta => (Mode::TrackerAndOptimizer, Algorithm::RecursiveLeastSquares),
+            // Not a paper controller: reported as a learner without the paper's tracker.
+            Run::Qlqt => (Mode::OptimizerOnly, Algorithm::RecursiveLeastSquares),
         }
     }
 
@@ -158,6 +165,14 @@ impl Run {
     /// The flags one segment of this run must show on some ticks and not on others (so that the
     /// measurement is not vacuous), besides the bad-input flags every segment shows.
     pub fn condition(self, segment: Segment) -> Status {
+        if self == Run::Qlqt {
+            // The learner has no per-tick guard; its guard segment refuses every window's gain
+            // (checked by the host test through GAIN_REFUSED).
+            return match segment {
+                Segment::Saturation => Status::SATURATED,
+                Segment::Steady | Segment::Guard => Status::NONE,
+            };
+        }
         match (segment, self.has_optimizer()) {
             (Segment::Steady, _) => Status::NONE,
             (Segment::Saturation, _) => Status::SATURATED,
@@ -493,6 +508,51 @@ pub fn rls_controller(run: Run, segment: Segment) -> Result<WingRlsController<f3
     WingRlsController::try_new(rls_config(run, segment))
 }
 
+/// The model-based LQT gain `[K_x; K_w]` of the wing's learner (host-sim `run --mode qlqt`
+/// prints it as `LQT gain`): the timing run starts there, where a learner that has converged
+/// operates.
+pub const QLQT_INITIAL_GAIN: [f64; 7] = [0.3901, -3.7995, -2.0580, -97.9173, -0.0184, 97.8727, 5.8641];
+
+/// The Q-learning LQT learner of [`Run::Qlqt`] ([`flexwing::learner::config`], 0.1 s windows,
+/// starting at [`QLQT_INITIAL_GAIN`]) for one segment: the segment's limits and, in the guard
+/// segment, a curvature guard no window can pass (every candidate gain is refused). Its
+/// excitation threshold is lowered to 1e-30 so that in `f32` the steady segment adopts a gain at
+/// every window's end (the adoption path is then measured; numbers only, the same code runs).
+pub fn qlqt_learner(segment: Segment) -> Result<QlqtLearner, ConfigError> {
+    let omega = 2.0 * core::f64::consts::PI / 10.0;
+    let mut config =
+        flexwing::learner::config::<f32>(flexwing::TS_PAPER, omega, 0.1, Some(&QLQT_INITIAL_GAIN))?;
+    config.supervisor.min_excitation = 1e-30;
+    config.actuator = limits(Run::Qlqt.limit(segment));
+    if segment == Segment::Guard {
+        config.supervisor.curvature_guard = 1e30;
+    }
+    QlqtLearner::try_new(config)
+}
+
+/// The learner of [`Run::Qlqt`].
+pub type QlqtLearner = flexwing::learner::WingLearner<f32>;
+
+impl RunController<5> for QlqtLearner {
+    #[inline]
+    fn tick(&mut self, measurement: &SVector<f32, 5>, reference: f32) -> TickReport<f32, 1> {
+        let r = QlqtLearner::tick(self, measurement, reference);
+        TickReport {
+            command: SVector::<f32, 1>::new(r.command),
+            optimizer_command: SVector::<f32, 1>::new(r.command),
+            tracker_command: 0.0,
+            tracking_error: r.tracking_error,
+            tracker_td_error: 0.0,
+            optimizer_td_error: r.td_error,
+            status: r.status,
+        }
+    }
+
+    fn tracked_state(&self) -> usize {
+        self.config().tracked_state
+    }
+}
+
 /// What to do with one segment's controller and plant (see [`with_segment`]): a generic method,
 /// so that one implementation serves every controller type.
 pub trait SegmentVisitor {
@@ -512,6 +572,7 @@ pub fn with_segment<V: SegmentVisitor>(
             visitor.visit(wing_controller(run, segment)?, WingPlant::for_segment(segment));
         }
         Run::Critic8x8 => visitor.visit(chain_controller(segment)?, ChainPlant::for_segment(segment)),
+        Run::Qlqt => visitor.visit(qlqt_learner(segment)?, WingPlant::for_segment(segment)),
         Run::RlsSta | Run::RlsOta => {
             visitor.visit(rls_controller(run, segment)?, WingPlant::for_segment(segment));
         }
@@ -527,7 +588,7 @@ pub struct Tally {
     /// Ticks with no status flag: the nominal learning tick.
     pub steady: u32,
     /// For each status bit, the ticks that had it.
-    pub flags: [u32; 16],
+    pub flags: [u32; 32],
 }
 
 impl Tally {
@@ -612,6 +673,13 @@ mod tests {
             }
         }
         assert!(problems.is_empty(), "{}", problems.join("\n"));
+    }
+
+    #[test]
+    fn the_learner_adopts_gains_when_steady_and_refuses_them_in_the_guard_segment() {
+        let adopted = tally_of(Run::Qlqt, Segment::Steady).count(Status::GAIN_ADOPTED);
+        let refused = tally_of(Run::Qlqt, Segment::Guard).count(Status::GAIN_REFUSED);
+        assert!(adopted >= 3 && refused >= 3, "adopted {adopted}, refused {refused}");
     }
 
     #[test]

@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use adaptrack::qlqt::{LearnerConfig, PolicyGain, reference::ReferenceMemory};
 use adaptrack::{RateScale, Scalar, SnapshotScalar, WingController, presets};
+pub use flexwing::learner::WingLearner;
 
 use crate::baselines::lqt::components;
 use crate::linalg::{dare, lqr_gain};
@@ -24,8 +25,6 @@ use crate::scenario::Reference;
 pub const NR: usize = 2;
 /// Entries of the learner's policy gain, `[K_x (5); K_w (2)]`.
 pub const GAIN_LEN: usize = 5 + NR;
-/// The wing's learner: 5 states, 2 reference states, no integral, an 8 x 8 critic.
-pub type WingLearner<T> = adaptrack::learner_type!(T, 5, 2, 0);
 
 /// The angular frequency that scales the reference's rate: the fastest component of the
 /// reference, or 2 pi / 10 s (the nominal reference's) when it has none.
@@ -34,33 +33,30 @@ pub fn reference_frequency(reference: &Reference) -> f64 {
     if fastest > 0.0 { fastest } else { 2.0 * std::f64::consts::PI / 10.0 }
 }
 
-/// The learner's configuration on the wing at `ts` (see the module docs), with an optional
-/// initial gain `[K_x; K_w]` (physical units).
+/// The learner's configuration on the wing at `ts` ([`flexwing::learner::config`], 1 s
+/// evaluation windows), with an optional initial gain `[K_x; K_w]` (physical units).
 pub fn wing_config<T: Scalar>(
     ts: f64,
     reference: &Reference,
     initial_gain: Option<&[f64]>,
 ) -> Result<LearnerConfig<T, 5, NR, 0>> {
-    let t = T::from_f64;
-    let mut builder = LearnerConfig::<T, 5, NR, 0>::builder(t(ts), 3)
-        .state_scales([t(40.0), t(2.0), t(1.0), t(0.5), t(0.5)])
-        .reference_scale(t(25.0 * flexwing::RAD_PER_DEG))
-        .reference_frequency(t(reference_frequency(reference)))
-        .command_scale(t(20.0))
-        .weights(t(3.0 * JTRK_S * flexwing::DEG_PER_RAD * flexwing::DEG_PER_RAD), t(JTRK_M))
-        .horizon(t(10.0))
-        .window(t(1.0));
-    if let Some(k) = initial_gain {
-        if k.len() != GAIN_LEN || k.iter().any(|v| !v.is_finite()) {
-            bail!("--initial-gain takes {GAIN_LEN} finite numbers ([K_x (5); K_w (2)]), got {}", k.len());
+    let initial: Option<[f64; GAIN_LEN]> = match initial_gain {
+        Some(k) => {
+            let k: [f64; GAIN_LEN] = k.try_into().map_err(|_| {
+                anyhow::anyhow!(
+                    "--initial-gain takes {GAIN_LEN} numbers ([K_x (5); K_w (2)]), got {}",
+                    k.len()
+                )
+            })?;
+            if k.iter().any(|v| !v.is_finite()) {
+                bail!("--initial-gain takes finite numbers");
+            }
+            Some(k)
         }
-        builder = builder.initial_gain(PolicyGain {
-            state: nalgebra::SMatrix::from_fn(|_, j| t(k[j])),
-            reference: nalgebra::SMatrix::from_fn(|_, j| t(k[5 + j])),
-            integral: nalgebra::SMatrix::zeros(),
-        });
-    }
-    builder.build().map_err(|e| anyhow::anyhow!("invalid learner configuration: {e}"))
+        None => None,
+    };
+    flexwing::learner::config::<T>(ts, reference_frequency(reference), 1.0, initial.as_ref())
+        .map_err(|e| anyhow::anyhow!("invalid learner configuration: {e}"))
 }
 
 /// The gain `[K_x; K_w]` as a vector of f64.

@@ -56,10 +56,11 @@ use std::time::Instant;
 /// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 | 168 000 |
 /// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 | 168 000 |
 /// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 | 168 000 |
+/// | qlqt | 10 401 | 10 806 | 3.75 % | 11 023 | 15 000 |
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
-const BUDGETS: [(&str, u64, u64); 7] = [
+const BUDGETS: [(&str, u64, u64); 8] = [
     ("sta1", 889, M4F_1MS),
     ("sta2", 888, M4F_1MS),
     ("ota1", 1_873, M4F_1MS),
@@ -67,7 +68,15 @@ const BUDGETS: [(&str, u64, u64); 7] = [
     ("critic8x8", 3_637, M4F_1MS),
     ("rls-sta", 4_915, M4F_1MS),
     ("rls-ota", 29_880, M4F_1MS),
+    ("qlqt", 11_023, QLQT_GOAL),
 ];
+
+/// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.
+const QLQT_GOAL: u64 = 15_000;
+
+/// The runs with no per-tick guard at all (the Q-learning LQT learner: its guard segment refuses
+/// window gains instead, checked by firmware-timing's host test).
+const NO_GUARDS: [&str; 1] = ["qlqt"];
 
 /// The runs without an optimizer (no state critic, so no optimizer guard to fire).
 const TRACKER_ONLY: [&str; 3] = ["sta1", "sta2", "rls-sta"];
@@ -355,15 +364,17 @@ fn every_run_passes_through_steady_state_saturation_the_guard_and_bad_input() {
             ("steady (no flag)", steady),
             ("saturated", count(bits::SATURATED)),
             ("unsaturated", ticks.len() - count(bits::SATURATED)),
-            ("tracker guard", count(bits::TRACKER_GUARD)),
             ("measurement fault (NaN, +-inf)", count(bits::MEASUREMENT_FAULT)),
             ("reference fault (NaN)", count(bits::REFERENCE_FAULT)),
             ("holding", count(bits::HOLDING)),
             ("neutral", count(bits::NEUTRAL)),
             ("learning skipped", count(bits::LEARNING_SKIPPED)),
         ];
-        if !TRACKER_ONLY.contains(&name.as_str()) {
-            required.push(("optimizer guard", count(bits::OPTIMIZER_GUARD)));
+        if !NO_GUARDS.contains(&name.as_str()) {
+            required.push(("tracker guard", count(bits::TRACKER_GUARD)));
+            if !TRACKER_ONLY.contains(&name.as_str()) {
+                required.push(("optimizer guard", count(bits::OPTIMIZER_GUARD)));
+            }
         }
         eprintln!(
             "timing_mcu {name}: {}",

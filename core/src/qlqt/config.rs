@@ -153,7 +153,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
     /// The evaluation window in ticks (rounded, at least 1).
     pub fn window_ticks(&self) -> u32 {
         let ticks = (self.window / self.sample_time).to_f64();
-        if ticks.is_finite() && ticks >= 1.0 { ticks.min(4.0e9).round() as u32 } else { 1 }
+        if ticks.is_finite() && ticks >= 1.0 { libm::round(ticks.min(4.0e9)) as u32 } else { 1 }
     }
 
     /// Checks every field; the error names the first one that is wrong.

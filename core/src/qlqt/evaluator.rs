@@ -57,7 +57,10 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
     /// empty window with prior `epsilon` when `reset` holds. With `weight` zero (a tick that must
     /// not learn) the row is zero and changes nothing but the row count's increment, which is
     /// skipped too. The work does not depend on `reset`, `weight` or the data.
-    pub fn add_row(&mut self, phi: &SVector<T, P>, y: T, weight: bool, reset: bool, epsilon: T) {
+    ///
+    /// Returns what is left of `y` after the rotations: the row's residual under the updated fit,
+    /// scaled by the product of the rotations' cosines (zero for a zero row).
+    pub fn add_row(&mut self, phi: &SVector<T, P>, y: T, weight: bool, reset: bool, epsilon: T) -> T {
         let prior = epsilon.sqrt();
         let zero = T::zero();
         let mut row = SVector::<T, P>::from_fn(|j, _| pick(weight, el(phi, j), zero));
@@ -95,6 +98,27 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
             }
         }
         self.rows = pick(reset, 0, self.rows).saturating_add(u32::from(weight));
+        y
+    }
+
+    /// The last K weights of the least-squares fit (back substitution over the bottom-right K x K
+    /// block of `R` only: the last unknowns do not depend on the others), into `tail`.
+    pub fn solve_tail<const K: usize>(&self) -> SVector<T, K> {
+        let r = self.r_transposed.as_slice();
+        let mut w = SVector::<T, K>::zeros();
+        let first = P.saturating_sub(K);
+        for i in (first..P).rev() {
+            let column = r.get(i * P..(i + 1) * P).unwrap_or(&[]);
+            let mut v = el(&self.rhs, i);
+            for j in (i + 1)..P {
+                v -= column.get(j).copied().unwrap_or_else(T::zero) * el(&w, j - first);
+            }
+            let pivot = column.get(i).copied().unwrap_or_else(T::one);
+            if let Some(slot) = w.get_mut(i - first) {
+                *slot = v / pivot;
+            }
+        }
+        w
     }
 
     /// The least-squares weights of the window so far (`R w = d`, back substitution).
@@ -159,6 +183,12 @@ mod tests {
         }
         assert_eq!(e.rows(), 6);
         assert!((e.solve() - truth).abs().max() < 1e-9, "{}", e.solve());
+        let tail = e.solve_tail::<2>();
+        assert_eq!(tail.as_slice(), &e.solve().as_slice()[1..]);
+        // Exact data: the last row's residual is zero.
+        let mut again = e;
+        let phi = SVector::<f64, 3>::new(0.7, 0.2, -0.1);
+        assert!(again.add_row(&phi, phi.dot(&truth), true, false, 1e-12).abs() < 1e-9);
         // R^T R = Phi^T Phi + epsilon I.
         let phi = nalgebra::SMatrix::<f64, 6, 3>::from_fn(|i, j| rows[i][j]);
         let info = e.r_transposed * e.r_transposed.transpose();

@@ -148,8 +148,9 @@ pub struct LearnerReport<T> {
     pub command: T,
     /// The tracking error `r_k - y_k` (the plant's units); on a faulty sample, the last good one's.
     pub tracking_error: T,
-    /// The Bellman residual of this tick's row under the window's current least-squares fit
-    /// (zero when nothing was learned).
+    /// The Bellman residual of this tick's row under the window's least-squares fit after it
+    /// (scaled by the rotations' cosines, [`evaluator::QrEvaluator::add_row`]; zero when nothing
+    /// was learned).
     pub td_error: T,
     /// The excitation of the window so far ([`evaluator::QrEvaluator::excitation`]).
     pub excitation: T,
@@ -212,7 +213,6 @@ pub struct QLearner<
     pub(crate) probe: probing::ProbeSignal<T>,
     pub(crate) amplitude: T,
     pub(crate) latch: SafeCommand<T>,
-    pub(crate) weights: SVector<T, P>,
     pub(crate) ticks: u64,
 }
 
@@ -282,7 +282,6 @@ impl<
                 held_command: el(&config.safety.neutral_command, 0),
                 fault_ticks: 0,
             },
-            weights: SVector::zeros(),
             ticks: 0,
             derived,
             config,
@@ -376,12 +375,14 @@ impl<
         self.amplitude
     }
 
-    /// The evaluated Q-function's kernel H of the window so far (scaled units).
+    /// The evaluated Q-function's kernel H of the window so far (scaled units; a full back
+    /// substitution, not done by the tick).
     pub fn critic_matrix(&self) -> SMatrix<T, NZ, NZ> {
+        let weights = self.evaluator.solve();
         let mut h = SMatrix::<T, NZ, NZ>::zeros();
         let mut k = 0;
         for_each_pair::<NZ>(|i, j| {
-            let v = el(&self.weights, k);
+            let v = el(&weights, k);
             k += 1;
             if let Some(slot) = h.get_mut((i, j)) {
                 *slot = v;
@@ -481,15 +482,16 @@ impl<
         let cfg = &self.config;
         // The least-squares fit and its greedy gain, every tick (the same work whether or not
         // the window ends).
-        self.weights = self.evaluator.solve();
-        // The command's weights come last (see `for_each_pair`): H_us, then H_uu.
-        let h_uu = el(&self.weights, P - 1);
+        // Only the command's NZ weights decide the gain; they are the last unknowns (see
+        // `for_each_pair`), solved from the bottom-right block of the factorisation: H_us, H_uu.
+        let tail: SVector<T, NZ> = self.evaluator.solve_tail::<NZ>();
+        let h_uu = el(&tail, NZ - 1);
         let curvature_ok = h_uu > cfg.supervisor.curvature_guard;
         let divisor = pick(curvature_ok, h_uu, T::one());
-        let candidate = SMatrix::<T, 1, NS>::from_fn(|_, j| -el(&self.weights, P - 1 - NS + j) / divisor);
+        let candidate = SMatrix::<T, 1, NS>::from_fn(|_, j| -el(&tail, j) / divisor);
         let excitation = self.evaluator.excitation(P - NZ);
         let healthy = curvature_ok
-            & all_finite(&self.weights)
+            & all_finite(&tail)
             & all_finite(&candidate)
             & all_within(&candidate, cfg.supervisor.gain_limit);
         let excited =
@@ -523,8 +525,7 @@ impl<
         let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
         let phi: SVector<T, P> =
             basis::<T, NZ, P>(&self.last_z) - basis::<T, NZ, P>(&z_next) * self.derived.discount;
-        let td_error = pick(learn, self.weights.dot(&phi) - self.last_cost, T::zero());
-        self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
+        let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
         (td_error, excitation, status)
     }
 

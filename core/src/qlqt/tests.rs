@@ -72,8 +72,8 @@ fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() 
     let mut want = QrEvaluator::<f64, 6>::new(config.prior);
     want.add_row(&phi, cost0, true, false, config.prior);
     assert_eq!(learner.evaluator, want);
-    // Its TD error is the residual under the (empty) fit: -cost_0.
-    assert!((r1.td_error + cost0).abs() < 1e-15);
+    // Its TD error: one row and six unknowns are fitted exactly (up to the prior).
+    assert!(r1.td_error.abs() < 1e-6 * cost0, "{}", r1.td_error);
 }
 
 fn converge_on_lag(a_cont: f64, b_cont: f64, ts: f64, seconds: f64) -> ([f64; 2], [f64; 2], u32) {
