@@ -51,8 +51,10 @@ export CARGO_TARGET_DIR="$ADAPTRACK_INNER_TARGET_DIR"
 unset CARGO_BUILD_TARGET_DIR CARGO_BUILD_TARGET RUSTFLAGS CARGO_ENCODED_RUSTFLAGS CARGO_BUILD_RUSTFLAGS \
   RUSTDOCFLAGS
 # Debug builds (host tests and lints; never the firmware's release builds, whose instruction counts
-# are measured) with line tables only: full debug info only slows compiling and linking them.
+# are measured) with line tables only: full debug info only slows compiling and linking them. No
+# incremental state either: a clean build gains nothing from writing it.
 export CARGO_PROFILE_DEV_DEBUG=line-tables-only
+export CARGO_INCREMENTAL=0
 
 # An ELF's sizes, if a size tool is installed.
 elf_size() {
