@@ -64,3 +64,18 @@ fn a_second_run_restored_from_the_first_starts_at_the_learned_gain() {
     let broken = RunSpec { restore: Some(bad), ..spec(ModeName::Qlqt) };
     assert!(build_policy(&broken).is_err());
 }
+
+#[test]
+fn where_its_model_does_not_fit_the_learner_proposes_no_gain() {
+    // The uncertain scenario: A and B perturbed every tick, two damped sinusoids (not a reference
+    // of order 2): every window's misfit is 1e-5 to 1e-2, above the 1e-6 allowed, so the learner
+    // keeps its (zero) gain and stays bounded instead of adopting what it cannot explain.
+    for seed in 0..3 {
+        let s = RunSpec { seed, ..RunSpec::new(ModeName::Qlqt, ScenarioName::Uncertain) };
+        let trace = simulate(&s, Record::METRICS).unwrap();
+        assert!(host_sim::metrics::bounded(&trace), "seed {seed}");
+        let count = |f: adaptrack::Status| trace.out.iter().filter(|o| o.status & f.bits() != 0).count();
+        assert_eq!(count(adaptrack::Status::GAIN_ADOPTED), 0, "seed {seed}");
+        assert!(count(adaptrack::Status::GAIN_REFUSED) >= 5, "seed {seed}");
+    }
+}

@@ -62,9 +62,14 @@ pub struct SupervisorConfig<T> {
     pub revert_factor: T,
     /// A new gain whose relative change is below this counts as converged (probing decays).
     pub convergence_tolerance: T,
-    /// The least excitation (smallest `R_ii / |Phi_i|`, see [`crate::qlqt::evaluator`]) for which
-    /// a window's gain is adopted, in (0, 1).
+    /// The least excitation (smallest `(R_ii / |Phi_i|)^2` over the command's columns, see
+    /// [`crate::qlqt::evaluator`]) for which a window's gain is adopted, in (0, 1).
     pub min_excitation: T,
+    /// The largest misfit ([`crate::qlqt::evaluator::QrEvaluator::misfit`]: residual over target
+    /// energy) of a window whose gain may be adopted, in (0, 1): a window the quadratic
+    /// Q-function does not explain (the plant changed within it, the reference is not of the
+    /// assumed order, heavy noise) proposes no gain.
+    pub max_misfit: T,
     /// Largest entry of an adoptable gain in scaled units (command scale per state scale).
     pub gain_limit: T,
     /// `H_uu` must exceed this (scaled units) for the greedy gain to exist.
@@ -212,6 +217,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
         if s.min_excitation >= T::one() {
             return Err(ConfigError::OutOfRange("supervisor.min_excitation (must be below 1)"));
         }
+        positive(s.max_misfit, "supervisor.max_misfit")?;
         positive(s.gain_limit, "supervisor.gain_limit")?;
         positive(s.curvature_guard, "supervisor.curvature_guard")?;
         if !self.initial_gain.is_finite() {
@@ -275,7 +281,7 @@ pub struct LearnerBuilder<T, const N: usize, const NR: usize, const NI: usize> {
 impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder<T, N, NR, NI> {
     /// Defaults: every scale 1, weights S = 1 and M = 0.01, horizon 10 s, evaluation windows of
     /// 2 s, reference frequency 1 rad/s, probing at 20 % of the command scale decaying to 5 %,
-    /// revert at 3 x the good cost, excitation at least 1e-9 (f64; 1e-4 in narrower types), no limits, only finiteness
+    /// revert at 3 x the good cost, squared excitation at least 1e-18 (f64; 1e-8 in narrower types), no limits, only finiteness
     /// checked on the inputs.
     pub fn new(sample_time: T, tracked_state: usize) -> Self {
         let config = LearnerConfig {
@@ -303,9 +309,10 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             supervisor: SupervisorConfig {
                 revert_factor: c(3.0),
                 convergence_tolerance: c(0.01),
-                // Below about 1e-9 the least squares cannot resolve the command's weights in f64;
-                // f32 resolves about sqrt of its precision worse: see docs/REPRODUCTION.md.
-                min_excitation: c(if T::NAME == "f64" { 1e-9 } else { 1e-4 }),
+                // Below about 1e-18 (a sine of 1e-9) the least squares cannot resolve the
+                // command's weights in f64, below 1e-8 not in f32: see docs/REPRODUCTION.md.
+                min_excitation: c(if T::NAME == "f64" { 1e-18 } else { 1e-8 }),
+                max_misfit: c(1e-6),
                 gain_limit: c(1e6),
                 curvature_guard: c(1e-12),
             },

@@ -14,7 +14,7 @@
 //! data, that keeps every pivot positive so no rotation divides by zero). A zero row (what a tick
 //! that must not learn feeds in) is an exact no-op.
 //!
-//! The excitation of the window is measured per column: `R_ii / |Phi_i|`, the sine of the angle
+//! The excitation of the window is measured per column: `(R_ii / |Phi_i|)^2`, the squared sine of the angle
 //! between column i of the regressor and the span of the columns before it (1 for orthogonal
 //! columns, 0 for a column that the others already explain). Its minimum over the columns is
 //! scale-invariant; the supervisor adopts a new gain only when it clears a threshold.
@@ -35,6 +35,11 @@ pub struct QrEvaluator<T, const P: usize> {
     column_energy: SVector<T, P>,
     /// Rows rotated in since the last reset.
     rows: u32,
+    /// Sum of the squared residuals left after each row's rotations (the least-squares residual
+    /// energy of the window, accumulated as the rows arrive).
+    residual_energy: T,
+    /// Sum of the squared targets `y` of the window.
+    target_energy: T,
 }
 
 impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
@@ -45,7 +50,19 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
             rhs: SVector::zeros(),
             column_energy: SVector::zeros(),
             rows: 0,
+            residual_energy: T::zero(),
+            target_energy: T::zero(),
         }
+    }
+
+    /// How badly the window's rows fit any quadratic: the accumulated residual energy over the
+    /// targets' energy (0 for rows that a Q-function explains exactly, near 1 for rows it does
+    /// not explain at all). For a plant that is linear and a reference of the assumed order it
+    /// is at the level of rounding; model mismatch (a reference the reference state cannot
+    /// represent, a plant that changes within the window) raises it.
+    pub fn misfit(&self) -> T {
+        let tiny: T = c(1e-30);
+        pick(self.target_energy > tiny, self.residual_energy / self.target_energy, T::zero())
     }
 
     /// Rows rotated in since the last reset.
@@ -63,15 +80,23 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
     pub fn add_row(&mut self, phi: &SVector<T, P>, y: T, weight: bool, reset: bool, epsilon: T) -> T {
         let prior = epsilon.sqrt();
         let zero = T::zero();
-        let mut row = SVector::<T, P>::from_fn(|j, _| pick(weight, el(phi, j), zero));
-        let mut y = pick(weight, y, zero);
+        // Both choices go through indices the optimiser cannot see (0 or 1), so that it can
+        // neither unswitch the rotation loop on them nor fold a select into a branch: a zero row
+        // or a reset costs exactly what a learned row does (measured on the Cortex-M4F, see
+        // tests/tests/timing_mcu.rs; with plain selects LLVM specialised the loop and the ticks
+        // that learned nothing were 650 instructions cheaper).
+        let use_row = core::hint::black_box(usize::from(weight)) & 1;
+        let keep = core::hint::black_box(usize::from(!reset)) & 1;
+        let choose = |choices: [T; 2], index: usize| choices.get(index).copied().unwrap_or(zero);
+        let mut row = SVector::<T, P>::from_fn(|j, _| choose([zero, el(phi, j)], use_row));
+        let mut y = choose([zero, y], use_row);
+        let target = y;
         let r = self.r_transposed.as_mut_slice();
         for i in 0..P {
             let Some(column) = r.get_mut(i * P..(i + 1) * P) else { continue };
-            let mut pivot = column.get(i).copied().unwrap_or(prior);
-            pivot = pick(reset, prior, pivot);
+            let pivot = choose([prior, column.get(i).copied().unwrap_or(prior)], keep);
             let b = el(&row, i);
-            let norm = (pivot * pivot + b * b).sqrt();
+            let norm = hypot(pivot, b);
             let cos = pivot / norm;
             let sin = b / norm;
             if let Some(slot) = column.get_mut(i) {
@@ -79,25 +104,26 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
             }
             for j in (i + 1)..P {
                 let (Some(rij), Some(xj)) = (column.get_mut(j), row.get_mut(j)) else { continue };
-                let a = pick(reset, zero, *rij);
+                let a = choose([zero, *rij], keep);
                 let x = *xj;
                 *rij = cos * a + sin * x;
                 *xj = cos * x - sin * a;
             }
             if let Some(di) = self.rhs.get_mut(i) {
-                let a = pick(reset, zero, *di);
+                let a = choose([zero, *di], keep);
                 *di = cos * a + sin * y;
                 y = cos * y - sin * a;
             }
         }
         for j in 0..P {
             if let Some(e) = self.column_energy.get_mut(j) {
-                let x = el(phi, j);
-                let kept = pick(reset, zero, *e);
-                *e = kept + pick(weight, x * x, zero);
+                let v = choose([zero, el(phi, j)], use_row);
+                *e = choose([zero, *e], keep) + v * v;
             }
         }
         self.rows = pick(reset, 0, self.rows).saturating_add(u32::from(weight));
+        self.residual_energy = choose([zero, self.residual_energy], keep) + y * y;
+        self.target_energy = choose([zero, self.target_energy], keep) + target * target;
         y
     }
 
@@ -139,21 +165,39 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
         w
     }
 
-    /// The smallest `R_ii / |Phi_i|` over the columns from `first` on (module docs): 0 for a
-    /// column with no energy, 1 at best. The weights of those columns are determined by the part
-    /// of their columns orthogonal to all the earlier ones (back substitution solves them first),
-    /// so near-collinear earlier columns do not spoil them.
+    /// The smallest `(R_ii / |Phi_i|)^2` over the columns from `first` on (module docs; the
+    /// square of the sine, so that no square root is taken): 0 for a column with no energy, 1 at
+    /// best. The weights of those columns are determined by the part of their columns orthogonal
+    /// to all the earlier ones (back substitution solves them first), so near-collinear earlier
+    /// columns do not spoil them.
     pub fn excitation(&self, first: usize) -> T {
         let tiny: T = c(1e-30);
         let mut worst = T::one();
         for i in first..P {
             let pivot = self.r_transposed.get((i, i)).copied().unwrap_or_else(T::zero);
             let energy = el(&self.column_energy, i);
-            let ratio = pick(energy > tiny, pivot / energy.sqrt(), T::zero());
-            worst = worst.min(ratio);
+            let ratio = pivot * pivot / energy.max(tiny);
+            worst = worst.min(pick(energy > tiny, ratio, T::zero()));
         }
         worst
     }
+}
+
+/// `sqrt(a^2 + b^2)` with the same work for every input (for a positive pivot `a`): five Newton
+/// steps `r <- (r + s / r) / 2` from `r_0 = |a| + |b|`, which lies within a factor sqrt 2 above
+/// the root, so that the relative error is below 6e-25 after the fifth (1.5e-6, 1e-12 after the
+/// third and fourth): exact to the last bit in f32 and f64 alike. A library square root branches
+/// on its input on targets without a hardware one in reach of `no_std` (the M4F's `vsqrt` is not:
+/// libm's software routine made the ticks of zero rows 300 instructions cheaper, a 6 % spread).
+#[inline]
+fn hypot<T: Scalar>(a: T, b: T) -> T {
+    let s = a * a + b * b;
+    let half: T = c(0.5);
+    let mut r = a.abs() + b.abs();
+    for _ in 0..5 {
+        r = half * (r + s / r);
+    }
+    r
 }
 
 #[cfg(test)]
@@ -197,6 +241,16 @@ mod tests {
     }
 
     #[test]
+    fn the_fixed_work_hypot_is_exact() {
+        for (a, b) in [(3.0f64, 4.0), (1.0, 0.0), (1e-15, 2.0), (5.0, -1e-9), (0.3, 0.3)] {
+            let want = (a * a + b * b).sqrt();
+            assert!((hypot(a, b) - want).abs() <= 4.0 * f64::EPSILON * want, "{a} {b}");
+        }
+        let h = hypot(3.0f32, 4.0f32);
+        assert!((h - 5.0).abs() <= 2.0 * f32::EPSILON * 5.0, "{h}");
+    }
+
+    #[test]
     fn hand_computed_single_rotation() {
         // Prior 1 (epsilon = 1), one row [3, 4] with y = 5: first rotation on (1, 3): r = sqrt(10),
         // c = 1/sqrt(10), s = 3/sqrt(10); row[1] = c 4 - s 0 = 4/sqrt(10), d0 = s 5 = 15/sqrt(10),
@@ -228,6 +282,24 @@ mod tests {
     }
 
     #[test]
+    fn misfit_is_zero_for_consistent_rows_and_large_for_contradicting_ones() {
+        let mut exact = QrEvaluator::<f64, 2>::new(1e-20);
+        let mut noisy = QrEvaluator::<f64, 2>::new(1e-20);
+        for k in 0..40 {
+            let t = k as f64 * 0.3;
+            let phi = SVector::<f64, 2>::new(t.sin(), t.cos());
+            let y = 2.0 * phi[0] - phi[1];
+            exact.add_row(&phi, y, true, false, 1e-20);
+            noisy.add_row(&phi, y + if k % 2 == 0 { 0.5 } else { -0.5 }, true, false, 1e-20);
+        }
+        assert!(exact.misfit() < 1e-20, "{}", exact.misfit());
+        assert!(noisy.misfit() > 0.05, "{}", noisy.misfit());
+        // A reset forgets the residuals of the old window.
+        noisy.add_row(&SVector::<f64, 2>::new(1.0, 0.0), 2.0, true, true, 1e-20);
+        assert!(noisy.misfit() < 1e-12);
+    }
+
+    #[test]
     fn excitation_is_scale_invariant_and_sees_collinear_columns() {
         let mut e = QrEvaluator::<f64, 2>::new(1e-20);
         let mut scaled = QrEvaluator::<f64, 2>::new(1e-20);
@@ -239,8 +311,8 @@ mod tests {
             scaled.add_row(&SVector::<f64, 2>::new(1e3 * phi[0], 1e-3 * phi[1]), 1.0, true, false, 1e-20);
             collinear.add_row(&SVector::<f64, 2>::new(phi[0], 2.0 * phi[0]), 1.0, true, false, 1e-20);
         }
-        assert!(e.excitation(0) > 0.5, "{}", e.excitation(0));
+        assert!(e.excitation(0) > 0.25, "{}", e.excitation(0));
         assert!((e.excitation(0) - scaled.excitation(0)).abs() < 1e-6);
-        assert!(collinear.excitation(0) < 1e-6, "{}", collinear.excitation(0));
+        assert!(collinear.excitation(0) < 1e-12, "{}", collinear.excitation(0));
     }
 }

@@ -6,7 +6,7 @@
 //! Plant `x_{k+1} = A x_k + B u_k` (unknown), tracked output `y_k = x_k[i]`, reference `r_k`.
 //! The learner forms, from measurements alone, the augmented state
 //! `s_k = [x_k; w_k; xi_k]`: the measured state, a reference state `w_k` of NR entries (the level
-//! of the reference and its scaled differences, [`reference`]) and, with NI = 1, the integral of
+//! of the reference and its scaled differences, [`mod@reference`]) and, with NI = 1, the integral of
 //! the error `xi_{k+1} = xi_k + Ts (r_k - y_k)` for zero steady-state error on steps. If the
 //! reference comes from a linear generator of order NR, `s` evolves linearly,
 //! `s_{k+1} = T s_k + B_1 u_k`, and the discounted cost
@@ -154,6 +154,8 @@ pub struct LearnerReport<T> {
     pub td_error: T,
     /// The excitation of the window so far ([`evaluator::QrEvaluator::excitation`]).
     pub excitation: T,
+    /// The misfit of the window so far ([`evaluator::QrEvaluator::misfit`]).
+    pub misfit: T,
     /// What happened.
     pub status: Status,
 }
@@ -427,7 +429,7 @@ impl<
     ) -> LearnerReport<T> {
         let inputs = self.sanitize(measurement, reference);
         let observation = self.observe(&inputs);
-        let (td_error, excitation, learn_status) = self.learn(&observation, inputs.ok);
+        let (td_error, excitation, misfit, learn_status) = self.learn(&observation, inputs.ok);
         let request = self.act(&observation, fallback, inputs.ok);
         let (command, protect_status, limited, fault) = self.protect(request, inputs.ok);
         self.remember(&inputs, &observation, command, limited, fault);
@@ -436,6 +438,7 @@ impl<
             tracking_error: observation.error,
             td_error,
             excitation,
+            misfit,
             status: inputs.status | learn_status | protect_status,
         }
     }
@@ -478,7 +481,7 @@ impl<
     /// Learn: at a window's end let the supervisor judge the gain in force and the candidate;
     /// then rotate the Bellman row of the transition k-1 -> k (under the policy now in force)
     /// into the evaluation, starting a new window if this one ended.
-    fn learn(&mut self, obs: &Observation<T, NR, NS>, inputs_ok: bool) -> (T, T, Status) {
+    fn learn(&mut self, obs: &Observation<T, NR, NS>, inputs_ok: bool) -> (T, T, T, Status) {
         let cfg = &self.config;
         // The least-squares fit and its greedy gain, every tick (the same work whether or not
         // the window ends).
@@ -490,12 +493,19 @@ impl<
         let divisor = pick(curvature_ok, h_uu, T::one());
         let candidate = SMatrix::<T, 1, NS>::from_fn(|_, j| -el(&tail, j) / divisor);
         let excitation = self.evaluator.excitation(P - NZ);
+        let misfit = self.evaluator.misfit();
+        let fits = misfit <= cfg.supervisor.max_misfit;
         let healthy = curvature_ok
+            & fits
             & all_finite(&tail)
             & all_finite(&candidate)
             & all_within(&candidate, cfg.supervisor.gain_limit);
         let excited =
             (excitation >= cfg.supervisor.min_excitation) & (self.evaluator.rows() as usize >= 2 * P);
+        // Used only at a window's end: made opaque so that the optimiser computes them on every
+        // tick rather than sinking them into that branch (it did: window-end ticks cost 290
+        // instructions more, measured on the Cortex-M4F).
+        let (healthy, excited) = core::hint::black_box((healthy, excited));
 
         let end = self.window_tick.saturating_add(1) >= self.derived.window_ticks;
         let learn = inputs_ok & self.transition_valid & !obs.jump;
@@ -513,6 +523,9 @@ impl<
             let p = &cfg.probing;
             let decayed = (self.amplitude * p.decay).max(p.floor);
             self.amplitude = pick(verdict.converged, decayed, self.amplitude);
+            // Too little excitation: probe harder (up to the configured amplitude).
+            let raised = (self.amplitude + self.amplitude).min(p.amplitude);
+            self.amplitude = pick(excited, self.amplitude, raised);
             self.amplitude = pick(verdict.reverted, p.amplitude, self.amplitude);
         }
         let cut_short = self.supervisor.check_trial(&cfg.supervisor, self.derived.window_ticks);
@@ -526,7 +539,7 @@ impl<
         let phi: SVector<T, P> =
             basis::<T, NZ, P>(&self.last_z) - basis::<T, NZ, P>(&z_next) * self.derived.discount;
         let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
-        (td_error, excitation, status)
+        (td_error, excitation, misfit, status)
     }
 
     /// Act: the policy's command plus probing; behind a fallback controller, the fallback's

@@ -172,6 +172,7 @@ mod tests {
             revert_factor: 2.0,
             convergence_tolerance: 0.01,
             min_excitation: 1e-6,
+            max_misfit: 1e-6,
             gain_limit: 1e6,
             curvature_guard: 1e-12,
         }
