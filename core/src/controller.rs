@@ -1,6 +1,6 @@
 //! The controller: both learning loops behind one `tick` per sample.
 //!
-//! Each tick, in the order of DESIGN.md:
+//! Each tick, in the order of docs/DESIGN.md:
 //! 1. check the inputs (finite, within the configured ranges); a bad sample gets a fault status and
 //!    a safe command, and nothing is learned from it or from the transition after it;
 //! 2. form the tracking error `e_k = scale (T_k - X_k[i])` and the error memory `E_k`

@@ -67,7 +67,7 @@ impl<T: Scalar> RlsSettings<T> {
     }
 }
 
-/// The regressor of Algorithm 2 (DESIGN decision 2).
+/// The regressor of Algorithm 2 (docs/DESIGN.md decision 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Regressor {
@@ -89,7 +89,7 @@ pub struct CriticSettings<T> {
     pub regressor: Regressor,
     /// The critic learning rate `alpha_c` (Algorithm 1) or `eta_c` (Algorithm 2), in (0, 1).
     pub rate: T,
-    /// Divide the step by `1 + |phi|^2` (DESIGN decision 4).
+    /// Divide the step by `1 + |phi|^2` (docs/DESIGN.md decision 4).
     pub normalized: bool,
     /// Discount `gamma` in (0, 1] on the next-state value of the Bellman target; 1 in the paper.
     pub discount: T,

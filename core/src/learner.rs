@@ -7,7 +7,7 @@
 //! 2. a health check of the candidate critic (finite, within its limit, and optionally its control
 //!    block above the guard); only a healthy candidate is committed;
 //! 3. the actor step toward the greedy gain of the (possibly updated) critic (eq. `actor1` /
-//!    `actor2`), skipped when the control block fails its guard (DESIGN decision 7), and committed
+//!    `actor2`), skipped when the control block fails its guard (docs/DESIGN.md decision 7), and committed
 //!    only if finite and within the gain limit.
 //!
 //! All candidates are computed every tick and kept or dropped by selection, so the work does not
@@ -45,7 +45,7 @@ pub struct LearningSettings<T> {
     /// The form of the actor step.
     pub actor_step: ActorStep,
     /// The guard on the critic's control block: the actor step is skipped when `H_cc <= guard`
-    /// (DESIGN decision 7; 1e-8 in both presets).
+    /// (docs/DESIGN.md decision 7; 1e-8 in both presets).
     pub control_guard: T,
     /// Also refuse a critic update whose control block would fail the guard (keeps the last good
     /// critic instead). Off in `paper()`, which lets the critic go where the update takes it.

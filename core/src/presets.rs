@@ -1,4 +1,4 @@
-//! The two presets of DESIGN.md for the paper's flexible-wing example, and the pieces they are
+//! The two presets of docs/DESIGN.md for the paper's flexible-wing example, and the pieces they are
 //! built from (so that other plants can reuse them).
 //!
 //! | # | choice | `robust` | `paper` |
@@ -125,7 +125,7 @@ fn wing_base<T: Scalar>(mode: Mode, learning: LearningSettings<T>) -> WingConfig
     }
 }
 
-/// The paper as printed (DESIGN.md `paper()`): identity critics, zero actors, rate 1e-4 not
+/// The paper as printed (docs/DESIGN.md `paper()`): identity critics, zero actors, rate 1e-4 not
 /// normalised, the literal Algorithm 2 regressor.
 ///
 /// Read literally, nothing learns: with zero actors every basis term that contains C or U is
@@ -134,7 +134,7 @@ pub fn wing_paper<T: Scalar>(mode: Mode, algorithm: Algorithm) -> WingConfig<T> 
     wing_base(mode, paper_learning(algorithm))
 }
 
-/// The working variant (DESIGN.md `robust()`, the default): normalised critic steps, the
+/// The working variant (docs/DESIGN.md `robust()`, the default): normalised critic steps, the
 /// difference-of-bases regressor, and a tracker critic whose greedy gain is g = [1, 0, 0] per
 /// degree.
 ///

@@ -4,7 +4,7 @@
 //!
 //! The noise is uniform in `[-a_k, a_k]` with `a_k = a_0 d^k` over the first `duration_ticks`
 //! ticks with good inputs, and zero afterwards or on a faulty tick. It enters the applied command,
-//! hence `z_k`, but not `z'_k` (DESIGN.md). The generator is a 32-bit xorshift, advanced every tick
+//! hence `z_k`, but not `z'_k` (docs/DESIGN.md). The generator is a 32-bit xorshift, advanced every tick
 //! whether or not the noise is used, so the tick's work does not depend on the data.
 
 use crate::Scalar;

@@ -20,7 +20,7 @@ pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, c
     /// Index i of the tracked entry of the measurement X (the roll angle, 3, for the wing).
     pub tracked_state: usize,
     /// Scale on the tracking error, `e_k = scale (T_k - X_k[i])`: the tracking-error units per
-    /// unit of the measured state (180/pi, degrees per radian, for the wing: DESIGN decision 1).
+    /// unit of the measured state (180/pi, degrees per radian, for the wing: docs/DESIGN.md decision 1).
     pub error_scale: T,
     /// The error weight S (NE x NE, symmetric positive definite), per squared scaled error unit.
     pub error_weight: SMatrix<T, NE, NE>,

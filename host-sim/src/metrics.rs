@@ -1,4 +1,4 @@
-//! The metrics of DESIGN.md, computed from a [`Trace`].
+//! The metrics of docs/DESIGN.md, computed from a [`Trace`].
 //!
 //! - RMS tracking error in degrees over all samples k = 0..=N, and over the last 5 s
 //!   (t >= duration - 5 s, i.e. t >= 5 s for the 10 s scenarios).

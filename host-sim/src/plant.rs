@@ -139,7 +139,7 @@ impl Plant for DiscreteWing {
     }
 }
 
-/// The uncertain plant of DESIGN.md: every tick each non-zero entry of A_c and each entry of B_c
+/// The uncertain plant of docs/DESIGN.md: every tick each non-zero entry of A_c and each entry of B_c
 /// is scaled by `(1 + d)`, `d ~ N(0, 1/6)` clipped to +-0.5, and the result discretised at Ts.
 #[derive(Clone, Debug)]
 pub struct UncertainWing {

@@ -1,4 +1,4 @@
-//! The experiments: modes, presets, precisions, references and the two scenarios of DESIGN.md.
+//! The experiments: modes, presets, precisions, references and the two scenarios of docs/DESIGN.md.
 
 use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
@@ -81,7 +81,7 @@ impl ModeName {
     }
 }
 
-/// The learning presets of DESIGN.md.
+/// The learning presets of docs/DESIGN.md.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PresetName {

@@ -1,5 +1,5 @@
 //! Closed-loop behaviour of the two presets on the paper's scenarios (through host-sim's runner):
-//! the facts DESIGN.md states about the paper as printed, and boundedness of the robust preset.
+//! the facts docs/DESIGN.md states about the paper as printed, and boundedness of the robust preset.
 
 use host_sim::metrics::summarize;
 use host_sim::scenario::{ModeName, PresetName, ScenarioName};

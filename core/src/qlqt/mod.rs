@@ -299,6 +299,9 @@ impl<
         let mut learner = Self::try_new(config)?;
         let initial = learner.supervisor.in_force;
         learner.supervisor = Supervisor::new(initial, false);
+        // The fallback's own motion excites the plant: probe at the floor, and harder only when a
+        // window turns out not excited enough.
+        learner.amplitude = learner.config.probing.floor;
         Ok(learner)
     }
 
