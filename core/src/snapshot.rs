@@ -160,6 +160,45 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     !crc
 }
 
+/// Checks an image of `expected` bytes with an `H`-byte header that starts with `magic` and a
+/// little-endian `version`, and ends with the CRC-32 of everything before it: length, magic,
+/// version, checksum, in that order. Returns the header and the bytes between it and the CRC.
+pub(crate) fn open_image<const H: usize>(
+    image: &[u8],
+    expected: usize,
+    magic: [u8; 4],
+    version: u16,
+) -> Result<([u8; H], &[u8]), SnapshotError> {
+    let wrong = SnapshotError::WrongLength { expected, got: image.len() };
+    if image.len() != expected {
+        return Err(wrong);
+    }
+    let Some((header, rest)) = image.split_at_checked(H) else { return Err(wrong) };
+    let Ok(header) = <[u8; H]>::try_from(header) else { return Err(wrong) };
+    if header.get(..4) != Some(&magic[..]) {
+        return Err(SnapshotError::BadMagic);
+    }
+    let read = header.get(4..6).and_then(|b| b.try_into().ok()).map_or(0, u16::from_le_bytes);
+    if read != version {
+        return Err(SnapshotError::UnknownVersion(read));
+    }
+    let body = expected.saturating_sub(CRC_LEN);
+    let stored_crc = image.get(body..).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    if stored_crc != Some(crc32(image.get(..body).unwrap_or(&[]))) {
+        return Err(SnapshotError::CrcMismatch);
+    }
+    Ok((header, rest.get(..rest.len().saturating_sub(CRC_LEN)).unwrap_or(&[])))
+}
+
+/// Writes the CRC-32 of `out` but its last four bytes into those four bytes.
+pub(crate) fn seal_image(out: &mut [u8]) {
+    let body = out.len().saturating_sub(CRC_LEN);
+    let crc = crc32(out.get(..body).unwrap_or(&[]));
+    if let Some(tail) = out.get_mut(body..) {
+        tail.copy_from_slice(&crc.to_le_bytes());
+    }
+}
+
 /// FNV-1a (32-bit) over the configuration's fields, in declaration order.
 pub(crate) struct ConfigHasher<T> {
     pub(crate) hash: u32,
@@ -355,11 +394,7 @@ impl<
         w.scalar(self.run.held_tracker_command);
         w.matrix(&self.run.last_measurement);
         w.scalar(self.run.last_reference);
-        let body = Self::SNAPSHOT_LEN - CRC_LEN;
-        let crc = crc32(out.get(..body).unwrap_or(&[]));
-        if let Some(tail) = out.get_mut(body..) {
-            tail.copy_from_slice(&crc.to_le_bytes());
-        }
+        seal_image(out);
         Ok(())
     }
 
@@ -367,27 +402,7 @@ impl<
     /// version, sizes, scalar type and configuration hash, checksum, and the health of every
     /// weight. On any failure the controller is left untouched.
     pub fn restore(&mut self, image: &[u8]) -> Result<(), SnapshotError> {
-        if image.len() != Self::SNAPSHOT_LEN {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: image.len() });
-        }
-        let Some((header, rest)) = image.split_at_checked(HEADER_LEN) else {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: image.len() });
-        };
-        let Ok(header) = <[u8; HEADER_LEN]>::try_from(header) else {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: image.len() });
-        };
-        if header[..4] != MAGIC {
-            return Err(SnapshotError::BadMagic);
-        }
-        let version = u16::from_le_bytes([header[4], header[5]]);
-        if version != SNAPSHOT_VERSION {
-            return Err(SnapshotError::UnknownVersion(version));
-        }
-        let body = Self::SNAPSHOT_LEN - CRC_LEN;
-        let stored_crc = image.get(body..).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
-        if stored_crc != Some(crc32(image.get(..body).unwrap_or(&[]))) {
-            return Err(SnapshotError::CrcMismatch);
-        }
+        let (header, rest) = open_image::<HEADER_LEN>(image, Self::SNAPSHOT_LEN, MAGIC, SNAPSHOT_VERSION)?;
         let hash = u32::from_le_bytes([header[16], header[17], header[18], header[19]]);
         if header[6] != T::TAG || header[7..11] != sizes::<N, M, NE, NC>() || hash != self.config_hash() {
             return Err(SnapshotError::ConfigurationMismatch);

@@ -31,7 +31,7 @@ use nalgebra::SMatrix;
 
 use super::QLearner;
 use crate::linalg::{all_finite, all_within};
-use crate::snapshot::{ConfigHasher, Reader, SnapshotError, SnapshotScalar, Writer, crc32};
+use crate::snapshot::{ConfigHasher, Reader, SnapshotError, SnapshotScalar, Writer, open_image, seal_image};
 
 const MAGIC: [u8; 4] = *b"ADQL";
 /// The learner's snapshot format version.
@@ -104,11 +104,7 @@ impl<
         w.matrix(&s.good);
         w.scalar(s.good_cost);
         w.scalar(self.amplitude);
-        let body = Self::SNAPSHOT_LEN - CRC_LEN;
-        let crc = crc32(out.get(..body).unwrap_or(&[]));
-        if let Some(tail) = out.get_mut(body..) {
-            tail.copy_from_slice(&crc.to_le_bytes());
-        }
+        seal_image(out);
         Ok(())
     }
 
@@ -116,27 +112,8 @@ impl<
     /// scalar type, configuration hash, checksum and the health of every value; on any failure
     /// the learner is untouched. On success it also [restarts](Self::restart).
     pub fn restore(&mut self, image: &[u8]) -> Result<(), SnapshotError> {
-        if image.len() != Self::SNAPSHOT_LEN {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: image.len() });
-        }
-        let Some((header, rest)) = image.split_at_checked(HEADER_LEN) else {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: image.len() });
-        };
-        let Ok(header) = <[u8; HEADER_LEN]>::try_from(header) else {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: image.len() });
-        };
-        if header[..4] != MAGIC {
-            return Err(SnapshotError::BadMagic);
-        }
-        let version = u16::from_le_bytes([header[4], header[5]]);
-        if version != LEARNER_SNAPSHOT_VERSION {
-            return Err(SnapshotError::UnknownVersion(version));
-        }
-        let body = Self::SNAPSHOT_LEN - CRC_LEN;
-        let stored_crc = image.get(body..).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
-        if stored_crc != Some(crc32(image.get(..body).unwrap_or(&[]))) {
-            return Err(SnapshotError::CrcMismatch);
-        }
+        let (header, rest) =
+            open_image::<HEADER_LEN>(image, Self::SNAPSHOT_LEN, MAGIC, LEARNER_SNAPSHOT_VERSION)?;
         let hash = u32::from_le_bytes([header[12], header[13], header[14], header[15]]);
         if header[6] != T::TAG || header[7..10] != Self::sizes() || hash != self.config_hash() {
             return Err(SnapshotError::ConfigurationMismatch);
