@@ -141,6 +141,41 @@ pub fn basis<T: Scalar, const NZ: usize, const P: usize>(z: &SVector<T, NZ>) -> 
     phi
 }
 
+/// The Bellman regressor `basis(z) - gamma basis(z')` in the order of [`for_each_pair`], formed
+/// from the difference `d = z - z'` so that nothing is lost to cancellation when `z` and `z'` are
+/// nearly equal (consecutive samples at a short sample time; in `f32` the plain difference of the
+/// two bases keeps only about three digits of it):
+/// `z_i z_j - gamma z'_i z'_j = d_i z_j + z'_i d_j + (1 - gamma) z'_i z'_j`, doubled off the
+/// diagonal. `forgetting` is `1 - gamma`.
+///
+/// ```
+/// use adaptrack::qlqt::{basis, bellman_regressor};
+/// use nalgebra::Vector2;
+/// let (z, next) = (Vector2::new(1.0, 2.0), Vector2::new(0.5, -1.0));
+/// let direct = basis::<f64, 2, 3>(&z) - basis::<f64, 2, 3>(&next) * 0.9;
+/// let phi = bellman_regressor::<f64, 2, 3>(&z, &next, 0.1);
+/// assert!((phi - direct).abs().max() < 1e-12);
+/// ```
+pub fn bellman_regressor<T: Scalar, const NZ: usize, const P: usize>(
+    z: &SVector<T, NZ>,
+    next: &SVector<T, NZ>,
+    forgetting: T,
+) -> SVector<T, P> {
+    const { assert!(P == NZ * (NZ + 1) / 2, "bellman_regressor: P must be NZ (NZ + 1) / 2") };
+    let d = z - next;
+    let mut phi = SVector::<T, P>::zeros();
+    let mut k = 0;
+    for_each_pair::<NZ>(|i, j| {
+        let (zj, ni, nj) = (el(z, j), el(next, i), el(next, j));
+        let v = el(&d, i) * zj + ni * el(&d, j) + forgetting * ni * nj;
+        if let Some(slot) = phi.get_mut(k) {
+            *slot = if i == j { v } else { v + v };
+        }
+        k += 1;
+    });
+    phi
+}
+
 /// What one tick did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LearnerReport<T> {
@@ -164,6 +199,8 @@ pub struct LearnerReport<T> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Derived<T, const NS: usize> {
     discount: T,
+    /// `1 - gamma = Ts / tau`, computed directly (not as a difference).
+    forgetting: T,
     inverse_step: T,
     /// Divisor of each entry of the physical augmented state.
     scale: SVector<T, NS>,
@@ -317,6 +354,7 @@ impl<
         });
         Derived {
             discount: config.discount(),
+            forgetting: config.sample_time / config.horizon,
             inverse_step: T::one() / (config.reference_frequency * config.sample_time),
             scale,
             cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
@@ -539,8 +577,7 @@ impl<
         // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).
         let u_next = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero);
         let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
-        let phi: SVector<T, P> =
-            basis::<T, NZ, P>(&self.last_z) - basis::<T, NZ, P>(&z_next) * self.derived.discount;
+        let phi: SVector<T, P> = bellman_regressor(&self.last_z, &z_next, self.derived.forgetting);
         let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
         (td_error, excitation, misfit, status)
     }

@@ -71,7 +71,10 @@ fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() 
     let phi = basis(&z0) - basis(&z1) * gamma;
     let mut want = QrEvaluator::<f64, 6>::new(config.prior);
     want.add_row(&phi, cost0, true, false, config.prior);
-    assert_eq!(learner.evaluator, want);
+    // The learner forms the same row from z - z' (no cancellation): equal to rounding.
+    let (got, expected) = (learner.evaluator.solve(), want.solve());
+    assert!((got - expected).abs().max() <= 1e-9 * expected.abs().max(), "{got} vs {expected}");
+    assert_eq!(learner.evaluator.rows(), 1);
     // Its TD error: one row and six unknowns are fitted exactly (up to the prior).
     assert!(r1.td_error.abs() < 1e-6 * cost0, "{}", r1.td_error);
 }
