@@ -56,7 +56,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 | 168 000 |
 /// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 | 168 000 |
 /// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 | 168 000 |
-/// | qlqt | 11 719 | 11 916 | 1.65 % | 12 155 | 15 000 |
+/// | qlqt | 11 960 | 12 131 | 1.41 % | 12 374 | 15 000 |
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
@@ -68,7 +68,7 @@ const BUDGETS: [(&str, u64, u64); 8] = [
     ("critic8x8", 3_637, M4F_1MS),
     ("rls-sta", 4_915, M4F_1MS),
     ("rls-ota", 29_880, M4F_1MS),
-    ("qlqt", 12_155, QLQT_GOAL),
+    ("qlqt", 12_374, QLQT_GOAL),
 ];
 
 /// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.

@@ -39,7 +39,9 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> PolicyGain<T, 
 /// The probing (exploration) signal added to the command while the learner evaluates a policy.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ProbingSchedule<T> {
-    /// Amplitude at start and after a revert (command units): uniform noise in `[-a, a]`.
+    /// Amplitude at start and after a revert (command units; behind a fallback controller the
+    /// start is the floor): half of it seeded noise, half the mean of four sinusoids
+    /// ([`crate::qlqt::probing`]).
     pub amplitude: T,
     /// The amplitude never decays below this (command units); zero lets it die out, which also
     /// stops learning (the excitation test then fails).
@@ -93,7 +95,7 @@ pub struct LearnerConfig<T, const N: usize, const NR: usize, const NI: usize> {
     pub reference_frequency: T,
     /// A reference whose order-NR difference exceeds this many reference scales is a jump (see
     /// [`crate::qlqt::reference::ReferenceMemory::jump`]); the transitions it touches are not
-    /// learned from.
+    /// learned from (up to 2 NR of them: the difference stays large for NR ticks after a step).
     pub reference_jump: T,
     /// Typical magnitude of the integral of the error (tracked units times seconds).
     pub integral_scale: T,
@@ -218,6 +220,9 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
             return Err(ConfigError::OutOfRange("supervisor.min_excitation (must be below 1)"));
         }
         positive(s.max_misfit, "supervisor.max_misfit")?;
+        if s.max_misfit >= T::one() {
+            return Err(ConfigError::OutOfRange("supervisor.max_misfit (must be below 1)"));
+        }
         positive(s.gain_limit, "supervisor.gain_limit")?;
         positive(s.curvature_guard, "supervisor.curvature_guard")?;
         if !self.initial_gain.is_finite() {
@@ -230,8 +235,13 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
         if sf.reference_lower > sf.reference_upper {
             return Err(ConfigError::InvalidRange("safety.reference_lower"));
         }
+        let ordered = sf.reference_lower <= sf.reference_upper;
+        if !ordered {
+            return Err(ConfigError::InvalidRange("safety.reference_lower"));
+        }
         for (lo, hi) in sf.measurement_lower.iter().zip(sf.measurement_upper.iter()) {
-            if lo > hi || !(lo.is_finite() || hi.is_finite()) {
+            let ordered = lo <= hi;
+            if !ordered {
                 return Err(ConfigError::InvalidRange("safety.measurement_lower"));
             }
         }
@@ -275,6 +285,7 @@ pub struct LearnerBuilder<T, const N: usize, const NR: usize, const NI: usize> {
     config: LearnerConfig<T, N, NR, NI>,
     integral_scale_set: bool,
     probing_set: bool,
+    probing_frequency_set: bool,
     reference_scale_set: bool,
 }
 
@@ -320,7 +331,13 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             safety: SafetyConfig::finite_only(),
             actuator: ActuatorConfig::unlimited(),
         };
-        Self { config, integral_scale_set: false, probing_set: false, reference_scale_set: false }
+        Self {
+            config,
+            integral_scale_set: false,
+            probing_set: false,
+            probing_frequency_set: false,
+            reference_scale_set: false,
+        }
     }
 
     /// Typical magnitude of each measured state (e.g. half its range). The tracked state's scale
@@ -341,13 +358,13 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
     /// sinusoid defaults to 5 times it.
     pub fn reference_frequency(mut self, omega: T) -> Self {
         self.config.reference_frequency = omega;
-        self.config.probing.frequency = omega * c(5.0);
         self
     }
 
     /// Angular frequency of the lowest probing sinusoid (rad/s).
     pub fn probing_frequency(mut self, omega: T) -> Self {
         self.config.probing.frequency = omega;
+        self.probing_frequency_set = true;
         self
     }
 
@@ -427,6 +444,9 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
         if !self.reference_scale_set {
             config.reference_scale =
                 config.state_scale.get(config.tracked_state).copied().unwrap_or(T::one());
+        }
+        if !self.probing_frequency_set {
+            config.probing.frequency = config.reference_frequency * c(5.0);
         }
         if !self.probing_set {
             config.probing.amplitude = config.command_scale * c(0.2);

@@ -311,7 +311,8 @@ mod tests {
             scaled.add_row(&SVector::<f64, 2>::new(1e3 * phi[0], 1e-3 * phi[1]), 1.0, true, false, 1e-20);
             collinear.add_row(&SVector::<f64, 2>::new(phi[0], 2.0 * phi[0]), 1.0, true, false, 1e-20);
         }
-        assert!(e.excitation(0) > 0.25, "{}", e.excitation(0));
+        // Measured 0.964 (a sine and a cosine over 4.9 s: nearly orthogonal).
+        assert!(e.excitation(0) > 0.9, "{}", e.excitation(0));
         assert!((e.excitation(0) - scaled.excitation(0)).abs() < 1e-6);
         assert!(collinear.excitation(0) < 1e-12, "{}", collinear.excitation(0));
     }

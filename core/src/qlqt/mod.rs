@@ -23,11 +23,13 @@
 //!   the regressor without biasing the estimate. The rows are solved in square-root form
 //!   ([`evaluator`]): well conditioned enough for `f32` at a 1 ms sample time.
 //! - **Improve** at the end of each window: the candidate `K_{j+1} = -H_uu^{-1} H_us` is adopted
-//!   only when H is finite, `H_uu` positive, the gain bounded and the window excited enough; a
-//!   running cost reverts a gain that does worse than the last good one ([`supervisor`]).
-//! - **Probe** with seeded uniform noise in the command, whose amplitude decays each time the
-//!   gain has converged (down to a floor, so the learner keeps tracking a plant that changes) and
-//!   returns to its start after a revert.
+//!   only when the command's weights (`H_us`, `H_uu`) are finite, `H_uu` positive, the gain
+//!   bounded, the window excited enough and fitted by a quadratic; a running cost reverts a gain
+//!   that does worse than the last good one ([`supervisor`]).
+//! - **Probe** with a seeded signal in the command ([`probing`]: half noise, half sinusoids), whose
+//!   amplitude halves each time the gain has converged (down to a floor, so the learner keeps
+//!   tracking a plant that changes), doubles when a window is not excited enough, and returns to
+//!   the configured amplitude after a revert.
 //!
 //! The states, the reference state, the integral and the command are divided by configured
 //! scales, so the learner works in well-conditioned units; gains are reported in physical units.
@@ -247,6 +249,8 @@ pub struct QLearner<
     pub(crate) memory_valid: bool,
     pub(crate) transition_valid: bool,
     pub(crate) window_tick: u32,
+    /// Built with [`QLearner::try_new_behind_fallback`] (a snapshot records it).
+    pub(crate) behind_fallback: bool,
     /// Ticks until the transitions touched by the last reference jump have passed.
     pub(crate) jump_ticks: u32,
     pub(crate) probe: probing::ProbeSignal<T>,
@@ -309,6 +313,7 @@ impl<
             memory_valid: false,
             transition_valid: false,
             window_tick: 0,
+            behind_fallback: false,
             jump_ticks: 0,
             probe: probing::ProbeSignal::new(
                 config.probing.seed,
@@ -336,6 +341,7 @@ impl<
         let mut learner = Self::try_new(config)?;
         let initial = learner.supervisor.in_force;
         learner.supervisor = Supervisor::new(initial, false);
+        learner.behind_fallback = true;
         // The fallback's own motion excites the plant: probe at the floor, and harder only when a
         // window turns out not excited enough.
         learner.amplitude = learner.config.probing.floor;
@@ -560,7 +566,7 @@ impl<
                 healthy,
                 excited,
             );
-            status = verdict.status;
+            status |= verdict.status;
             let p = &cfg.probing;
             let decayed = (self.amplitude * p.decay).max(p.floor);
             self.amplitude = pick(verdict.converged, decayed, self.amplitude);
@@ -572,13 +578,15 @@ impl<
         let cut_short = self.supervisor.check_trial(&cfg.supervisor, self.derived.window_ticks);
         status.set_if(Status::GAIN_REVERTED, cut_short);
         self.amplitude = pick(cut_short, cfg.probing.amplitude, self.amplitude);
-        self.window_tick = pick(end, 0, self.window_tick.saturating_add(1));
+        // A revert cut short starts a new window too: its rows were of the dropped gain.
+        let new_window = end | cut_short;
+        self.window_tick = pick(new_window, 0, self.window_tick.saturating_add(1));
 
         // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).
         let u_next = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero);
         let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
         let phi: SVector<T, P> = bellman_regressor(&self.last_z, &z_next, self.derived.forgetting);
-        let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, end, cfg.prior);
+        let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, new_window, cfg.prior);
         (td_error, excitation, misfit, status)
     }
 

@@ -41,7 +41,7 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
             let shifted = if i == 0 { reference } else { el(&self.samples, i - 1) };
             pick(restart, reference, shifted)
         });
-        let older = pick(restart, reference, el(&self.samples, NR - 1));
+        let older = pick(restart, reference, el(&self.samples, NR.saturating_sub(1)));
         Self { samples, older }
     }
 
@@ -49,7 +49,7 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
     /// [`Self::state`]: of the order of the reference itself for a reference that a generator of
     /// order NR and frequency near omega produces, and huge at a step. The learner treats a value
     /// beyond its threshold as a jump of the reference, which no such generator explains, and
-    /// learns nothing from the NR + 1 transitions it touches.
+    /// learns nothing from the transitions it touches (up to 2 NR after a step).
     pub fn jump(&self, inverse_step: T) -> T {
         // Binomial weights: Delta^NR r_k = sum_j (-1)^j C(NR, j) r_{k-j}, j = 0..=NR.
         let mut sum = T::zero();

@@ -3,7 +3,8 @@
 //! a restored learner starts a new one).
 //!
 //! Layout (little-endian): magic `b"ADQL"`, format version (u16), scalar tag, sizes N, NR, NI
-//! (one byte each), flags (bit 0 engaged, bit 1 engaged with the good gain, bit 2 on trial), the
+//! (one byte each), flags (bit 0 engaged, bit 1 engaged with the good gain, bit 2 on trial, bit 3
+//! built behind a fallback controller: a restore into the other kind is refused), the
 //! FNV-1a hash of the configuration (u32), the probing generator's state (u32), then the gain in
 //! force and the good gain (NS scalars each, scaled units), the good cost and the probing
 //! amplitude, and a CRC-32 of everything before it. [`QLearner::restore`] checks all of it and
@@ -92,7 +93,10 @@ impl<
         header[4..6].copy_from_slice(&LEARNER_SNAPSHOT_VERSION.to_le_bytes());
         header[6] = T::TAG;
         header[7..10].copy_from_slice(&Self::sizes());
-        header[10] = u8::from(s.engaged) | (u8::from(s.good_engaged) << 1) | (u8::from(s.on_trial) << 2);
+        header[10] = u8::from(s.engaged)
+            | (u8::from(s.good_engaged) << 1)
+            | (u8::from(s.on_trial) << 2)
+            | (u8::from(self.behind_fallback) << 3);
         header[12..16].copy_from_slice(&self.config_hash().to_le_bytes());
         header[16..20].copy_from_slice(&self.probe.rng.to_le_bytes());
         let Some((head, rest)) = out.split_at_mut_checked(HEADER_LEN) else {
@@ -119,8 +123,12 @@ impl<
             return Err(SnapshotError::ConfigurationMismatch);
         }
         let flags = header[10];
-        if flags & !0b111 != 0 || header[11] != 0 {
+        if flags & !0b1111 != 0 || header[11] != 0 {
             return Err(SnapshotError::InvalidContents);
+        }
+        if (flags & 8 != 0) != self.behind_fallback {
+            // Learned behind a fallback controller and restored without one, or the reverse.
+            return Err(SnapshotError::ConfigurationMismatch);
         }
         let rng = u32::from_le_bytes([header[16], header[17], header[18], header[19]]);
         let mut r = Reader::<T>::new(rest);
@@ -134,9 +142,13 @@ impl<
             & all_within(&in_force, limit)
             & all_within(&good, limit)
             & (good_cost >= T::zero())
+            & good_cost.is_finite()
             & (amplitude >= T::zero())
-            & amplitude.is_finite()
+            & (amplitude <= self.config.probing.amplitude)
             & (rng != 0);
+        // Not on trial: the gain in force is the good one.
+        let consistent = (flags & 4 != 0) | ((in_force == good) & ((flags & 1 != 0) == (flags & 2 != 0)));
+        let healthy = healthy & consistent;
         if !healthy {
             return Err(SnapshotError::InvalidContents);
         }

@@ -94,16 +94,24 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
     /// Reverts a gain on trial at once, before its window ends, when the window's cost so far
     /// already exceeds what the whole window may cost (`revert_factor` times the good cost times
     /// the window's length): a destabilising gain is caught within a fraction of a window.
-    /// Returns true if it reverted.
+    /// Returns true if it reverted; the caller then starts a new window (the trial's cost and
+    /// rows must not count for the good gain). Branch-free: it runs on every tick.
     pub fn check_trial(&mut self, config: &SupervisorConfig<T>, window_ticks: u32) -> bool {
         let budget = config.revert_factor * self.good_cost * T::from_f64(f64::from(window_ticks));
         let within = self.cost_sum <= budget;
         let revert = self.on_trial & !within;
-        if revert {
-            self.in_force = self.good;
-            self.engaged = self.good_engaged;
-            self.on_trial = false;
-        }
+        let (good, in_force) = (self.good, self.in_force);
+        self.in_force = SMatrix::from_fn(|_, j| {
+            pick(
+                revert,
+                good.get(j).copied().unwrap_or_else(T::zero),
+                in_force.get(j).copied().unwrap_or_else(T::zero),
+            )
+        });
+        self.engaged = pick(revert, self.good_engaged, self.engaged);
+        self.on_trial &= !revert;
+        self.cost_sum = pick(revert, T::zero(), self.cost_sum);
+        self.cost_count = pick(revert, 0, self.cost_count);
         revert
     }
 
@@ -256,6 +264,8 @@ mod tests {
         assert!(s.check_trial(&config(), 10));
         assert_eq!(*s.gain(), k0);
         assert!(!s.on_trial());
+        // The trial's cost does not count for the window that follows.
+        assert_eq!(s.window_cost(), f64::MAX);
         assert!(!s.check_trial(&config(), 10));
     }
 

@@ -26,8 +26,7 @@ fn lag_lqt_gain(a: f64, b: f64, s: f64, m: f64, gamma: f64) -> [f64; 2] {
     panic!("the Riccati iteration did not converge");
 }
 
-fn lag_config(a_cont: f64, ts: f64) -> LearnerConfig<f64, 1, 1, 0> {
-    let _ = a_cont;
+fn lag_config(ts: f64) -> LearnerConfig<f64, 1, 1, 0> {
     LearnerConfig::<f64, 1, 1, 0>::builder(ts, 0).weights(1.0, 0.05).window(2.0).horizon(5.0).build().unwrap()
 }
 
@@ -40,7 +39,7 @@ fn level(k: usize, ts: f64, hold: f64) -> f64 {
 
 #[test]
 fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() {
-    let config = lag_config(-1.0, 0.01);
+    let config = lag_config(0.01);
     let mut learner = Lag::try_new(config).unwrap();
     let r0 = learner.tick(&SVector::<f64, 1>::new(0.5), 1.0);
     assert!(r0.status.contains(Status::LEARNING_SKIPPED));
@@ -80,7 +79,7 @@ fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() 
 }
 
 fn converge_on_lag(a_cont: f64, b_cont: f64, ts: f64, seconds: f64) -> ([f64; 2], [f64; 2], u32) {
-    let config = lag_config(a_cont, ts);
+    let config = lag_config(ts);
     let mut learner = Lag::try_new(config).unwrap();
     let a = (a_cont * ts).exp();
     let b = b_cont * (a - 1.0) / a_cont;
@@ -107,7 +106,8 @@ fn converges_to_the_discounted_lqt_gain_of_a_stable_lag() {
     // x' = -2 x + 3 u at 10 ms, from a zero gain.
     let (got, want, adopted) = converge_on_lag(-2.0, 3.0, 0.01, 40.0);
     let err = relative_error(got, want);
-    assert!(err < 1e-3, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
+    // Exact data: measured 1e-14.
+    assert!(err < 1e-9, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
     assert!(adopted >= 5, "adopted {adopted}");
 }
 
@@ -116,12 +116,13 @@ fn converges_on_a_marginally_stable_integrator_at_another_sample_time() {
     // x' = 0.5 u (an integrator) at 2 ms: the same settings in seconds.
     let (got, want, _) = converge_on_lag(-1e-9, 0.5, 0.002, 40.0);
     let err = relative_error(got, want);
-    assert!(err < 1e-3, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
+    // Measured 3e-14.
+    assert!(err < 1e-9, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
 }
 
 #[test]
 fn the_supervisor_reverts_a_gain_that_does_worse() {
-    let config = lag_config(-2.0, 0.01);
+    let config = lag_config(0.01);
     let mut learner = Lag::try_new(config).unwrap();
     let (a, b) = ((-0.02f64).exp(), 1.5 * (1.0 - (-0.02f64).exp()));
     let mut x = 0.0;
@@ -159,12 +160,14 @@ fn the_supervisor_reverts_a_gain_that_does_worse() {
     // The destabilising gain spends its window's budget long before the window ends.
     let reverted_after = reverted_after.expect("the poor gain was not reverted");
     assert!(reverted_after < window / 2, "reverted after {reverted_after} ticks");
+    // The good gain before the trial is still the good one (what a snapshot would persist).
+    assert_eq!(*learner.supervisor.good_gain(), good_now);
     assert!(good.is_finite());
 }
 
 #[test]
 fn bad_input_holds_then_goes_neutral_and_learns_nothing_from_it() {
-    let mut config = lag_config(-2.0, 0.01);
+    let mut config = lag_config(0.01);
     config.safety.hold_ticks = 2;
     config.safety.neutral_command = SVector::<f64, 1>::new(0.25);
     let mut learner = Lag::try_new(config).unwrap();
@@ -208,12 +211,19 @@ fn saturation_freezes_learning_and_the_integral() {
         })
         .build()
         .unwrap();
+    // Without limits the integral moves: e = 1 for two ticks of 10 ms.
+    let mut free_config = config;
+    free_config.actuator.limits = None;
+    let mut free = WithIntegral::try_new(free_config).unwrap();
+    free.tick(&SVector::<f64, 1>::new(0.0), 1.0);
+    free.tick(&SVector::<f64, 1>::new(0.0), 1.0);
+    assert!((free.integral() - 0.02).abs() < 1e-15, "{}", free.integral());
+    // With them, both ticks saturate (5 x (1 - 0) > 0.1) and the integral stays at zero.
     let mut learner = WithIntegral::try_new(config).unwrap();
     learner.tick(&SVector::<f64, 1>::new(0.0), 1.0);
     let r = learner.tick(&SVector::<f64, 1>::new(0.0), 1.0);
     assert!(r.status.contains(Status::SATURATED));
     assert_eq!(r.command, 0.1);
-    // The first tick integrated (its command was within the limits? no: it saturated too).
     assert_eq!(learner.integral(), 0.0);
     let r = learner.tick(&SVector::<f64, 1>::new(0.0), 1.0);
     assert!(r.status.contains(Status::LEARNING_SKIPPED));
@@ -222,7 +232,7 @@ fn saturation_freezes_learning_and_the_integral() {
 
 #[test]
 fn snapshot_round_trip_and_every_bit_flip_is_refused() {
-    let config = lag_config(-2.0, 0.01);
+    let config = lag_config(0.01);
     let mut learner = Lag::try_new(config).unwrap();
     let mut x = 0.0;
     for k in 0..3000 {
