@@ -194,31 +194,21 @@ fn qlqt_ticks(c: &mut Criterion) {
             .build()
             .expect("valid config")
     }
-    let (mode, algorithm) = (Mode::TrackerAndOptimizer, Algorithm::Modified);
-    let inputs32 = wing_trajectory(
-        WingController::<f32>::try_new(presets::wing_robust(mode, algorithm)).expect("preset"),
-    );
-    let mut learner = <adaptrack::learner_type!(f32, 5, 2, 0)>::try_new(config::<f32>()).expect("valid");
-    let mut k = 0;
-    c.bench_function("tick/qlqt/f32", |b| {
-        b.iter(|| {
-            let (x, r) = &inputs32[k];
-            k = (k + 1) % inputs32.len();
-            black_box(learner.tick(black_box(x), black_box(*r)))
-        })
-    });
-    let inputs64 = wing_trajectory(
-        WingController::<f64>::try_new(presets::wing_robust(mode, algorithm)).expect("preset"),
-    );
-    let mut learner = <adaptrack::learner_type!(f64, 5, 2, 0)>::try_new(config::<f64>()).expect("valid");
-    let mut k = 0;
-    c.bench_function("tick/qlqt/f64", |b| {
-        b.iter(|| {
-            let (x, r) = &inputs64[k];
-            k = (k + 1) % inputs64.len();
-            black_box(learner.tick(black_box(x), black_box(*r)))
-        })
-    });
+    fn bench<T: RealField + Copy + adaptrack::Scalar>(c: &mut Criterion, name: &str) {
+        let ota2 = presets::wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let inputs = wing_trajectory(WingController::<T>::try_new(ota2).expect("preset"));
+        let mut learner = <adaptrack::learner_type!(T, 5, 2, 0)>::try_new(config::<T>()).expect("valid");
+        let mut k = 0;
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let (x, r) = &inputs[k];
+                k = (k + 1) % inputs.len();
+                black_box(learner.tick(black_box(x), black_box(*r)))
+            })
+        });
+    }
+    bench::<f32>(c, "tick/qlqt/f32");
+    bench::<f64>(c, "tick/qlqt/f64");
 }
 
 criterion_group! {
