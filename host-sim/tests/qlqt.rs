@@ -39,8 +39,9 @@ fn the_combined_mode_hands_over_once_converged_and_stays_bounded() {
 
 #[test]
 fn in_f32_the_learner_does_not_adopt_what_it_cannot_resolve() {
-    // f32 cannot resolve the command's weights at this excitation (about 1e-8 from a cold start):
-    // the learner keeps its initial gain rather than adopt garbage.
+    // f32 cannot resolve the command's weights at this excitation (f64 measures 1e-13 in the
+    // first window, f32 reads rounding noise, 1.7e-8, below its threshold of 1e-6): the learner
+    // keeps its initial gain rather than adopt garbage.
     let s = RunSpec { precision: Precision::F32, ..spec(ModeName::Qlqt) };
     let trace = simulate(&s, Record::METRICS).unwrap();
     assert!(host_sim::metrics::bounded(&trace));

@@ -109,6 +109,14 @@ pub struct LearnerConfig<T, const N: usize, const NR: usize, const NI: usize> {
     pub integral_weight: T,
     /// Horizon tau of the discounted cost, seconds: the discount is `gamma = 1 - Ts / tau`.
     pub horizon: T,
+    /// Horizon at start, seconds (at most [`Self::horizon`]): the learner anneals the discount,
+    /// starting from `1 - Ts / horizon_start` and halving `1 - gamma` after each adopted gain
+    /// until it reaches `1 - Ts / horizon`. Policy iteration from a poor policy (the zero gain)
+    /// with a long horizon proposes huge gains first (the poor policy's cost-to-go is enormous
+    /// along the reference and integral directions) and only halves them window by window; from
+    /// a short horizon its first gains are gentle and each doubling starts near the last optimum.
+    /// Equal to `horizon`: no annealing (the right choice when starting from a good gain).
+    pub horizon_start: T,
     /// Length of one policy-evaluation window, seconds.
     pub window: T,
     /// Prior weight epsilon of the least-squares evaluation (tiny, > 0).
@@ -188,6 +196,10 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
         positive(self.horizon, "horizon")?;
         if self.horizon <= self.sample_time {
             return Err(ConfigError::OutOfRange("horizon (must exceed sample_time)"));
+        }
+        positive(self.horizon_start, "horizon_start")?;
+        if self.horizon_start <= self.sample_time || self.horizon_start > self.horizon {
+            return Err(ConfigError::OutOfRange("horizon_start (must exceed sample_time, at most horizon)"));
         }
         positive(self.window, "window")?;
         let rows = u64::from(self.window_ticks());
@@ -287,12 +299,13 @@ pub struct LearnerBuilder<T, const N: usize, const NR: usize, const NI: usize> {
     probing_set: bool,
     probing_frequency_set: bool,
     reference_scale_set: bool,
+    horizon_start_set: bool,
 }
 
 impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder<T, N, NR, NI> {
-    /// Defaults: every scale 1, weights S = 1 and M = 0.01, horizon 10 s, evaluation windows of
-    /// 2 s, reference frequency 1 rad/s, probing at 20 % of the command scale decaying to 5 %,
-    /// revert at 3 x the good cost, squared excitation at least 1e-18 (f64; 1e-8 in narrower types), no limits, only finiteness
+    /// Defaults: every scale 1, weights S = 1 and M = 0.01, horizon 10 s (annealed from a
+    /// quarter of the window when the initial gain is zero), evaluation windows of 2 s, reference frequency 1 rad/s, probing at 20 % of the command scale decaying to 5 %,
+    /// revert at 3 x the good cost, squared excitation at least 1e-18 (f64; 1e-6 in narrower types), no limits, only finiteness
     /// checked on the inputs.
     pub fn new(sample_time: T, tracked_state: usize) -> Self {
         let config = LearnerConfig {
@@ -308,6 +321,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             command_weight: c(0.01),
             integral_weight: c(0.0),
             horizon: c(10.0),
+            horizon_start: c(10.0),
             window: c(2.0),
             prior: c(1e-30),
             probing: ProbingSchedule {
@@ -321,8 +335,10 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
                 revert_factor: c(3.0),
                 convergence_tolerance: c(0.01),
                 // Below about 1e-18 (a sine of 1e-9) the least squares cannot resolve the
-                // command's weights in f64, below 1e-8 not in f32: see docs/REPRODUCTION.md.
-                min_excitation: c(if T::NAME == "f64" { 1e-18 } else { 1e-8 }),
+                // command's weights in f64; in f32 the measure itself is rounding noise below
+                // about 1e-7 (a window f64 measures at 1e-13 reads 1.7e-8 in f32): see
+                // docs/REPRODUCTION.md.
+                min_excitation: c(if T::NAME == "f64" { 1e-18 } else { 1e-6 }),
                 max_misfit: c(1e-6),
                 gain_limit: c(1e6),
                 curvature_guard: c(1e-12),
@@ -337,6 +353,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             probing_set: false,
             probing_frequency_set: false,
             reference_scale_set: false,
+            horizon_start_set: false,
         }
     }
 
@@ -396,6 +413,16 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
         self
     }
 
+    /// Horizon at start (seconds; see [`LearnerConfig::horizon_start`]). Default: a quarter of
+    /// the evaluation window when the initial gain is zero (anneal from gentle policies), the
+    /// horizon itself when an initial gain is given (no annealing: start from that policy's
+    /// own horizon).
+    pub fn horizon_start(mut self, seconds: T) -> Self {
+        self.config.horizon_start = seconds;
+        self.horizon_start_set = true;
+        self
+    }
+
     /// Length of a policy-evaluation window (seconds; default 2).
     pub fn window(mut self, seconds: T) -> Self {
         self.config.window = seconds;
@@ -451,6 +478,13 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
         if !self.probing_set {
             config.probing.amplitude = config.command_scale * c(0.2);
             config.probing.floor = config.command_scale * c(0.05);
+        }
+        if !self.horizon_start_set {
+            let g = &config.initial_gain;
+            let zero =
+                g.state.iter().chain(g.reference.iter()).chain(g.integral.iter()).all(|k| *k == T::zero());
+            config.horizon_start =
+                if zero { (config.window * c(0.25)).min(config.horizon) } else { config.horizon };
         }
         if !self.integral_scale_set && NI == 1 {
             config.integral_scale = config.reference_scale * config.horizon * c(0.1);

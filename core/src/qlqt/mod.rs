@@ -76,7 +76,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::ConfigError;
-use crate::linalg::{all_finite, all_within, el, pick};
+use crate::linalg::{all_finite, all_within, c, el, pick};
 use crate::safety::{check_inputs, shape_command};
 use crate::status::Status;
 use evaluator::QrEvaluator;
@@ -249,6 +249,9 @@ pub struct QLearner<
     pub(crate) memory_valid: bool,
     pub(crate) transition_valid: bool,
     pub(crate) window_tick: u32,
+    /// `1 - gamma` of the discount in force: from `Ts / horizon_start`, halved after each adopted
+    /// gain down to `Ts / horizon` ([`LearnerConfig::horizon_start`]).
+    pub(crate) forgetting: T,
     /// Built with [`QLearner::try_new_behind_fallback`] (a snapshot records it).
     pub(crate) behind_fallback: bool,
     /// Ticks until the transitions touched by the last reference jump have passed.
@@ -313,6 +316,7 @@ impl<
             memory_valid: false,
             transition_valid: false,
             window_tick: 0,
+            forgetting: config.sample_time / config.horizon_start,
             behind_fallback: false,
             jump_ticks: 0,
             probe: probing::ProbeSignal::new(
@@ -479,7 +483,7 @@ impl<
         let (td_error, excitation, misfit, learn_status) = self.learn(&observation, inputs.ok);
         let request = self.act(&observation, fallback, inputs.ok);
         let (command, protect_status, limited, fault) = self.protect(request, inputs.ok);
-        self.remember(&inputs, &observation, command, limited, fault);
+        self.remember(&inputs, &observation, (request, command), limited, fault);
         LearnerReport {
             command,
             tracking_error: observation.error,
@@ -559,14 +563,19 @@ impl<
         let mut status = Status::NONE;
         status.set_if(Status::LEARNING_SKIPPED, !learn);
         if end {
+            let annealed = self.forgetting <= self.derived.forgetting;
             let verdict = self.supervisor.end_window(
                 &cfg.supervisor,
                 self.derived.cost_memory,
                 &candidate,
                 healthy,
                 excited,
+                annealed,
             );
             status |= verdict.status;
+            // Each adopted gain doubles the horizon, up to the configured one.
+            let longer = (self.forgetting * c(0.5)).max(self.derived.forgetting);
+            self.forgetting = pick(verdict.adopted, longer, self.forgetting);
             let p = &cfg.probing;
             let decayed = (self.amplitude * p.decay).max(p.floor);
             self.amplitude = pick(verdict.converged, decayed, self.amplitude);
@@ -585,7 +594,7 @@ impl<
         // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).
         let u_next = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero);
         let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
-        let phi: SVector<T, P> = bellman_regressor(&self.last_z, &z_next, self.derived.forgetting);
+        let phi: SVector<T, P> = bellman_regressor(&self.last_z, &z_next, self.forgetting);
         let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, new_window, cfg.prior);
         (td_error, excitation, misfit, status)
     }
@@ -630,13 +639,15 @@ impl<
         (command, status, limited, fault)
     }
 
-    /// Remember: `z_k` with the command as applied, its stage cost, the integral (frozen while
-    /// the command is limited: anti-windup), and whether the next transition may be learned from.
+    /// Remember: `z_k` with the command as applied, its stage cost, the integral, and whether the
+    /// next transition may be learned from. Anti-windup by conditional integration: while the
+    /// command is limited the integral moves only in the direction that brings the request back
+    /// within the limits (frozen outright, it could hold the command in saturation for good).
     fn remember(
         &mut self,
         inputs: &Inputs<T, N>,
         obs: &Observation<T, NR, NS>,
-        command: T,
+        (request, command): (T, T),
         limited: bool,
         fault: bool,
     ) {
@@ -649,8 +660,13 @@ impl<
             + pick(NI > 0, cfg.integral_weight * xi * xi, T::zero());
         self.last_cost = cost / self.derived.cost_scale;
         self.supervisor.record_cost(self.last_cost, inputs.ok);
-        let integrate = (NI > 0) & inputs.ok & !limited;
-        self.integral = pick(integrate, xi + cfg.sample_time * obs.error, xi);
+        let step = cfg.sample_time * obs.error;
+        // The step's effect on the next request: K_i (scaled) * step / xi_scale * u_scale.
+        let integral_gain = el(&self.supervisor.gain().transpose(), NS - 1) * cfg.command_scale
+            / el(&self.derived.scale, NS - 1);
+        let unwinds = (request - command) * integral_gain * step < T::zero();
+        let integrate = (NI > 0) & inputs.ok & (!limited | unwinds);
+        self.integral = pick(integrate, xi + step, xi);
         self.references = pick(inputs.ok, obs.references, self.references);
         self.memory_valid = inputs.ok;
         self.jump_ticks = pick(inputs.ok & obs.fresh_jump, NR as u32, self.jump_ticks.saturating_sub(1));

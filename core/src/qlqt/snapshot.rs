@@ -6,8 +6,8 @@
 //! (one byte each), flags (bit 0 engaged, bit 1 engaged with the good gain, bit 2 on trial, bit 3
 //! built behind a fallback controller: a restore into the other kind is refused), the
 //! FNV-1a hash of the configuration (u32), the probing generator's state (u32), then the gain in
-//! force and the good gain (NS scalars each, scaled units), the good cost and the probing
-//! amplitude, and a CRC-32 of everything before it. [`QLearner::restore`] checks all of it and
+//! force and the good gain (NS scalars each, scaled units), the good cost, the probing
+//! amplitude and the discount's forgetting `1 - gamma` in force (the annealing's progress), and a CRC-32 of everything before it. [`QLearner::restore`] checks all of it and
 //! the health of every value, and leaves the learner untouched on any failure.
 //!
 //! ```
@@ -36,7 +36,7 @@ use crate::snapshot::{ConfigHasher, Reader, SnapshotError, SnapshotScalar, Write
 
 const MAGIC: [u8; 4] = *b"ADQL";
 /// The learner's snapshot format version.
-pub const LEARNER_SNAPSHOT_VERSION: u16 = 1;
+pub const LEARNER_SNAPSHOT_VERSION: u16 = 2;
 const HEADER_LEN: usize = 20;
 const CRC_LEN: usize = 4;
 
@@ -51,7 +51,7 @@ impl<
 > QLearner<T, N, NR, NI, NS, NZ, P>
 {
     /// Length of a snapshot in bytes.
-    pub const SNAPSHOT_LEN: usize = HEADER_LEN + (2 * NS + 2) * T::BYTES + CRC_LEN;
+    pub const SNAPSHOT_LEN: usize = HEADER_LEN + (2 * NS + 3) * T::BYTES + CRC_LEN;
 
     fn sizes() -> [u8; 3] {
         [N as u8, NR as u8, NI as u8]
@@ -76,6 +76,7 @@ impl<
             c.command_weight,
             c.integral_weight,
             c.horizon,
+            c.horizon_start,
         ] {
             h.scalar(v);
         }
@@ -108,6 +109,7 @@ impl<
         w.matrix(&s.good);
         w.scalar(s.good_cost);
         w.scalar(self.amplitude);
+        w.scalar(self.forgetting);
         seal_image(out);
         Ok(())
     }
@@ -136,6 +138,7 @@ impl<
         let good: SMatrix<T, 1, NS> = r.matrix();
         let good_cost = r.scalar();
         let amplitude = r.scalar();
+        let forgetting: T = r.scalar();
         let limit = self.config.supervisor.gain_limit;
         let healthy = all_finite(&in_force)
             & all_finite(&good)
@@ -145,7 +148,9 @@ impl<
             & good_cost.is_finite()
             & (amplitude >= T::zero())
             & (amplitude <= self.config.probing.amplitude)
-            & (rng != 0);
+            & (rng != 0)
+            & (forgetting >= self.derived.forgetting)
+            & (forgetting <= self.config.sample_time / self.config.horizon_start);
         // Not on trial: the gain in force is the good one.
         let consistent = (flags & 4 != 0) | ((in_force == good) & ((flags & 1 != 0) == (flags & 2 != 0)));
         let healthy = healthy & consistent;
@@ -161,6 +166,7 @@ impl<
         s.on_trial = flags & 4 != 0;
         self.probe.rng = rng;
         self.amplitude = amplitude;
+        self.forgetting = forgetting;
         self.restart();
         Ok(())
     }

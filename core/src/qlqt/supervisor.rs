@@ -29,6 +29,8 @@ use crate::status::Status;
 pub struct WindowVerdict {
     /// The flags to report.
     pub status: Status,
+    /// The candidate was adopted (it goes on trial).
+    pub adopted: bool,
     /// A candidate was adopted that differs from the previous gain by less than the convergence
     /// tolerance.
     pub converged: bool,
@@ -124,7 +126,8 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
     /// Ends a window: the rule of the [module docs](self); `memory` in [0, 1) is the good cost's
     /// forgetting factor per window. `candidate` is the evaluated
     /// Q-function's greedy gain, `healthy` says it is finite, bounded and its curvature positive,
-    /// `excited` that the window's excitation cleared the threshold.
+    /// `excited` that the window's excitation cleared the threshold, `annealed` that the
+    /// discount has reached its target (only then can a gain count as converged).
     pub fn end_window(
         &mut self,
         config: &SupervisorConfig<T>,
@@ -132,6 +135,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         candidate: &SMatrix<T, 1, NS>,
         healthy: bool,
         excited: bool,
+        annealed: bool,
     ) -> WindowVerdict {
         let mut status = Status::NONE;
         let cost = self.window_cost();
@@ -156,7 +160,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         let change = T::norm_squared(&(*candidate - self.in_force));
         let size = T::norm_squared(&self.in_force);
         let tol = config.convergence_tolerance;
-        let converged = adopt & (change <= tol * tol * size);
+        let converged = adopt & annealed & (change <= tol * tol * size);
         if adopt {
             self.in_force = *candidate;
             // Behind a fallback controller, the learner takes over only once its gain has
@@ -166,7 +170,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         }
         self.cost_sum = T::zero();
         self.cost_count = 0;
-        WindowVerdict { status, converged, reverted }
+        WindowVerdict { status, adopted: adopt, converged, reverted }
     }
 }
 
@@ -201,26 +205,26 @@ mod tests {
         let mut s = Supervisor::new(k0, false);
         // Window 1 under the fallback: cost 4; candidate k1 is adopted and goes on trial.
         window(&mut s, 4.0, 10);
-        let v = s.end_window(&config(), 0.0, &k1, true, true);
+        let v = s.end_window(&config(), 0.0, &k1, true, true, true);
         assert_eq!(v.status, Status::GAIN_ADOPTED);
         assert!(s.on_trial() && *s.gain() == k1 && s.good_cost == 4.0);
         // Not converged yet (a large change): the fallback still acts.
         assert!(!s.engaged());
         // Window 2 with k1: cost 7 <= 2 x 4, so k1 is accepted; candidate k2 adopted.
         window(&mut s, 7.0, 10);
-        let v = s.end_window(&config(), 0.0, &k2, true, true);
+        let v = s.end_window(&config(), 0.0, &k2, true, true, true);
         assert_eq!(v.status, Status::GAIN_ADOPTED);
         assert_eq!(*s.good_gain(), k1);
         assert_eq!(s.good_cost, 7.0);
         // Window 3 with k2: cost 14.5 > 2 x 7: reverted to k1, candidate ignored.
         window(&mut s, 14.5, 10);
-        let v = s.end_window(&config(), 0.0, &k0, true, true);
+        let v = s.end_window(&config(), 0.0, &k0, true, true, true);
         assert!(v.reverted && v.status == Status::GAIN_REVERTED);
         assert_eq!(*s.gain(), k1);
         assert!(!s.on_trial() && !s.engaged());
         // A candidate within the convergence tolerance of the gain in force engages.
         window(&mut s, 7.0, 10);
-        let v = s.end_window(&config(), 0.0, &Matrix1x2::new(-1.001, 0.5), true, true);
+        let v = s.end_window(&config(), 0.0, &Matrix1x2::new(-1.001, 0.5), true, true, true);
         assert!(v.converged && s.engaged());
     }
 
@@ -229,23 +233,23 @@ mod tests {
         let k0 = Matrix1x2::new(0.0, 0.0);
         let mut s = Supervisor::new(k0, false);
         window(&mut s, 1.0, 5);
-        s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.0), true, true);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.0), true, true, true);
         window(&mut s, 1.0, 5);
-        s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.01), true, true);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(5.0, 5.01), true, true, true);
         assert!(s.engaged());
         window(&mut s, 2.5, 5);
-        let v = s.end_window(&config(), 0.0, &k0, true, true);
+        let v = s.end_window(&config(), 0.0, &k0, true, true, true);
         // Back to the last good gain, accepted before the learner engaged: the fallback acts.
         assert!(v.reverted && *s.gain() == Matrix1x2::new(5.0, 5.0) && !s.engaged());
         // Unhealthy, then unexcited candidates are not adopted.
         window(&mut s, 1.0, 5);
         assert_eq!(
-            s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), false, true).status,
+            s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), false, true, true).status,
             Status::GAIN_REFUSED
         );
         window(&mut s, 1.0, 5);
         assert_eq!(
-            s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), true, false).status,
+            s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 1.0), true, false, true).status,
             Status::EXCITATION_LOW
         );
         assert_eq!(*s.gain(), Matrix1x2::new(5.0, 5.0));
@@ -256,7 +260,7 @@ mod tests {
         let k0 = Matrix1x2::new(0.0, 0.0);
         let mut s = Supervisor::new(k0, true);
         window(&mut s, 1.0, 10);
-        s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 0.0), true, true);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 0.0), true, true, true);
         // Budget: 2 x 1 x 10 ticks = 20.
         s.record_cost(15.0, true);
         assert!(!s.check_trial(&config(), 10));
@@ -275,11 +279,11 @@ mod tests {
         let mut s = Supervisor::new(k, true);
         window(&mut s, 1.0, 3);
         // |dk| / |k| = 0.1 / 14.14 < 0.01.
-        assert!(s.end_window(&config(), 0.0, &Matrix1x2::new(10.1, -10.0), true, true).converged);
+        assert!(s.end_window(&config(), 0.0, &Matrix1x2::new(10.1, -10.0), true, true, true).converged);
         window(&mut s, 1.0, 3);
-        assert!(!s.end_window(&config(), 0.0, &Matrix1x2::new(11.0, -10.0), true, true).converged);
+        assert!(!s.end_window(&config(), 0.0, &Matrix1x2::new(11.0, -10.0), true, true, true).converged);
         // A window without a counted sample never counts as better than the good cost.
-        let v = s.end_window(&config(), 0.0, &k, true, true);
+        let v = s.end_window(&config(), 0.0, &k, true, true, true);
         assert!(v.reverted);
     }
 }

@@ -51,10 +51,13 @@ fn the_first_tick_learns_nothing_and_the_second_rotates_the_hand_computed_row() 
     let z0 = SVector::<f64, 3>::new(0.5, 1.0, u0);
     let cost0 = (0.25 + 0.05 * u0 * u0) / 1.0;
     assert!((learner.last_cost - cost0).abs() < 1e-15);
-    // Tick 1: z'_1 = [s_1; K s_1] with K = 0, so phi = basis(z_0) - gamma basis([0.4, 1, 0]).
+    // Tick 1: z'_1 = [s_1; K s_1] with K = 0, so phi = basis(z_0) - gamma basis([0.4, 1, 0]),
+    // with the discount at its start: from the zero gain the horizon starts at a quarter of the
+    // 2 s window, 0.5 s.
     let r1 = learner.tick(&SVector::<f64, 1>::new(0.4), 1.0);
     assert!(!r1.status.contains(Status::LEARNING_SKIPPED));
-    let gamma = 1.0 - 0.01 / 5.0;
+    assert_eq!(config.horizon_start, 0.5);
+    let gamma = 1.0 - 0.01 / 0.5;
     let z1 = SVector::<f64, 3>::new(0.4, 1.0, 0.0);
     // The learner's order: (0,0), (0,1), (1,1), (0,2), (1,2), (2,2).
     let basis = |z: &SVector<f64, 3>| {
@@ -199,7 +202,7 @@ fn bad_input_holds_then_goes_neutral_and_learns_nothing_from_it() {
 }
 
 #[test]
-fn saturation_freezes_learning_and_the_integral() {
+fn saturation_freezes_learning_and_an_integral_that_cannot_unwind() {
     type WithIntegral = crate::learner_type!(f64, 1, 1, 1);
     let config = LearnerConfig::<f64, 1, 1, 1>::builder(0.01, 0)
         .weights(1.0, 0.05)
@@ -285,4 +288,67 @@ fn builder_validation_names_the_field() {
     assert_eq!(ok.safety.neutral_command[0], 1.0);
     assert_eq!(ok.window_ticks(), 200);
     assert!((ok.discount() - 0.999).abs() < 1e-15);
+}
+
+#[test]
+fn the_discount_anneals_by_halving_one_minus_gamma_after_each_adopted_gain() {
+    // Ts = 10 ms, horizon 5 s from 0.5 s: 1 - gamma = 0.02, 0.01, 0.005, 0.0025, then 0.002.
+    let ts = 0.01;
+    let config = lag_config(ts);
+    let mut learner = Lag::try_new(config).unwrap();
+    let (a, b) = ((-ts).exp(), 1.0 - (-ts).exp());
+    let mut x = 0.0;
+    let mut seen = vec![learner.forgetting];
+    let mut adopted = 0;
+    for k in 0..(40.0 / ts) as usize {
+        let report = learner.tick(&SVector::<f64, 1>::new(x), level(k, ts, 0.7));
+        x = a * x + b * report.command;
+        if report.status.contains(Status::GAIN_ADOPTED) {
+            adopted += 1;
+            seen.push(learner.forgetting);
+        }
+    }
+    assert!(adopted >= 5, "adopted {adopted}");
+    let want = [0.02, 0.01, 0.005, 0.0025, 0.002, 0.002];
+    for (got, want) in seen.iter().zip(want) {
+        assert!((got - want).abs() < 1e-15, "{seen:?}");
+    }
+    // With an initial gain the builder does not anneal (the horizon starts at its target).
+    let warm = LearnerConfig::<f64, 1, 1, 0>::builder(ts, 0)
+        .horizon(5.0)
+        .initial_gain(PolicyGain {
+            state: [-0.5].into(),
+            reference: [0.5].into(),
+            integral: Default::default(),
+        })
+        .build()
+        .unwrap();
+    assert_eq!(warm.horizon_start, 5.0);
+    assert_eq!(Lag::try_new(warm).unwrap().forgetting, ts / 5.0);
+}
+
+#[test]
+fn anti_windup_lets_the_integral_unwind_but_not_wind_further() {
+    // u = 10 xi, limits [-1, 1], no probing: xi grows by Ts e = 0.01 a tick while the request is
+    // inside the limits, freezes once it is clipped and the error would push it further out,
+    // and moves again (down) as soon as the error changes sign.
+    let config = LearnerConfig::<f64, 1, 1, 1>::builder(0.01, 0)
+        .command_limits(-1.0, 1.0)
+        .probing(0.0, 0.0, 1)
+        .initial_gain(PolicyGain { state: [0.0].into(), reference: [0.0].into(), integral: [10.0].into() })
+        .build()
+        .unwrap();
+    let mut learner = <crate::learner_type!(f64, 1, 1, 1)>::try_new(config).unwrap();
+    let x = |v: f64| SVector::<f64, 1>::new(v);
+    for k in 0..12 {
+        let report = learner.tick(&x(0.0), 1.0);
+        let xi = 0.01 * (k as f64 + 1.0);
+        let want = if k < 11 { xi.min(0.11) } else { 0.11 };
+        assert!((learner.integral() - want).abs() < 1e-12, "tick {k}: {} vs {want}", learner.integral());
+        // The request 10 xi_k is clipped from tick 11 on (xi_11 = 0.11).
+        assert_eq!(report.status.contains(Status::SATURATED), k >= 11, "tick {k}");
+    }
+    // Still clipped, the error now negative: the integral unwinds by 0.01 a tick.
+    learner.tick(&x(2.0), 1.0);
+    assert!((learner.integral() - 0.10).abs() < 1e-12, "{}", learner.integral());
 }
