@@ -83,6 +83,10 @@ pub struct BatchArgs {
     /// Also write the result as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// A plant file (docs/TUNING.md; examples in docs/plants/): the learner (`qlqt`), the
+    /// model-based LQT and a tuned PID on that plant instead of the paper's wing.
+    #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "config"])]
+    pub plant: Option<PathBuf>,
 }
 
 /// Arguments of `compare`.
@@ -245,6 +249,10 @@ pub struct RunArgs {
     /// Write the learner's snapshot at the end of the run to this file.
     #[arg(long, value_name = "FILE")]
     pub save: Option<PathBuf>,
+    /// A plant file (docs/TUNING.md; examples in docs/plants/) instead of the paper's wing:
+    /// `--mode qlqt` (the learner on defaults derived from the file), `lqt` or `pid`.
+    #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "ts", "reference", "config", "fault", "change", "restore", "save"])]
+    pub plant: Option<PathBuf>,
 }
 
 /// Options of the Q-learning LQT modes.
@@ -333,6 +341,7 @@ pub fn reproduce(args: &ReproduceArgs) -> Result<Vec<Summary>> {
 }
 
 /// `run`: one experiment.
+/// (With `--plant`, see [`run_command`].)
 pub fn run(args: &RunArgs) -> Result<Summary> {
     let spec = args.learner.apply(RunSpec { fault: args.fault, ..args.common.spec(args.mode)? })?;
     let dir = args.out.clone().unwrap_or_else(|| {
@@ -356,21 +365,7 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
     write_run(&trace, &summary, &dir)?;
     println!("{}", table::comparison(std::slice::from_ref(&summary)));
     if let Some(q) = &summary.qlqt {
-        let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
-        println!("policy gain K = [{}]", fmt(&q.policy_gain));
-        if let Some(k) = &q.lqt_gain {
-            println!("LQT gain      = [{}]", fmt(k));
-        }
-        let opt = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
-        println!(
-            "gain error {} converged_s {} reconverged_s {} frozen_jtrk_ratio {} adopted {} reverted {}",
-            opt(q.gain_error_rel),
-            opt(q.converged_s),
-            opt(q.reconverged_s),
-            opt(q.frozen_jtrk_ratio),
-            q.adopted,
-            q.reverted
-        );
+        print_learner_report(q);
     }
     if let Some(f) = &summary.fault {
         println!(
@@ -385,6 +380,33 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
     }
     println!("wrote {}", dir.display());
     Ok(summary)
+}
+
+/// `run`, on the wing or (`--plant`) on a plant file.
+pub fn run_command(args: &RunArgs) -> Result<()> {
+    match &args.plant {
+        Some(path) => plant_commands::run(args, path),
+        None => run(args).map(|_| ()),
+    }
+}
+
+/// Prints the learner's report of a run: its gain, the LQT's, and how it converged.
+pub fn print_learner_report(q: &crate::qlqt::QlqtSummary) {
+    let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
+    println!("policy gain K = [{}]", fmt(&q.policy_gain));
+    if let Some(k) = &q.lqt_gain {
+        println!("LQT gain      = [{}]", fmt(k));
+    }
+    let opt = |v: Option<f64>| v.map_or("none".to_string(), |x| format!("{x:.4}"));
+    println!(
+        "gain error {} converged_s {} reconverged_s {} frozen_jtrk_ratio {} adopted {} reverted {}",
+        opt(q.gain_error_rel),
+        opt(q.converged_s),
+        opt(q.reconverged_s),
+        opt(q.frozen_jtrk_ratio),
+        q.adopted,
+        q.reverted
+    );
 }
 
 /// `poles`: open-loop and closed-loop poles for given gains.
@@ -406,7 +428,7 @@ pub fn execute(cli: Cli) -> Result<()> {
     match cli.command {
         None => reproduce(&ReproduceArgs::default()).map(|_| ()),
         Some(Command::Reproduce(a)) => reproduce(&a).map(|_| ()),
-        Some(Command::Run(a)) => run(&a).map(|_| ()),
+        Some(Command::Run(a)) => run_command(&a),
         Some(Command::Poles(a)) => poles(&a),
         Some(Command::Compare(a)) => compare(&a),
         Some(Command::Sweep(a)) => sweep(&a),
@@ -438,6 +460,9 @@ fn check_json_target(path: &Option<PathBuf>) -> Result<()> {
 /// `compare`: every controller on one scenario and seed.
 pub fn compare(args: &CompareArgs) -> Result<()> {
     check_json_target(&args.batch.json)?;
+    if let Some(path) = &args.batch.plant {
+        return plant_commands::compare(args, path);
+    }
     let spec = batch_spec(args.scenario, args.seed, &args.batch)?;
     let rows = experiments::compare(&spec)?;
     println!(
@@ -458,6 +483,9 @@ pub fn compare(args: &CompareArgs) -> Result<()> {
 /// `sweep`: Monte Carlo over seeds.
 pub fn sweep(args: &SweepArgs) -> Result<()> {
     check_json_target(&args.batch.json)?;
+    if let Some(path) = &args.batch.plant {
+        return plant_commands::sweep(args, path);
+    }
     let modes = if args.modes.is_empty() { ModeName::LEARNED.to_vec() } else { args.modes.clone() };
     let mut spec = batch_spec(args.scenario, 0, &args.batch)?;
     if let Some(path) = &args.restore {
@@ -529,4 +557,106 @@ pub fn regulator(args: &RegulatorArgs) -> Result<()> {
         write_json(&r, path)?;
     }
     Ok(())
+}
+
+/// `run`, `compare` and `sweep` with `--plant FILE.toml`.
+mod plant_commands {
+    use std::path::{Path, PathBuf};
+
+    use anyhow::Result;
+
+    use super::{CompareArgs, RunArgs, SweepArgs, check_json_target};
+    use crate::output::write_json;
+    use crate::plant_file::report::{compare_table, run_table, sweep_table, write_run};
+    use crate::plant_file::{
+        PlantFileError, PlantRun, PlantSpec, compare as compare_plant, run_mode, sweep as sweep_plant,
+    };
+    use crate::scenario::{ModeName, Precision};
+
+    fn usage(message: String) -> anyhow::Error {
+        PlantFileError(message).into()
+    }
+
+    fn load(
+        path: &Path,
+        duration: Option<f64>,
+        precision: Precision,
+        initial_gain: Option<&[f64]>,
+    ) -> Result<PlantRun> {
+        if precision != Precision::F64 {
+            return Err(usage("--plant runs the learner in f64 (--precision f32 is the wing's)".into()));
+        }
+        let mut spec = PlantSpec::from_file(path)?;
+        if let Some(d) = duration {
+            spec.duration = d;
+        }
+        PlantRun::new(spec, initial_gain)
+    }
+
+    fn check_mode(mode: ModeName) -> Result<()> {
+        if matches!(mode, ModeName::Qlqt | ModeName::Lqt | ModeName::Pid) {
+            Ok(())
+        } else {
+            Err(usage(format!(
+                "--mode {} is the paper's wing controller; with --plant use qlqt, lqt or pid",
+                mode.label()
+            )))
+        }
+    }
+
+    /// `run --plant`.
+    pub fn run(args: &RunArgs, path: &Path) -> Result<()> {
+        check_mode(args.mode)?;
+        let c = &args.common;
+        if args.learner.initial_gain.is_some() && args.mode != ModeName::Qlqt {
+            return Err(usage("--initial-gain applies to --mode qlqt".into()));
+        }
+        let run = load(path, c.duration, c.precision, args.learner.initial_gain.as_deref())?;
+        let (trace, summary) = run_mode(&run, args.mode, c.seed)?;
+        let dir = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("out/run-{}-{}", args.mode.label(), run.spec.name)));
+        write_run(&trace, &summary, &dir)?;
+        println!("{}", run_table(&summary));
+        if let Some(q) = &summary.qlqt {
+            super::print_learner_report(q);
+        }
+        println!("wrote {}", dir.display());
+        Ok(())
+    }
+
+    /// `compare --plant`.
+    pub fn compare(args: &CompareArgs, path: &Path) -> Result<()> {
+        let run = load(path, args.batch.duration, args.batch.precision, None)?;
+        let rows = compare_plant(&run, args.seed)?;
+        println!("{} (plant file {}), seed {}; ratios are to lqt", run.spec.name, path.display(), args.seed);
+        println!("{}", compare_table(&rows));
+        if let Some(json) = &args.batch.json {
+            check_json_target(&args.batch.json)?;
+            write_json(&rows, json)?;
+            println!("wrote {}", json.display());
+        }
+        Ok(())
+    }
+
+    /// `sweep --plant`.
+    pub fn sweep(args: &SweepArgs, path: &Path) -> Result<()> {
+        if args.restore.is_some() {
+            return Err(usage("--restore applies to the wing's learner, not to --plant".into()));
+        }
+        let modes = if args.modes.is_empty() { vec![ModeName::Qlqt] } else { args.modes.clone() };
+        for m in &modes {
+            check_mode(*m)?;
+        }
+        let run = load(path, args.batch.duration, args.batch.precision, None)?;
+        let rows = sweep_plant(&run, &modes, args.seeds as usize)?;
+        println!("{} (plant file {}), seeds 0..{}", run.spec.name, path.display(), args.seeds);
+        println!("{}", sweep_table(&rows));
+        if let Some(json) = &args.batch.json {
+            write_json(&rows, json)?;
+            println!("wrote {}", json.display());
+        }
+        Ok(())
+    }
 }

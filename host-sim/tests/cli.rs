@@ -256,3 +256,103 @@ fn value_function_figure_is_written() {
     host_sim().args(["value-function", "--out", out.to_str().unwrap()]).assert().success();
     assert!(std::fs::metadata(&out).unwrap().len() > 10_000);
 }
+
+const MOTOR: &str = "ts = 0.01\na = [[-10.0, 1.0], [-0.02, -2.0]]\nb = [[0.0], [2.0]]\ntracked = 0\nduration = 4.0\n[reference]\nkind = \"steps\"\ntimes = [0.0, 2.0]\nvalues = [1.0, 0.5]\n";
+
+fn plant_file(dir: &tempfile::TempDir, name: &str, text: &str) -> String {
+    let path = dir.path().join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// Like [`fails`], and the exit status is 2 (a usage error, as for a bad option).
+fn fails_with_usage(args: &[&str], mentions: &str) {
+    fails(args, mentions);
+    host_sim().args(args).assert().code(2);
+}
+
+#[test]
+fn bad_plant_files_get_one_line_and_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (MOTOR.replace("[0.0, -10.0]", "x").replace("[-0.02, -2.0]]", "[-0.02]]"), "`a` must be square"),
+        (MOTOR.replace("b = [[0.0], [2.0]]", "b = [1.0, 2.0, 3.0]"), "`b` must have 2 entries"),
+        (MOTOR.replace("-10.0", "inf"), "non-finite"),
+        (MOTOR.replace("tracked = 0", "tracked = 5"), "`tracked` = 5 is out of range"),
+        (MOTOR.replace("ts = 0.01", "ts = 0.0"), "`ts` must be a positive"),
+        (MOTOR.replace("duration = 4.0", "duration = 4.0\nspeed = 1"), "unknown field `speed`"),
+        (MOTOR.replace("[[-10.0, 1.0], [-0.02, -2.0]]", "[[0.5, 1.0], [0.0, -2.0]]"), "open-loop unstable"),
+    ];
+    for (i, (text, mentions)) in cases.iter().enumerate() {
+        let path = plant_file(&dir, &format!("p{i}.toml"), text);
+        fails_with_usage(&["run", "--plant", &path, "--mode", "qlqt"], mentions);
+    }
+    let unstable = plant_file(&dir, "unstable.toml", &cases[6].0);
+    fails_with_usage(&["run", "--plant", &unstable, "--mode", "qlqt"], "--initial-gain");
+    let good = plant_file(&dir, "motor.toml", MOTOR);
+    fails_with_usage(&["run", "--plant", &good, "--mode", "sta2"], "with --plant use qlqt, lqt or pid");
+    fails_with_usage(
+        &["run", "--plant", &good, "--mode", "qlqt", "--initial-gain", "1,2"],
+        "takes 4 numbers",
+    );
+    fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--precision", "f32"], "f64");
+    fails(&["run", "--plant", "/nonexistent/p.toml", "--mode", "qlqt"], "p.toml");
+    // The wing's own options conflict with a plant file.
+    fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--scenario", "uncertain"], "--scenario");
+}
+
+#[test]
+fn a_plant_file_run_writes_the_documented_columns_and_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = plant_file(&dir, "motor.toml", MOTOR);
+    let out = dir.path().join("run");
+    host_sim()
+        .args(["run", "--plant", &path, "--mode", "qlqt", "--out", out.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("LQT gain"));
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("t,reference,output,error,command,x0,x1,status,k0"), "{header}");
+    assert_eq!(csv.lines().count(), 401, "a header and 400 samples");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "mode",
+        "jtrk",
+        "bounded",
+        "rms_error",
+        "rms_error_second_half",
+        "steady_state_errors",
+        "policy_gain",
+        "lqt_gain",
+        "frozen_jtrk_ratio",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}: {summary}");
+    }
+    assert_eq!(summary["steady_state_errors"].as_array().unwrap().len(), 2, "one per step");
+    assert!(out.join("tracking.png").exists());
+}
+
+#[test]
+fn compare_and_sweep_take_a_plant_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = plant_file(&dir, "motor.toml", MOTOR);
+    let json = dir.path().join("compare.json");
+    host_sim()
+        .args(["compare", "--plant", &path, "--json", json.to_str().unwrap()])
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("pid"));
+    let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let modes: Vec<&str> = rows.as_array().unwrap().iter().map(|r| r["mode"].as_str().unwrap()).collect();
+    assert_eq!(modes, ["qlqt", "lqt", "pid"]);
+    assert_eq!(rows[1]["jtrk_ratio"], 1.0);
+    let json = dir.path().join("sweep.json");
+    host_sim()
+        .args(["sweep", "--plant", &path, "--seeds", "3", "--json", json.to_str().unwrap()])
+        .assert()
+        .success();
+    let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(rows[0]["seeds"], 3);
+}

@@ -50,7 +50,10 @@ pub fn nominal_jtrk(policy: &mut dyn Policy) -> f64 {
     if result.is_err() || !ok || n == 0 { f64::INFINITY } else { total / n as f64 }
 }
 
-fn compass(
+/// The compass search: from `start`, each gain in turn is moved by `d` (relative moves of
+/// `(1 +- d)`, or `+d scale` for a zero gain, when `relative`; else `+- d max|K|`), any
+/// improvement of `cost` is kept, and `d` halves from 0.5 when a sweep finds none, down to 1e-3.
+pub fn compass(
     start: [f64; 3],
     scale: [f64; 3],
     relative: bool,

@@ -1,0 +1,261 @@
+//! The controllers a plant file runs: the Q-learning LQT learner (any n = 1..6, NR = 1..3,
+//! NI = 0 or 1, chosen at run time), a fixed linear policy over the learner's augmented state
+//! (the model-based LQT, or the learner's final gain frozen) and a PID, all behind one trait.
+
+use anyhow::{Result, anyhow};
+use nalgebra::SVector;
+
+use adaptrack::qlqt::reference::ReferenceMemory;
+use adaptrack::qlqt::{LearnerConfig, PolicyGain, QLearner};
+
+use super::defaults::LearnerSetup;
+use super::model::{Augmented, reference_omega};
+use super::spec::PlantSpec;
+
+/// One controller in a plant-file run.
+pub trait PlantController: Send {
+    /// The command for state `x` and reference `r`, and the tick's status bits.
+    fn tick(&mut self, x: &[f64], r: f64) -> (f64, u32);
+    /// The policy gain in force (the learner's over `[x; w; xi]`, the PID's `[Kp, Ki, Kd]`).
+    fn gain(&self) -> Vec<f64>;
+}
+
+impl<const N: usize, const NR: usize, const NI: usize, const NS: usize, const NZ: usize, const P: usize>
+    PlantController for QLearner<f64, N, NR, NI, NS, NZ, P>
+{
+    fn tick(&mut self, x: &[f64], r: f64) -> (f64, u32) {
+        let x = SVector::<f64, N>::from_fn(|i, _| x.get(i).copied().unwrap_or(f64::NAN));
+        let report = QLearner::tick(self, &x, r);
+        (report.command, report.status.bits())
+    }
+    fn gain(&self) -> Vec<f64> {
+        let g = QLearner::gain(self);
+        g.state.iter().chain(g.reference.iter()).chain(g.integral.iter()).copied().collect()
+    }
+}
+
+/// The learner's configuration for a plant file.
+pub fn learner_config<const N: usize, const NR: usize, const NI: usize>(
+    spec: &PlantSpec,
+    setup: &LearnerSetup,
+    seed: u32,
+) -> Result<LearnerConfig<f64, N, NR, NI>> {
+    let scales: [f64; N] = std::array::from_fn(|i| setup.state_scales[i]);
+    let k = |i: usize| setup.initial_gain.get(i).copied().unwrap_or(0.0);
+    let u = setup.command_scale;
+    let mut builder = LearnerConfig::<f64, N, NR, NI>::builder(spec.ts, spec.tracked)
+        .state_scales(scales)
+        .reference_scale(setup.reference_scale)
+        .reference_frequency(reference_omega(&spec.reference))
+        .command_scale(u)
+        .weights(spec.tracking_weight, setup.command_weight)
+        .horizon(setup.horizon)
+        .window(setup.window)
+        .probing(setup.probing * u, 0.25 * setup.probing * u, seed)
+        .probing_frequency(setup.probing_frequency)
+        .initial_gain(PolicyGain {
+            state: nalgebra::SMatrix::from_fn(|_, j| k(j)),
+            reference: nalgebra::SMatrix::from_fn(|_, j| k(N + j)),
+            integral: nalgebra::SMatrix::from_fn(|_, j| k(N + NR + j)),
+        });
+    if let Some((lo, hi)) = spec.command_limits {
+        builder = builder.command_limits(lo, hi);
+    }
+    if NI == 1 {
+        // The integral's typical magnitude: the reference scale held for a tenth of the horizon.
+        builder = builder.integral(setup.integral_weight, setup.reference_scale * setup.horizon * 0.1);
+    }
+    builder.build().map_err(|e| anyhow!("invalid learner configuration: {e}"))
+}
+
+fn boxed<
+    const N: usize,
+    const NR: usize,
+    const NI: usize,
+    const NS: usize,
+    const NZ: usize,
+    const P: usize,
+>(
+    spec: &PlantSpec,
+    setup: &LearnerSetup,
+    seed: u32,
+) -> Result<(Box<dyn PlantController>, Augmented)> {
+    let config = learner_config::<N, NR, NI>(spec, setup, seed)?;
+    let augmented = Augmented {
+        n: N,
+        nr: NR,
+        ni: NI,
+        tracked: spec.tracked,
+        omega: config.reference_frequency,
+        ts: spec.ts,
+        weights: [config.tracking_weight, config.command_weight, config.integral_weight],
+        discount: config.discount(),
+    };
+    let learner = QLearner::<f64, N, NR, NI, NS, NZ, P>::try_new(config)
+        .map_err(|e| anyhow!("invalid learner configuration: {e}"))?;
+    Ok((Box::new(learner), augmented))
+}
+
+/// The learner for a plant file, and the structure of its augmented state (for the LQT it is
+/// compared with).
+pub fn learner(
+    spec: &PlantSpec,
+    setup: &LearnerSetup,
+    seed: u32,
+) -> Result<(Box<dyn PlantController>, Augmented)> {
+    macro_rules! learner {
+        ($n:literal, $nr:literal, $ni:literal) => {
+            boxed::<
+                $n,
+                $nr,
+                $ni,
+                { $n + $nr + $ni },
+                { $n + $nr + $ni + 1 },
+                { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
+            >(spec, setup, seed)
+        };
+    }
+    match (spec.n(), setup.nr, setup.ni) {
+        (1, 1, 0) => learner!(1, 1, 0),
+        (1, 1, 1) => learner!(1, 1, 1),
+        (1, 2, 0) => learner!(1, 2, 0),
+        (1, 2, 1) => learner!(1, 2, 1),
+        (1, 3, 0) => learner!(1, 3, 0),
+        (1, 3, 1) => learner!(1, 3, 1),
+        (2, 1, 0) => learner!(2, 1, 0),
+        (2, 1, 1) => learner!(2, 1, 1),
+        (2, 2, 0) => learner!(2, 2, 0),
+        (2, 2, 1) => learner!(2, 2, 1),
+        (2, 3, 0) => learner!(2, 3, 0),
+        (2, 3, 1) => learner!(2, 3, 1),
+        (3, 1, 0) => learner!(3, 1, 0),
+        (3, 1, 1) => learner!(3, 1, 1),
+        (3, 2, 0) => learner!(3, 2, 0),
+        (3, 2, 1) => learner!(3, 2, 1),
+        (3, 3, 0) => learner!(3, 3, 0),
+        (3, 3, 1) => learner!(3, 3, 1),
+        (4, 1, 0) => learner!(4, 1, 0),
+        (4, 1, 1) => learner!(4, 1, 1),
+        (4, 2, 0) => learner!(4, 2, 0),
+        (4, 2, 1) => learner!(4, 2, 1),
+        (4, 3, 0) => learner!(4, 3, 0),
+        (4, 3, 1) => learner!(4, 3, 1),
+        (5, 1, 0) => learner!(5, 1, 0),
+        (5, 1, 1) => learner!(5, 1, 1),
+        (5, 2, 0) => learner!(5, 2, 0),
+        (5, 2, 1) => learner!(5, 2, 1),
+        (5, 3, 0) => learner!(5, 3, 0),
+        (5, 3, 1) => learner!(5, 3, 1),
+        (6, 1, 0) => learner!(6, 1, 0),
+        (6, 1, 1) => learner!(6, 1, 1),
+        (6, 2, 0) => learner!(6, 2, 0),
+        (6, 2, 1) => learner!(6, 2, 1),
+        (6, 3, 0) => learner!(6, 3, 0),
+        (6, 3, 1) => learner!(6, 3, 1),
+        (n, nr, ni) => {
+            Err(anyhow!("no learner for n = {n}, NR = {nr}, NI = {ni} (n is 1 to 6, NR 1 to 3, NI 0 or 1)"))
+        }
+    }
+}
+
+fn clamp(u: f64, limits: Option<(f64, f64)>) -> (f64, bool) {
+    match limits {
+        Some((lo, hi)) => {
+            let c = u.clamp(lo, hi);
+            (c, c != u)
+        }
+        None => (u, false),
+    }
+}
+
+/// A fixed policy `u = K [x; w; xi]` in the learner's coordinates (its reference state and its
+/// integral of the error, with the learner's anti-windup): the model-based LQT, or the
+/// learner's final gain frozen.
+#[derive(Clone, Debug)]
+pub struct LinearPolicy {
+    gain: Vec<f64>,
+    aug: Augmented,
+    limits: Option<(f64, f64)>,
+    memory: ReferenceMemory<f64, 3>,
+    integral: f64,
+    started: bool,
+}
+
+impl LinearPolicy {
+    /// The policy with `gain` over the augmented state `aug`.
+    pub fn new(gain: Vec<f64>, aug: Augmented, limits: Option<(f64, f64)>) -> Self {
+        Self { gain, aug, limits, memory: ReferenceMemory::new(), integral: 0.0, started: false }
+    }
+}
+
+impl PlantController for LinearPolicy {
+    fn tick(&mut self, x: &[f64], r: f64) -> (f64, u32) {
+        let a = self.aug;
+        self.memory = self.memory.after(r, !self.started);
+        self.started = true;
+        // The first NR entries of the order-3 state are the order-NR state.
+        let w = self.memory.state(1.0 / (a.omega * a.ts));
+        let mut u: f64 = (0..a.n).map(|i| self.gain[i] * x[i]).sum();
+        u += (0..a.nr).map(|j| self.gain[a.n + j] * w[j]).sum::<f64>();
+        if a.ni == 1 {
+            u += self.gain[a.n + a.nr] * self.integral;
+        }
+        let (applied, limited) = clamp(u, self.limits);
+        // Conditional integration, as the learner's: while limited, only the unwinding direction.
+        let step = a.ts * (r - x[a.tracked]);
+        if a.ni == 1 && (!limited || (u - applied) * self.gain[a.n + a.nr] * step < 0.0) {
+            self.integral += step;
+        }
+        (applied, 0)
+    }
+    fn gain(&self) -> Vec<f64> {
+        self.gain.clone()
+    }
+}
+
+/// A discrete PID on the tracking error (position form, derivative on the error, no kick on the
+/// first sample), with conditional integration while the command saturates (anti-windup).
+#[derive(Clone, Debug)]
+pub struct PlantPid {
+    /// `[Kp, Ki, Kd]`.
+    pub gains: [f64; 3],
+    tracked: usize,
+    ts: f64,
+    limits: Option<(f64, f64)>,
+    integral: f64,
+    previous: Option<f64>,
+}
+
+impl PlantPid {
+    /// A PID with `gains` for `spec`.
+    pub fn new(gains: [f64; 3], spec: &PlantSpec) -> Self {
+        Self {
+            gains,
+            tracked: spec.tracked,
+            ts: spec.ts,
+            limits: spec.command_limits,
+            integral: 0.0,
+            previous: None,
+        }
+    }
+}
+
+impl PlantController for PlantPid {
+    fn tick(&mut self, x: &[f64], r: f64) -> (f64, u32) {
+        let e = r - x[self.tracked];
+        let previous = self.previous.unwrap_or(e);
+        self.previous = Some(e);
+        let [kp, ki, kd] = self.gains;
+        let step = e * self.ts;
+        let raw = kp * e + ki * (self.integral + step) + kd * (e - previous) / self.ts;
+        let (u, limited) = clamp(raw, self.limits);
+        // Conditional integration: while limited, only the step that unwinds the request.
+        if !limited || (raw - u) * ki * step < 0.0 {
+            self.integral += step;
+        }
+        (u, 0)
+    }
+    fn gain(&self) -> Vec<f64> {
+        self.gains.to_vec()
+    }
+}

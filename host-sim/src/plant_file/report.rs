@@ -1,0 +1,154 @@
+//! What a plant-file run writes and prints: timeseries.csv, summary.json, a figure, and the
+//! terminal tables of `run`, `compare` and `sweep`.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use comfy_table::presets::UTF8_FULL_CONDENSED;
+use comfy_table::{ContentArrangement, Table};
+
+use crate::output::{ensure_dir, write_json};
+use crate::plots::{Panel, Series, color, figure, thin};
+use crate::table::num;
+
+use super::run::{PlantComparisonRow, PlantSummary, PlantSweepRow, PlantTrace};
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or("-".into(), num)
+}
+
+/// Writes `t, reference, output, error, command, x0..x{n-1}, status` and, when recorded, the
+/// gain `k0..`, one row per sample.
+pub fn write_timeseries(trace: &PlantTrace, path: &Path) -> Result<()> {
+    let mut w = csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
+    let n = trace.states.first().map_or(0, Vec::len);
+    let per_sample_gains = trace.gains.len() == trace.t.len();
+    let g = if per_sample_gains { trace.gains.first().map_or(0, Vec::len) } else { 0 };
+    let mut header: Vec<String> = ["t", "reference", "output", "error", "command"].map(String::from).to_vec();
+    header.extend((0..n).map(|i| format!("x{i}")));
+    header.push("status".into());
+    header.extend((0..g).map(|i| format!("k{i}")));
+    w.write_record(&header)?;
+    for k in 0..trace.t.len() {
+        let mut row: Vec<String> =
+            [trace.t[k], trace.reference[k], trace.output[k], trace.error[k], trace.command[k]]
+                .iter()
+                .map(|v| v.to_string())
+                .collect();
+        row.extend(trace.states[k].iter().map(|v| v.to_string()));
+        row.push(trace.status[k].to_string());
+        if per_sample_gains {
+            row.extend(trace.gains[k].iter().map(|v| v.to_string()));
+        }
+        w.write_record(&row)?;
+    }
+    w.flush().with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Writes timeseries.csv, summary.json and tracking.png into `dir`.
+pub fn write_run(trace: &PlantTrace, summary: &PlantSummary, dir: &Path) -> Result<()> {
+    ensure_dir(dir)?;
+    write_timeseries(trace, &dir.join("timeseries.csv"))?;
+    write_json(summary, &dir.join("summary.json"))?;
+    let points = |v: &[f64]| thin(trace.t.iter().copied().zip(v.iter().copied()).collect(), 2000);
+    let title = format!("{} on {}", summary.mode, summary.scenario);
+    figure(
+        &dir.join("tracking.png"),
+        2,
+        1,
+        &[
+            Panel {
+                title: title.clone(),
+                x_label: "t (s)".into(),
+                y_label: "output".into(),
+                series: vec![
+                    Series::line("reference", points(&trace.reference), color(0)),
+                    Series::line("output", points(&trace.output), color(1)),
+                ],
+            },
+            Panel {
+                title: format!("{title}: command"),
+                x_label: "t (s)".into(),
+                y_label: "command".into(),
+                series: vec![Series::line("command", points(&trace.command), color(2))],
+            },
+        ],
+    )
+}
+
+fn table(header: Vec<&str>) -> Table {
+    let mut t = Table::new();
+    t.load_preset(UTF8_FULL_CONDENSED).set_content_arrangement(ContentArrangement::Dynamic);
+    t.set_header(header);
+    t
+}
+
+/// The table of one run.
+pub fn run_table(s: &PlantSummary) -> Table {
+    let mut t =
+        table(vec!["mode", "plant", "jtrk", "RMS e", "RMS e, 2nd half", "max |steady-state e|", "bounded"]);
+    t.add_row(vec![
+        s.mode.clone(),
+        s.scenario.clone(),
+        num(s.jtrk),
+        num(s.rms_error),
+        num(s.rms_error_second_half),
+        opt(s.max_steady_state_error),
+        s.bounded.to_string(),
+    ]);
+    t
+}
+
+/// The table of `compare --plant`.
+pub fn compare_table(rows: &[PlantComparisonRow]) -> Table {
+    let mut t = table(vec![
+        "mode",
+        "jtrk",
+        "/ lqt",
+        "frozen final / lqt",
+        "RMS e",
+        "RMS e, 2nd half",
+        "max |steady-state e|",
+        "converged (s)",
+        "bounded",
+    ]);
+    for r in rows {
+        t.add_row(vec![
+            r.mode.clone(),
+            num(r.jtrk),
+            num(r.jtrk_ratio),
+            opt(r.frozen_jtrk_ratio),
+            num(r.rms_error),
+            num(r.rms_error_second_half),
+            opt(r.max_steady_state_error),
+            opt(r.converged_s),
+            r.bounded.to_string(),
+        ]);
+    }
+    t
+}
+
+/// The table of `sweep --plant`.
+pub fn sweep_table(rows: &[PlantSweepRow]) -> Table {
+    let mut t = table(vec![
+        "mode",
+        "seeds",
+        "bounded",
+        "jtrk median / p90 / worst",
+        "frozen / lqt median / p90 / worst",
+        "max |steady-state e|",
+    ]);
+    for r in rows {
+        let spread =
+            |s: &crate::experiments::Spread| format!("{} / {} / {}", num(s.median), num(s.p90), num(s.worst));
+        t.add_row(vec![
+            r.mode.clone(),
+            r.seeds.to_string(),
+            format!("{:.1} %", 100.0 * r.fraction_bounded),
+            spread(&r.jtrk),
+            r.frozen_jtrk_ratio.as_ref().map_or("-".into(), spread),
+            opt(r.max_steady_state_error),
+        ]);
+    }
+    t
+}
