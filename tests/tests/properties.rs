@@ -1,12 +1,28 @@
-//! Property tests of the tick on arbitrary inputs (NaN, +-inf, huge, subnormal, any bit pattern):
-//! it never panics, the command is always finite and within the actuator limits, the learned
-//! weights are always finite, and once the bad inputs stop the controller tracks again.
+//! Property tests of the paper's controller and of the Q-learning LQT learner on wild inputs (NaN,
+//! +-inf, huge, subnormal, any bit pattern): the tick never panics, the command is always finite
+//! and within the actuator limits, the learned weights and gains are always finite and within
+//! their limits, a rejected update never changes what it was refused for, and once the bad inputs
+//! stop the controller tracks again. Each property counts the status flags of its ticks and
+//! asserts its own coverage ([`adaptrack_tests::coverage`]), so that it cannot pass on ticks that
+//! never reach the arithmetic it is about.
 //!
-//! Case counts: 256 cases of arbitrary bit patterns for each precision, 48 cases of fault bursts
-//! in closed loop with recovery (each about 4,500 ticks).
+//! - Arbitrary inputs through narrowed plausibility ranges (256 cases per precision, 1 to 120
+//!   ticks): the range checks; nearly every tick is a fault.
+//! - Sparse wild values in closed loop with the shipped configuration (robust preset,
+//!   `finite_only` safety, actuator limits +-5 or +-20; 48 cases of 2 s per precision, 4 to 20
+//!   events of 1 to 4 ticks): huge finite values are accepted and reach the critic and actor
+//!   arithmetic; learned, saturated, rejected and fault ticks each reach a minimum share.
+//! - The Q-learning LQT learner on the wing likewise (32 cases of 8 s per precision): every window
+//!   verdict (adopted, refused, reverted, excitation-low) reaches a minimum share.
+//! - Fault bursts and recovery (48 cases of 4.5 s): the last second tracks as the clean run does,
+//!   within twice the measured difference.
+//!
+//! Every case is drawn from a fixed seed.
 
 use adaptrack::safety::CommandRange;
 use adaptrack::{Algorithm, Controller, Mode, Status, WingConfig, WingController, presets};
+use adaptrack_tests::coverage::{Path, run_cases};
+use adaptrack_tests::wild::{controller_cases, controller_loop, learner_cases, learner_loop};
 use nalgebra::{RealField, SVector};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -63,32 +79,121 @@ fn wild() -> impl Strategy<Value = f64> {
     ]
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, rng_seed: RngSeed::Fixed(1), .. ProptestConfig::default() })]
+/// Cases of the arbitrary-input properties: 1 to 120 ticks of arbitrary measurements and references.
+fn arbitrary_ticks() -> impl Strategy<Value = Vec<([f64; 5], f64)>> {
+    proptest::collection::vec((proptest::array::uniform5(wild()), wild()), 1..120)
+}
 
-    #[test]
-    fn arbitrary_inputs_never_break_the_invariants_f64(
-        inputs in proptest::collection::vec((proptest::array::uniform5(wild()), wild()), 1..120),
-        mode in prop_oneof![Just(Mode::TrackerOnly), Just(Mode::TrackerAndOptimizer)],
-        algorithm in prop_oneof![Just(Algorithm::Direct), Just(Algorithm::Modified)],
-    ) {
+/// Arbitrary inputs through the range checks: nearly every tick is a fault (the point of these
+/// two: every kind of bad value is caught), measured 97.9 % (f64) and 97.8 % (f32).
+#[test]
+fn arbitrary_inputs_never_break_the_invariants_f64() {
+    let strategy = (
+        arbitrary_ticks(),
+        prop_oneof![Just(Mode::TrackerOnly), Just(Mode::TrackerAndOptimizer)],
+        prop_oneof![Just(Algorithm::Direct), Just(Algorithm::Modified)],
+    );
+    let coverage = run_cases(256, 1, strategy, |(inputs, mode, algorithm), coverage| {
         let mut c = Controller::try_new(config::<f64>(mode, algorithm)).unwrap();
         for (x, r) in inputs {
-            check_tick(&mut c, x, r)?;
+            coverage.record(check_tick(&mut c, x, r)?);
         }
-    }
+        Ok(())
+    });
+    coverage.require("arbitrary f64 inputs", &[(Path::Fault, ARBITRARY_FAULTS)]);
+}
 
-    #[test]
-    fn arbitrary_inputs_never_break_the_invariants_f32(
-        inputs in proptest::collection::vec((proptest::array::uniform5(wild()), wild()), 1..120),
-        algorithm in prop_oneof![Just(Algorithm::Direct), Just(Algorithm::Modified)],
-    ) {
+#[test]
+fn arbitrary_inputs_never_break_the_invariants_f32() {
+    let strategy = (arbitrary_ticks(), prop_oneof![Just(Algorithm::Direct), Just(Algorithm::Modified)]);
+    let coverage = run_cases(256, 1, strategy, |(inputs, algorithm), coverage| {
         let mut c = Controller::try_new(config::<f32>(Mode::TrackerAndOptimizer, algorithm)).unwrap();
         for (x, r) in inputs {
-            check_tick(&mut c, x, r)?;
+            coverage.record(check_tick(&mut c, x, r)?);
         }
-    }
+        Ok(())
+    });
+    coverage.require("arbitrary f32 inputs", &[(Path::Fault, ARBITRARY_FAULTS)]);
 }
+
+/// Minimum share of fault ticks of the arbitrary-input properties.
+const ARBITRARY_FAULTS: f64 = 0.5;
+
+/// Ticks of each sparse-wild closed loop (2 s: the trackers converge within 0.45 s).
+const WILD_TICKS: usize = 2000;
+
+/// The shipped configuration in closed loop with 4 to 20 short wild events per 2 s (about 0.5 %
+/// of the ticks): the arithmetic runs on almost every tick, huge accepted values reach it, and
+/// every tick keeps the invariants of [`adaptrack_tests::wild`].
+#[test]
+fn sparse_wild_values_in_closed_loop_keep_every_invariant_f64() {
+    let coverage = run_cases(48, 5, controller_cases(WILD_TICKS, 4..20), |case, coverage| {
+        controller_loop::<f64>(&case, WILD_TICKS, coverage)
+    });
+    coverage.require("sparse wild values, f64", &wild_minimum());
+}
+
+#[test]
+fn sparse_wild_values_in_closed_loop_keep_every_invariant_f32() {
+    let coverage = run_cases(48, 6, controller_cases(WILD_TICKS, 4..20), |case, coverage| {
+        controller_loop::<f32>(&case, WILD_TICKS, coverage)
+    });
+    coverage.require("sparse wild values, f32", &wild_minimum());
+}
+
+/// Minimum shares of the sparse-wild properties, about half of what they measure (f64 / f32):
+/// learned 73.3 / 72.7 %, saturated 59.5 / 63.6 % (half the cases saturate at +-5, where most
+/// ticks are clipped), rejected 20.4 / 28.5 % (mostly Algorithm 1 learning from clipped samples,
+/// whose critic then fails its checks on most ticks; the wild values add a few ticks each),
+/// faults 0.36 / 0.61 %.
+fn wild_minimum() -> [(Path, f64); 4] {
+    [(Path::Learned, 0.35), (Path::Saturated, 0.3), (Path::Rejected, 0.1), (Path::Fault, 0.0015)]
+}
+
+/// Ticks of each learner run: 8 windows of 1 s.
+const LEARNER_TICKS: usize = 8000;
+
+/// The Q-learning LQT learner (the wing's configuration, shipped safety) in closed loop with 2 to
+/// 12 short wild events per 8 s: finite, bounded gains and command on every tick, and the
+/// supervisor's every verdict reached.
+#[test]
+fn the_q_learner_keeps_every_invariant_with_sparse_wild_values_f64() {
+    let coverage = run_cases(32, 7, learner_cases(LEARNER_TICKS, 2..12), |case, coverage| {
+        learner_loop::<f64>(&case, LEARNER_TICKS, coverage)
+    });
+    coverage.require("the Q-learner with sparse wild values, f64", &learner_minimum(F64_VERDICTS));
+}
+
+#[test]
+fn the_q_learner_keeps_every_invariant_with_sparse_wild_values_f32() {
+    let coverage = run_cases(32, 8, learner_cases(LEARNER_TICKS, 2..12), |case, coverage| {
+        learner_loop::<f32>(&case, LEARNER_TICKS, coverage)
+    });
+    coverage.require("the Q-learner with sparse wild values, f32", &learner_minimum(F32_VERDICTS));
+}
+
+/// Minimum shares of the learner properties: ticks that learned, saturated and were faults, about
+/// half of what both precisions measure (f64 / f32: 89.9 / 89.5 %, 9.9 / 10.3 %, 0.047 / 0.088 %),
+/// and the window verdicts (one tick in 1000) per precision.
+fn learner_minimum(verdicts: [f64; 4]) -> [(Path, f64); 7] {
+    let [adopted, refused, reverted, excitation_low] = verdicts;
+    [
+        (Path::Learned, 0.4),
+        (Path::Saturated, 0.03),
+        (Path::Fault, 0.00015),
+        (Path::Adopted, adopted),
+        (Path::Refused, refused),
+        (Path::Reverted, reverted),
+        (Path::ExcitationLow, excitation_low),
+    ]
+}
+
+/// Minimum shares of ticks with each window verdict, adopted, refused, reverted and
+/// excitation-low, about half of the measured f64 shares: 0.068, 0.018, 0.008, 0.006 %.
+const F64_VERDICTS: [f64; 4] = [0.0003, 0.0001, 0.00004, 0.00002];
+/// The same for f32, which resolves fewer windows well enough to adopt (README.md): measured
+/// 0.006, 0.034, 0.002, 0.058 %.
+const F32_VERDICTS: [f64; 4] = [0.00002, 0.00015, 0.00001, 0.0003];
 
 /// Closed loop on the paper's wing for `ticks`, corrupting the sensor with `corrupt(k, x, r)`;
 /// returns the RMS roll error (degrees, true plant error) over the last second.
@@ -119,7 +224,8 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 48, rng_seed: RngSeed::Fixed(2), .. ProptestConfig::default() })]
 
     /// Bursts of bad samples during the first 1.5 s, then 3 s of clean samples: the final second
-    /// tracks within 0.5 deg of what the same controller does with no bad samples at all.
+    /// tracks within 0.01 deg (Algorithm 2) or 0.15 deg (Algorithm 1) of what the same controller
+    /// does with no bad samples at all.
     #[test]
     fn tracks_again_after_the_bad_inputs_stop(
         bursts in proptest::collection::vec((200usize..1500, 1usize..80, 0usize..6, wild()), 1..8),
@@ -141,6 +247,9 @@ proptest! {
             }
         })?;
         prop_assert!(faults > 0);
-        prop_assert!(rms <= clean_rms + 0.5, "after faults: {rms} deg vs clean {clean_rms} deg");
+        // Measured over the 48 cases: at most 0.0049 deg (Algorithm 2) and 0.072 deg (Algorithm 1)
+        // above the clean run's 0.21 deg; the bound is about twice that.
+        let slack = match algorithm { Algorithm::Modified => 0.01, _ => 0.15 };
+        prop_assert!(rms <= clean_rms + slack, "after faults: {rms} deg vs clean {clean_rms} deg");
     }
 }
