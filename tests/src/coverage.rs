@@ -147,15 +147,39 @@ impl Coverage {
     }
 }
 
+/// Counts a property test accumulates over its cases.
+pub trait Tally: Default {
+    /// Adds another case's counts to these.
+    fn merge(&mut self, other: &Self);
+}
+
+impl Tally for Coverage {
+    fn merge(&mut self, other: &Coverage) {
+        Coverage::merge(self, other);
+    }
+}
+
+impl<const K: usize> Tally for [u64; K]
+where
+    [u64; K]: Default,
+{
+    fn merge(&mut self, other: &Self) {
+        for (a, b) in self.iter_mut().zip(other) {
+            *a += b;
+        }
+    }
+}
+
 /// Runs `cases` cases of `strategy` drawn from the fixed seed `seed` (no failure persistence, so
-/// every run draws the same cases); `body` checks one case and counts its ticks. Panics on the
-/// first failing case (after shrinking); returns the coverage of all cases.
-pub fn run_cases<S: Strategy>(
+/// every run draws the same cases); `body` checks one case and counts what it reached (a
+/// [`Coverage`] of its ticks, or any [`Tally`]). Panics on the first failing case (after
+/// shrinking); returns the counts of all cases.
+pub fn run_cases<S: Strategy, A: Tally>(
     cases: u32,
     seed: u64,
     strategy: S,
-    body: impl Fn(S::Value, &mut Coverage) -> Result<(), TestCaseError>,
-) -> Coverage {
+    body: impl Fn(S::Value, &mut A) -> Result<(), TestCaseError>,
+) -> A {
     let config = Config {
         cases,
         rng_seed: RngSeed::Fixed(seed),
@@ -163,12 +187,12 @@ pub fn run_cases<S: Strategy>(
         max_shrink_iters: 64,
         ..Config::default()
     };
-    let total = RefCell::new(Coverage::default());
+    let total = RefCell::new(A::default());
     let mut runner = TestRunner::new(config);
     let result = runner.run(&strategy, |value| {
-        let mut case = Coverage::default();
+        let mut case = A::default();
         body(value, &mut case)?;
-        total.borrow_mut().merge(&case);
+        Tally::merge(&mut *total.borrow_mut(), &case);
         Ok(())
     });
     if let Err(e) = result {

@@ -16,7 +16,7 @@ use flexwing::learner::WingLearner;
 use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 
-use crate::coverage::Coverage;
+use crate::coverage::{Coverage, Path};
 
 /// One wild event: from tick `start`, for `len` ticks, entry `which` of the measurement (0 to 4)
 /// or the reference (5) reads `value`.
@@ -83,6 +83,18 @@ fn convert<T: Scalar>(x: &[f64; 5]) -> SVector<T, 5> {
 fn within<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>, limit: f64) -> bool {
     m.iter().all(|v| v.is_finite() && v.to_f64().abs() <= limit)
 }
+
+/// Ticks of each closed loop of the paper's controller (2 s: the trackers converge within 0.45 s).
+pub const CONTROLLER_TICKS: usize = 2000;
+
+/// Minimum shares of the paths of [`controller_loop`] over [`controller_cases`] with 4 to 20
+/// events, about half of what each precision measures (f64 / f32 / I32F32): learned 73.3 / 72.7 /
+/// 72.7 %, saturated 59.5 / 63.6 / 60.0 % (half the cases saturate at +-5, where most ticks are
+/// clipped), rejected 20.4 / 28.5 / 23.9 % (mostly Algorithm 1 learning from clipped samples,
+/// whose critic then fails its checks on most ticks; the wild values add a few ticks each),
+/// faults 0.36 / 0.61 / 0.70 %.
+pub const CONTROLLER_MINIMUM: [(Path, f64); 4] =
+    [(Path::Learned, 0.35), (Path::Saturated, 0.3), (Path::Rejected, 0.1), (Path::Fault, 0.0015)];
 
 /// A case of the paper's controller: its mode and algorithm, the actuator's limit (+-), rate
 /// limit and what it learns from limited samples, and the wild events.

@@ -21,8 +21,10 @@
 
 use adaptrack::safety::CommandRange;
 use adaptrack::{Algorithm, Controller, Mode, Status, WingConfig, WingController, presets};
-use adaptrack_tests::coverage::{Path, run_cases};
-use adaptrack_tests::wild::{controller_cases, controller_loop, learner_cases, learner_loop};
+use adaptrack_tests::coverage::{Coverage, Path, run_cases};
+use adaptrack_tests::wild::{
+    CONTROLLER_MINIMUM, CONTROLLER_TICKS, controller_cases, controller_loop, learner_cases, learner_loop,
+};
 use nalgebra::{RealField, SVector};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -93,7 +95,7 @@ fn arbitrary_inputs_never_break_the_invariants_f64() {
         prop_oneof![Just(Mode::TrackerOnly), Just(Mode::TrackerAndOptimizer)],
         prop_oneof![Just(Algorithm::Direct), Just(Algorithm::Modified)],
     );
-    let coverage = run_cases(256, 1, strategy, |(inputs, mode, algorithm), coverage| {
+    let coverage = run_cases(256, 1, strategy, |(inputs, mode, algorithm), coverage: &mut Coverage| {
         let mut c = Controller::try_new(config::<f64>(mode, algorithm)).unwrap();
         for (x, r) in inputs {
             coverage.record(check_tick(&mut c, x, r)?);
@@ -106,7 +108,7 @@ fn arbitrary_inputs_never_break_the_invariants_f64() {
 #[test]
 fn arbitrary_inputs_never_break_the_invariants_f32() {
     let strategy = (arbitrary_ticks(), prop_oneof![Just(Algorithm::Direct), Just(Algorithm::Modified)]);
-    let coverage = run_cases(256, 1, strategy, |(inputs, algorithm), coverage| {
+    let coverage = run_cases(256, 1, strategy, |(inputs, algorithm), coverage: &mut Coverage| {
         let mut c = Controller::try_new(config::<f32>(Mode::TrackerAndOptimizer, algorithm)).unwrap();
         for (x, r) in inputs {
             coverage.record(check_tick(&mut c, x, r)?);
@@ -119,35 +121,23 @@ fn arbitrary_inputs_never_break_the_invariants_f32() {
 /// Minimum share of fault ticks of the arbitrary-input properties.
 const ARBITRARY_FAULTS: f64 = 0.5;
 
-/// Ticks of each sparse-wild closed loop (2 s: the trackers converge within 0.45 s).
-const WILD_TICKS: usize = 2000;
-
 /// The shipped configuration in closed loop with 4 to 20 short wild events per 2 s (about 0.5 %
 /// of the ticks): the arithmetic runs on almost every tick, huge accepted values reach it, and
 /// every tick keeps the invariants of [`adaptrack_tests::wild`].
 #[test]
 fn sparse_wild_values_in_closed_loop_keep_every_invariant_f64() {
-    let coverage = run_cases(48, 5, controller_cases(WILD_TICKS, 4..20), |case, coverage| {
-        controller_loop::<f64>(&case, WILD_TICKS, coverage)
+    let coverage = run_cases(48, 5, controller_cases(CONTROLLER_TICKS, 4..20), |case, coverage| {
+        controller_loop::<f64>(&case, CONTROLLER_TICKS, coverage)
     });
-    coverage.require("sparse wild values, f64", &wild_minimum());
+    coverage.require("sparse wild values, f64", &CONTROLLER_MINIMUM);
 }
 
 #[test]
 fn sparse_wild_values_in_closed_loop_keep_every_invariant_f32() {
-    let coverage = run_cases(48, 6, controller_cases(WILD_TICKS, 4..20), |case, coverage| {
-        controller_loop::<f32>(&case, WILD_TICKS, coverage)
+    let coverage = run_cases(48, 6, controller_cases(CONTROLLER_TICKS, 4..20), |case, coverage| {
+        controller_loop::<f32>(&case, CONTROLLER_TICKS, coverage)
     });
-    coverage.require("sparse wild values, f32", &wild_minimum());
-}
-
-/// Minimum shares of the sparse-wild properties, about half of what they measure (f64 / f32):
-/// learned 73.3 / 72.7 %, saturated 59.5 / 63.6 % (half the cases saturate at +-5, where most
-/// ticks are clipped), rejected 20.4 / 28.5 % (mostly Algorithm 1 learning from clipped samples,
-/// whose critic then fails its checks on most ticks; the wild values add a few ticks each),
-/// faults 0.36 / 0.61 %.
-fn wild_minimum() -> [(Path, f64); 4] {
-    [(Path::Learned, 0.35), (Path::Saturated, 0.3), (Path::Rejected, 0.1), (Path::Fault, 0.0015)]
+    coverage.require("sparse wild values, f32", &CONTROLLER_MINIMUM);
 }
 
 /// Ticks of each learner run: 8 windows of 1 s.
