@@ -2,10 +2,12 @@
 //! were chosen from.
 //!
 //! - STA2 and OTA2 in I32F32 (`--precision i32f32`) stay bounded, never saturate, and their RMS
-//!   errors are within 1e-4 (relative) of f64's on the nominal and the uncertain scenario (measured:
-//!   5e-8 nominal, 1.7e-7 uncertain; 4e-7 and 1.4e-5 before the step was divided last).
+//!   errors, last-5 s RMS errors and final gains are within about twice the measured difference
+//!   of f64's on the nominal and the uncertain scenario (RMS measured 5.1e-8 nominal, 1.7e-7
+//!   uncertain; 4e-7 and 1.4e-5 before the step was divided last).
 //! - The ranges of every signal and weight in f64 runs (`cargo test --test fixed_point -- --nocapture`
-//!   prints them) fit I32F32 with a margin; they do not all fit I16F16 (`|phi|^2` and the step).
+//!   prints them) fit I32F32 with a margin; they do not all fit I16F16 (`|phi|^2` exceeds its
+//!   range, and its ulp is above the smallest step).
 //! - What fixed point can and cannot carry, with numbers: the exact state Q-function at Ts = 1 ms
 //!   (entries 2.9e5) fits I32F32 but not I16F16; the `rls` preset's state critic does not fit
 //!   I32F32 (its covariance starts at 1e10, beyond 2.1e9, and scaled down to 1e8 its update
@@ -32,8 +34,16 @@ fn saturated_ticks(trace: &Trace) -> usize {
     trace.out.iter().filter(|o| o.status & Status::FIXED_SATURATED.bits() != 0).count()
 }
 
-/// Stated tolerance of the fixed-point RMS errors, relative to f64's.
-const RMS_TOLERANCE: f64 = 1e-4;
+/// Tolerances of I32F32 against f64 (relative), about twice what each scenario measures (STA2 and
+/// OTA2 alike): the RMS error (measured 5.1e-8 nominal, 1.7e-7 uncertain), the last-5 s RMS error
+/// (8.8e-7, 5.8e-9) and the final tracker gains (1.6e-6, 1.9e-7). The runs are deterministic: a
+/// change to the fixed-point arithmetic or to the order of operations shows here.
+fn tolerances(scenario: ScenarioName) -> (f64, f64, f64) {
+    match scenario {
+        ScenarioName::Nominal => (1e-7, 1.8e-6, 3.2e-6),
+        _ => (3.5e-7, 1.2e-8, 4e-7),
+    }
+}
 
 #[test]
 fn fixed_point_sta2_and_ota2_track_within_tolerance_of_f64_on_both_scenarios() {
@@ -43,6 +53,7 @@ fn fixed_point_sta2_and_ota2_track_within_tolerance_of_f64_on_both_scenarios() {
             let fixed = run(mode, scenario, Precision::I32F32);
             let (rms64, last64, bounded64) = rms(mode, scenario, &reference, Precision::F64);
             let (rms_fx, last_fx, bounded_fx) = rms(mode, scenario, &fixed, Precision::I32F32);
+            let (rms_tolerance, last_tolerance, gain_tolerance) = tolerances(scenario);
             println!(
                 "{} {}: RMS f64 {rms64:.6} i32f32 {rms_fx:.6} (rel {:.1e}); last 5 s f64 {last64:.6} \
                  i32f32 {last_fx:.6} (rel {:.1e})",
@@ -53,12 +64,12 @@ fn fixed_point_sta2_and_ota2_track_within_tolerance_of_f64_on_both_scenarios() {
             );
             assert!(bounded64 && bounded_fx, "{} {}: unbounded", scenario.label(), mode.label());
             assert_eq!(saturated_ticks(&fixed), 0, "{} {}: saturated", scenario.label(), mode.label());
-            assert!((rms_fx - rms64).abs() <= RMS_TOLERANCE * rms64, "RMS {rms_fx} vs {rms64}");
-            assert!((last_fx - last64).abs() <= 1e-3 * last64, "last 5 s {last_fx} vs {last64}");
+            assert!((rms_fx - rms64).abs() <= rms_tolerance * rms64, "RMS {rms_fx} vs {rms64}");
+            assert!((last_fx - last64).abs() <= last_tolerance * last64, "last 5 s {last_fx} vs {last64}");
             let g64 = reference.tracker_gain.last().unwrap();
             let gfx = fixed.tracker_gain.last().unwrap();
             for (a, b) in g64.iter().zip(gfx) {
-                assert!((a - b).abs() <= 1e-3 * a.abs(), "gain {b} vs {a}");
+                assert!((a - b).abs() <= gain_tolerance * a.abs(), "gain {b} vs {a}");
             }
         }
     }
@@ -160,6 +171,7 @@ fn measured_ranges_fit_i32f32_with_margin_and_not_i16f16() {
         "|phi_X|^2",
         "step_X"
     );
+    let mut widest_phi2 = 0.0f64;
     for scenario in [ScenarioName::Nominal, ScenarioName::Uncertain] {
         for mode in [ModeName::Sta2, ModeName::Ota2] {
             let r = ranges(&run(mode, scenario, Precision::F64));
@@ -187,10 +199,15 @@ fn measured_ranges_fit_i32f32_with_margin_and_not_i16f16() {
             }
             assert!(r.tracker_phi2 * 100.0 < max64 && r.state_phi2 * 100.0 < max64);
             assert!(r.tracker_step_min > 100.0 * ulp64, "step {} vs ulp {ulp64}", r.tracker_step_min);
-            // I16F16 cannot hold |phi|^2 of the transient, and its ulp is above the smallest steps.
-            let _ = (max32, ulp32);
+            // I16F16's ulp (1.5e-5) is above the smallest normalised step of every run (measured
+            // 3.3e-6 nominal, 6.8e-8 uncertain): it would round those steps to zero.
+            assert!(r.tracker_step_min < ulp32, "step {} vs I16F16 ulp {ulp32}", r.tracker_step_min);
+            widest_phi2 = widest_phi2.max(r.tracker_phi2);
         }
     }
+    // And it cannot hold |phi|^2 of the transient: 1.46e6 on the uncertain scenario (3.06e4 on
+    // the nominal one), beyond I16F16's 3.3e4.
+    assert!(widest_phi2 > max32, "largest |phi_E|^2 {widest_phi2} fits I16F16 ({max32})");
 }
 
 #[test]
