@@ -1,5 +1,6 @@
 //! Closed-loop behaviour of the two presets on the paper's scenarios (through host-sim's runner):
-//! the facts docs/DESIGN.md states about the paper as printed, and boundedness of the robust preset.
+//! the facts docs/DESIGN.md states about the paper as printed, and boundedness and tracking of the
+//! robust preset (last-5 s RMS error within about twice the measured, per scenario and algorithm).
 
 use host_sim::metrics::summarize;
 use host_sim::scenario::{ModeName, PresetName, ScenarioName};
@@ -54,6 +55,20 @@ fn unnormalised_algorithm1_with_errors_in_degrees_diverges_within_tens_of_ms() {
     assert!(robust_50ms < 10.0 && robust_all < 10.0, "robust: {robust_50ms} {robust_all}");
 }
 
+/// The bound on the last-5 s RMS error (deg), about twice the worst measured per scenario and
+/// algorithm (OTA = STA): nominal 0.198 (Algorithm 1) and 0.133 (Algorithm 2); uncertain, seeds 0
+/// to 4, 1.23 and 0.572. Uncertain Algorithm 1 keeps the old 2 deg (1.6 x: its 200-seed worst is
+/// 1.36, tests/tests/uncertain_sweep.rs).
+fn last5s_bound(scenario: ScenarioName, mode: ModeName) -> f64 {
+    let algorithm1 = matches!(mode, ModeName::Sta1 | ModeName::Ota1);
+    match (scenario, algorithm1) {
+        (ScenarioName::Nominal, true) => 0.4,
+        (ScenarioName::Nominal, false) => 0.27,
+        (_, true) => 2.0,
+        (_, false) => 1.2,
+    }
+}
+
 #[test]
 fn robust_preset_keeps_every_mode_bounded_and_tracking() {
     for scenario in [ScenarioName::Nominal, ScenarioName::Uncertain] {
@@ -65,9 +80,10 @@ fn robust_preset_keeps_every_mode_bounded_and_tracking() {
                 let s = summarize(&trace, mode, scenario, PresetName::Robust, Default::default(), seed);
                 assert!(s.bounded, "{scenario:?} seed {seed} {mode:?} unbounded");
                 // Bounded is not enough: it must also track (the paper-preset runs do not).
+                let bound = last5s_bound(scenario, mode);
                 assert!(
-                    s.rms_error_last5s_deg < 2.0,
-                    "{scenario:?} seed {seed} {mode:?}: {}",
+                    s.rms_error_last5s_deg < bound,
+                    "{scenario:?} seed {seed} {mode:?}: {} deg, bound {bound}",
                     s.rms_error_last5s_deg
                 );
             }

@@ -1,4 +1,5 @@
-//! f32 and f64 instances of the same controller on the same plant agree to within f32 rounding.
+//! f32 and f64 instances of the same controller on the same plant agree to within f32 rounding:
+//! over 100 ticks, within about twice the measured worst relative difference per algorithm.
 
 use adaptrack::{Algorithm, Mode, WingController, presets};
 use nalgebra::SVector;
@@ -29,13 +30,15 @@ fn f32_tracks_f64_to_within_f32_rounding_over_100_ticks() {
             let mut worst = 0.0f64;
             for ((u64_, g64), (u32_, g32)) in a.iter().zip(&b) {
                 // Relative to the signal's scale: f32 has 24 bits (6e-8); 100 ticks of learning
-                // accumulate a few hundred roundings, so 1e-4 of the scale is the stated bound.
+                // accumulate a few dozen roundings.
                 worst = worst.max((u64_ - u32_).abs() / (1.0 + u64_.abs()));
                 for (x, y) in g64.iter().zip(g32) {
                     worst = worst.max((x - y).abs() / (1.0 + x.abs()));
                 }
             }
-            assert!(worst < 1e-4, "{mode:?} {algorithm:?}: worst relative difference {worst:e}");
+            // Measured 3.2e-7 (Algorithm 1) and 2.0e-6 (Algorithm 2), both modes alike: about twice that.
+            let bound = if matches!(algorithm, Algorithm::Direct) { 7e-7 } else { 4e-6 };
+            assert!(worst < bound, "{mode:?} {algorithm:?}: worst relative difference {worst:e}");
             assert!(a.last().unwrap().1.iter().any(|g| *g != 0.0), "nothing learned: test would be vacuous");
         }
     }
