@@ -162,14 +162,14 @@ fn the_q_learner_keeps_every_invariant_with_sparse_wild_values_f32() {
     coverage.require("the Q-learner with sparse wild values, f32", &learner_minimum(F32_VERDICTS));
 }
 
-/// Minimum shares of the learner properties: ticks that learned, saturated and were faults, about
-/// half of what both precisions measure (f64 / f32: 89.9 / 89.5 %, 9.9 / 10.3 %, 0.047 / 0.088 %),
-/// and the window verdicts (one tick in 1000) per precision.
-fn learner_minimum(verdicts: [f64; 4]) -> [(Path, f64); 7] {
-    let [adopted, refused, reverted, excitation_low] = verdicts;
+/// Minimum shares of the learner properties: ticks that learned and were faults, about half of
+/// what both precisions measure (f64 / f32: 76.7 / 99.1 %, 0.047 / 0.084 %), and per precision
+/// the saturated ticks and the window verdicts (one tick in 1000).
+fn learner_minimum(verdicts: [f64; 5]) -> [(Path, f64); 7] {
+    let [saturated, adopted, refused, reverted, excitation_low] = verdicts;
     [
-        (Path::Learned, 0.4),
-        (Path::Saturated, 0.03),
+        (Path::Learned, 0.38),
+        (Path::Saturated, saturated),
         (Path::Fault, 0.00015),
         (Path::Adopted, adopted),
         (Path::Refused, refused),
@@ -178,12 +178,14 @@ fn learner_minimum(verdicts: [f64; 4]) -> [(Path, f64); 7] {
     ]
 }
 
-/// Minimum shares of ticks with each window verdict, adopted, refused, reverted and
-/// excitation-low, about half of the measured f64 shares: 0.068, 0.018, 0.008, 0.006 %.
-const F64_VERDICTS: [f64; 4] = [0.0003, 0.0001, 0.00004, 0.00002];
-/// The same for f32, which resolves fewer windows well enough to adopt (README.md): measured
-/// 0.006, 0.034, 0.002, 0.058 %.
-const F32_VERDICTS: [f64; 4] = [0.00002, 0.00015, 0.00001, 0.0003];
+/// Minimum shares of saturated ticks and of ticks with each window verdict, adopted, refused,
+/// reverted and excitation-low, about half of the measured f64 shares: 23.1, 0.061, 0.021, 0.008,
+/// 0.010 %.
+const F64_VERDICTS: [f64; 5] = [0.11, 0.0003, 0.0001, 0.00004, 0.00005];
+/// The same for f32, whose excitation floor (1e-6: below it f32 measures rounding noise) lets it
+/// adopt a gain in few windows (docs/REPRODUCTION.md): measured 0.635 %, then 2, 42, 1 and 211
+/// ticks of 256 000 (at least one tick each required).
+const F32_VERDICTS: [f64; 5] = [0.003, 0.000004, 0.00008, 0.000003, 0.0004];
 
 /// Closed loop on the paper's wing for `ticks`, corrupting the sensor with `corrupt(k, x, r)`;
 /// returns the RMS roll error (degrees, true plant error) over the last second.
