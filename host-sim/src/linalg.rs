@@ -9,13 +9,7 @@ use nalgebra::{Complex, SMatrix};
 
 /// `e^A` for a D x D matrix.
 pub fn expm<const D: usize>(a: &SMatrix<f64, D, D>) -> SMatrix<f64, D, D> {
-    let norm = a.abs().row_sum().max();
-    let mut squarings = 0u32;
-    let mut scale = 1.0;
-    while norm * scale > 0.5 {
-        scale *= 0.5;
-        squarings += 1;
-    }
+    let (squarings, scale) = expm_scaling(a);
     let x = a * scale;
     let mut term = SMatrix::<f64, D, D>::identity();
     let mut sum = term;
@@ -27,6 +21,19 @@ pub fn expm<const D: usize>(a: &SMatrix<f64, D, D>) -> SMatrix<f64, D, D> {
         sum = sum * sum;
     }
     sum
+}
+
+/// The scaling of [`expm`]: how many squarings, and the factor `2^-squarings` that brings the
+/// 1-norm (largest absolute column sum) of `a` to 1/2 or below.
+pub fn expm_scaling<const D: usize>(a: &SMatrix<f64, D, D>) -> (u32, f64) {
+    let norm = a.abs().row_sum().max();
+    let mut squarings = 0u32;
+    let mut scale = 1.0;
+    while norm * scale > 0.5 {
+        scale *= 0.5;
+        squarings += 1;
+    }
+    (squarings, scale)
 }
 
 /// The principal logarithm of a D x D matrix with no eigenvalues on the closed negative real axis.

@@ -6,7 +6,7 @@ use nalgebra::{Complex, SMatrix, SVector};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::linalg::{eigenvalues, expm, logm};
+use crate::linalg::{eigenvalues, expm, expm_scaling, logm};
 
 /// The wing's state `[v_l, p, r, phi, psi]` (SI units, rad).
 pub type State = SVector<f64, 5>;
@@ -90,10 +90,10 @@ impl ContinuousWing {
             .unwrap_or(Self { a: (a - Drift::identity()) / 1e-3, b })
     }
 
-    /// Zero-order-hold discretisation at `ts`: `expm(ts [[A_c, B_c], [0, 0]])`.
+    /// Zero-order-hold discretisation at `ts`: `expm(ts [[A_c, B_c], [0, 0]])`, bit for bit the
+    /// value of [`expm`] (see [`zoh_exponential`]).
     pub fn discretize(&self, ts: f64) -> (Drift, Input) {
-        let e = expm(&(augment(&self.a, &self.b, 0.0) * ts));
-        (Drift::from_fn(|i, j| e[(i, j)]), Input::from_fn(|i, _| e[(i, 5)]))
+        zoh_exponential(&(augment(&self.a, &self.b, 0.0) * ts))
     }
 
     /// Continuous-time poles (eigenvalues of A_c).
@@ -109,6 +109,88 @@ fn augment(a: &Drift, b: &Input, corner: f64) -> SMatrix<f64, 6, 6> {
         (false, true) => 0.0,
         (false, false) => corner,
     })
+}
+
+/// The top five rows of a 6 x 6 matrix, row by row.
+type Rows = [[f64; 6]; 5];
+
+/// `expm(x)` for an augmented `x = ts [[A_c, B_c], [0, 0]]`, returned as its blocks `(A, B)`, with
+/// every floating-point operation of [`expm`] that can change a bit of them, in the same order, so
+/// the result is the same to the last bit (the tests check it on perturbed models), at about half
+/// the cost (the uncertain scenario discretises every tick). Three things differ:
+///
+/// - the bottom row is not computed: a term's top rows never read it, and with `x`'s bottom row
+///   zero the sum's is `[0, 0, 0, 0, 0, 1]` exactly (what the squarings read);
+/// - the terms too small to change the sum are not added: once every later term's entries are
+///   under a quarter of an ulp of the sum's, adding them would leave it as it is, so the series
+///   stops there instead of after its 24 terms (13 to 16 at 5 ms). A later term's entry in row i,
+///   column j is at most `2 rho_i c_j / (k + 1)` (`rho_i` the row's absolute sum in term k, `c_j`
+///   the largest `|x|` in column j, while `x`'s row sums are at most `k + 2`; the 2 covers rounding);
+/// - a division by a power of two is a multiplication by its inverse, which rounds the same.
+///
+/// A non-finite `x`, or one whose bottom row is not zero, goes through [`expm`] itself.
+pub fn zoh_exponential(x: &SMatrix<f64, 6, 6>) -> (Drift, Input) {
+    let blocks =
+        |e: &SMatrix<f64, 6, 6>| (Drift::from_fn(|i, j| e[(i, j)]), Input::from_fn(|i, _| e[(i, 5)]));
+    let bottom_zero = (0..6).all(|j| x[(5, j)] == 0.0 && x[(5, j)].is_sign_positive());
+    if !bottom_zero || !x.iter().all(|v| v.is_finite()) {
+        return blocks(&expm(x));
+    }
+    let (squarings, scale) = expm_scaling(x);
+    let xs = x * scale;
+    let xr: [[f64; 6]; 6] = std::array::from_fn(|m| std::array::from_fn(|j| xs[(m, j)]));
+    let column_max: [f64; 6] =
+        std::array::from_fn(|j| xr.iter().fold(0.0, |c: f64, row| c.max(row[j].abs())));
+    let row_sum_max = xr.iter().fold(0.0, |r: f64, row| r.max(row.iter().map(|v| v.abs()).sum()));
+    // Below a quarter of an ulp of |s|: 2^-55 |s|.
+    let quarter_ulp = 2f64.powi(-55);
+    let mut term: Rows = std::array::from_fn(|i| std::array::from_fn(|j| f64::from(i == j)));
+    let mut sum = term;
+    for k in 1..=24 {
+        let divisor = k as f64;
+        // Dividing by a power of two is multiplying by its exact inverse (both round the same
+        // quotient).
+        let inverse = (k as u32).is_power_of_two().then(|| 1.0 / divisor);
+        for t in term.iter_mut() {
+            // nalgebra's order: the product with row m = 0 of x, then m = 1, ..., 5 added to it.
+            let mut next = xr[0].map(|x0| t[0] * x0);
+            for (tm, xm) in t.iter().zip(&xr).skip(1) {
+                for (r, xmj) in next.iter_mut().zip(xm) {
+                    *r += tm * xmj;
+                }
+            }
+            match inverse {
+                Some(f) => next.iter_mut().for_each(|r| *r *= f),
+                None => next.iter_mut().for_each(|r| *r /= divisor),
+            }
+            *t = next;
+        }
+        for (s, t) in sum.iter_mut().zip(&term) {
+            for (sj, tj) in s.iter_mut().zip(t) {
+                *sj += tj;
+            }
+        }
+        // The series has always needed more than 8 terms here; the rows with the smallest
+        // entries (the angles') are checked first, as they are the last to settle.
+        if (8..24).contains(&k) && row_sum_max <= (k + 2) as f64 {
+            let bound = (k + 1) as f64 * quarter_ulp;
+            let negligible = [4, 3, 2, 1, 0].iter().all(|&i| {
+                let rho: f64 = term[i].iter().map(|v| v.abs()).sum();
+                rho == 0.0 || column_max.iter().zip(&sum[i]).all(|(c, sj)| 2.0 * rho * c <= bound * sj.abs())
+            });
+            if negligible {
+                break;
+            }
+        }
+    }
+    if squarings == 0 {
+        return (Drift::from_fn(|i, j| sum[i][j]), Input::from_fn(|i, _| sum[i][5]));
+    }
+    let mut full = SMatrix::<f64, 6, 6>::from_fn(|i, j| if i < 5 { sum[i][j] } else { f64::from(j == 5) });
+    for _ in 0..squarings {
+        full = full * full;
+    }
+    blocks(&full)
 }
 
 /// A linear discrete model at any sample time (the continuous wing re-discretised).
@@ -250,5 +332,31 @@ mod tests {
         assert_ne!(run(3).0, run(4).0);
         let nominal = ContinuousWing::paper().discretize(0.005);
         assert_ne!(run(3).1.0, nominal.0);
+    }
+
+    #[test]
+    fn the_discretisation_is_expm_to_the_last_bit() {
+        let expm_blocks = |m: &ContinuousWing, ts: f64| {
+            let e = expm(&(augment(&m.a, &m.b, 0.0) * ts));
+            (Drift::from_fn(|i, j| e[(i, j)]), Input::from_fn(|i, _| e[(i, 5)]))
+        };
+        let bits = |(a, b): (Drift, Input)| a.iter().chain(b.iter()).map(|v| v.to_bits()).collect::<Vec<_>>();
+        let nominal = ContinuousWing::paper();
+        let zero = ContinuousWing { a: Drift::zeros(), b: Input::zeros() };
+        let no_input = ContinuousWing { a: nominal.a, b: Input::zeros() };
+        let mut models = vec![nominal, zero, no_input, ContinuousWing { a: nominal.a * 3.0, b: -nominal.b }];
+        let mut wing =
+            UncertainWing::new(nominal, 0.005, paper_initial_state(), ChaCha8Rng::seed_from_u64(9));
+        models.extend((0..200).map(|_| wing.perturbed()));
+        // Up to 5 ms no squaring; 50 ms and 1 s square the series.
+        for ts in [1e-3, 5e-3, 0.02, 0.05, 0.2, 1.0] {
+            for m in &models {
+                assert_eq!(bits(m.discretize(ts)), bits(expm_blocks(m, ts)), "ts {ts}, model {m:?}");
+            }
+        }
+        // Non-finite models go through expm itself.
+        let mut bad = nominal;
+        bad.a[(1, 1)] = f64::NAN;
+        assert!(bad.discretize(0.005).0.iter().any(|v| v.is_nan()));
     }
 }
