@@ -10,11 +10,11 @@ use rand::Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::metrics::{Summary, summarize};
+use crate::metrics::Summary;
 use crate::plant::{State, paper_initial_state};
 use crate::plots::{self, Panel, Series};
 use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
-use crate::sim::{Record, RunSpec, Stream, rng, simulate};
+use crate::sim::{Record, RunSpec, Stream, rng, simulate, summarize_run};
 
 /// One row of the comparison: a run's summary and its ratios to the LQT.
 #[derive(Clone, Debug, Serialize)]
@@ -37,9 +37,7 @@ pub fn compare(base: &RunSpec) -> Result<Vec<ComparisonRow>> {
         .par_iter()
         .map(|mode| {
             let spec = RunSpec { mode: *mode, ..base.clone() };
-            let trace =
-                simulate(&spec, Record::METRICS).with_context(|| format!("running {}", mode.label()))?;
-            Ok(summarize(&trace, *mode, spec.scenario, spec.preset, spec.precision, spec.seed))
+            summarize_run(&spec).with_context(|| format!("running {}", mode.label()))
         })
         .collect::<Result<_>>()?;
     let lqt = summaries.iter().find(|s| s.mode == ModeName::Lqt.label()).cloned().context("no lqt run")?;
@@ -138,10 +136,10 @@ pub fn sweep(base: &RunSpec, modes: &[ModeName], seeds: usize) -> Result<Sweep> 
         .par_iter()
         .map(|(mode, seed)| {
             let spec = RunSpec { mode: *mode, seed: *seed, ..base.clone() };
-            let trace = simulate(&spec, Record::METRICS)
-                .with_context(|| format!("running {} seed {seed}", mode.label()))?;
+            let summary =
+                summarize_run(&spec).with_context(|| format!("running {} seed {seed}", mode.label()))?;
             bar.inc(1);
-            Ok(summarize(&trace, *mode, spec.scenario, spec.preset, spec.precision, *seed))
+            Ok(summary)
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();

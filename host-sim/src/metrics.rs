@@ -14,11 +14,15 @@
 //!   run (a diverging loop passes these within a second; stable runs stay below 100).
 //! - Open-loop and closed-loop continuous-time poles (see [`crate::poles`]).
 
+use nalgebra::Complex;
 use serde::Serialize;
 
+use crate::faults::{FaultKind, SATURATION_LIMIT};
+use crate::plant::{Drift, Input, State};
 use crate::poles::{as_pairs, closed_loop_poles};
+use crate::policy::Output;
 use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
-use crate::sim::Trace;
+use crate::sim::{RunSpec, Trace};
 
 /// The NACI state weights V1 (diagonal) and command weight V2 printed in the paper.
 pub const NACI_V1: [f64; 5] = [0.0006, 0.0174, 0.0208, 1.5625, 0.0483];
@@ -109,50 +113,89 @@ pub struct FaultSummary {
 /// The error band that counts as recovered after a fault, degrees.
 pub const RECOVERED_DEG: f64 = 1.0;
 
-fn fault_summary(trace: &Trace, kind: crate::faults::FaultKind) -> FaultSummary {
-    let saturated = adaptrack::Status::SATURATED.bits();
-    let affected: Vec<bool> = if kind == crate::faults::FaultKind::Saturation {
-        let limit = crate::faults::SATURATION_LIMIT;
-        trace.out.iter().map(|o| o.status & saturated != 0 || o.command.abs() > limit).collect()
-    } else {
-        trace.injected.clone()
-    };
-    let settle = (0.5 / trace.ts).round() as usize;
-    let last = affected.iter().rposition(|a| *a);
-    let mut during = vec![false; affected.len()];
-    for (k, a) in affected.iter().enumerate() {
-        if *a {
-            for d in during.iter_mut().skip(k).take(settle + 1) {
-                *d = true;
-            }
+/// What a fault summary needs, accumulated sample by sample.
+#[derive(Clone, Debug)]
+struct FaultMetrics {
+    kind: FaultKind,
+    /// Samples of the settling window after each affected one (0.5 s).
+    settle: usize,
+    affected: usize,
+    last_affected: Option<usize>,
+    last_outside: Option<usize>,
+    during: (f64, usize),
+    /// The samples after the last affected one and its settling window.
+    after_from: usize,
+    after: (f64, usize),
+}
+
+impl FaultMetrics {
+    fn new(kind: FaultKind, ts: f64) -> Self {
+        Self {
+            kind,
+            settle: (0.5 / ts).round() as usize,
+            affected: 0,
+            last_affected: None,
+            last_outside: None,
+            during: (0.0, 0),
+            after_from: 0,
+            after: (0.0, 0),
         }
     }
-    let after_from = last.map_or(0, |k| k + 1 + settle);
-    let recovery_s = match last {
-        None => Some(0.0),
-        Some(k) => {
-            let outside = trace.error_deg.iter().rposition(|e| e.is_nan() || e.abs() > RECOVERED_DEG);
-            match outside {
+
+    /// Sample k. For `saturation` a sample is affected if the controller found it saturated or its
+    /// command is beyond the limit; for the other faults if its measurement was corrupted.
+    fn push(&mut self, k: usize, error_deg: f64, out: &Output, injected: bool) {
+        let affected = if self.kind == FaultKind::Saturation {
+            out.status & adaptrack::Status::SATURATED.bits() != 0 || out.command.abs() > SATURATION_LIMIT
+        } else {
+            injected
+        };
+        if affected {
+            self.affected += 1;
+            self.last_affected = Some(k);
+            // The samples so far are all before the new window's end: none counts as after.
+            self.after_from = k + 1 + self.settle;
+            self.after = (0.0, 0);
+        }
+        if self.last_affected.is_some_and(|j| k <= j + self.settle) {
+            self.during = (self.during.0 + error_deg * error_deg, self.during.1 + 1);
+        }
+        if k >= self.after_from {
+            self.after = (self.after.0 + error_deg * error_deg, self.after.1 + 1);
+        }
+        if error_deg.is_nan() || error_deg.abs() > RECOVERED_DEG {
+            self.last_outside = Some(k);
+        }
+    }
+
+    fn summary(&self, ticks: usize, ticks_in_fault: usize, ts: f64) -> FaultSummary {
+        let recovery_s = match self.last_affected {
+            None => Some(0.0),
+            Some(k) => match self.last_outside {
                 None => Some(0.0),
-                Some(o) if o + 1 >= trace.error_deg.len() => None,
-                Some(o) => Some(((o + 1).saturating_sub(k + 1)) as f64 * trace.ts),
-            }
+                Some(o) if o + 1 >= ticks => None,
+                Some(o) => Some(((o + 1).saturating_sub(k + 1)) as f64 * ts),
+            },
+        };
+        FaultSummary {
+            kind: self.kind.label().into(),
+            injected_ticks: self.affected,
+            ticks_in_fault,
+            recovery_s,
+            rms_during_deg: root_mean(self.during),
+            rms_after_deg: root_mean(self.after),
         }
-    };
-    FaultSummary {
-        kind: kind.label().into(),
-        injected_ticks: affected.iter().filter(|a| **a).count(),
-        ticks_in_fault: trace.out.iter().filter(|o| o.status & adaptrack::Status::FAULTS.bits() != 0).count(),
-        recovery_s,
-        rms_during_deg: rms(trace.error_deg.iter().zip(&during).filter(|(_, d)| **d).map(|(e, _)| *e)),
-        rms_after_deg: rms(trace.error_deg.iter().skip(after_from).copied()),
     }
+}
+
+/// The root of a sum of squares over its count (0 for none).
+fn root_mean((sum, n): (f64, usize)) -> f64 {
+    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
 }
 
 /// RMS of a slice (0 for an empty one).
 pub fn rms(values: impl Iterator<Item = f64>) -> f64 {
-    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
-    if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
+    root_mean(values.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1)))
 }
 
 /// The average accumulated squared error curve.
@@ -168,39 +211,40 @@ pub fn accumulated_squared_error(error_deg: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// One sample's term of the NACI.
+fn naci_term(x: &State, command: f64) -> f64 {
+    x.iter().zip(NACI_V1).map(|(xi, v)| v * xi * xi).sum::<f64>() + NACI_V2 * command * command
+}
+
+/// One sample's term of the tracker cost.
+fn jtrk_term(error_deg: f64, command: f64) -> f64 {
+    0.5 * (3.0 * JTRK_S * error_deg * error_deg + JTRK_M * command * command)
+}
+
 /// The NACI of a trace.
 pub fn naci(trace: &Trace) -> f64 {
-    let total: f64 = trace
-        .x
-        .iter()
-        .zip(&trace.out)
-        .map(|(x, o)| {
-            x.iter().zip(NACI_V1).map(|(xi, v)| v * xi * xi).sum::<f64>() + NACI_V2 * o.command * o.command
-        })
-        .sum();
+    let total: f64 = trace.x.iter().zip(&trace.out).map(|(x, o)| naci_term(x, o.command)).sum();
     total / trace.x.len().max(1) as f64
 }
 
 /// The tracker cost of a trace.
 pub fn jtrk(trace: &Trace) -> f64 {
-    let total: f64 = trace
-        .error_deg
-        .iter()
-        .zip(&trace.out)
-        .map(|(e, o)| 0.5 * (3.0 * JTRK_S * e * e + JTRK_M * o.command * o.command))
-        .sum();
+    let total: f64 = trace.error_deg.iter().zip(&trace.out).map(|(e, o)| jtrk_term(*e, o.command)).sum();
     total / trace.error_deg.len().max(1) as f64
 }
 
 /// The settling time of a gain history (5% band around the final value).
 pub fn settle_time(t: &[f64], gains: &[Vec<f64>]) -> Option<f64> {
-    let last = gains.last()?;
+    settle_of(t, gains.len(), |k| &gains[k])
+}
+
+/// [`settle_time`] of the `n` gains `gain(0), ..., gain(n - 1)`.
+fn settle_of<'a>(t: &[f64], n: usize, gain: impl Fn(usize) -> &'a [f64]) -> Option<f64> {
+    let last = gain(n.checked_sub(1)?);
     let norm = last.iter().map(|g| g * g).sum::<f64>().sqrt();
     let band = 0.05 * norm;
-    let outside =
-        |g: &Vec<f64>| g.iter().zip(last).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt() > band;
-    let last_outside = gains.iter().rposition(outside);
-    let n = gains.len();
+    let outside = |g: &[f64]| g.iter().zip(last).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt() > band;
+    let last_outside = (0..n).rev().find(|k| outside(gain(*k)));
     match last_outside {
         None => t.first().copied(),
         Some(k) if k + 1 >= n || (k as f64) >= 0.95 * n as f64 => None,
@@ -210,13 +254,14 @@ pub fn settle_time(t: &[f64], gains: &[Vec<f64>]) -> Option<f64> {
 
 /// The time of the first sample whose state or command is non-finite or beyond [`BOUND`].
 pub fn first_unbounded(trace: &Trace) -> Option<f64> {
-    let inside = |v: f64| v.is_finite() && v.abs() <= BOUND;
-    let k = trace
-        .x
-        .iter()
-        .zip(&trace.out)
-        .position(|(x, o)| !(x.iter().all(|v| inside(*v)) && inside(o.command)))?;
+    let k = trace.x.iter().zip(&trace.out).position(|(x, o)| !within_bounds(x, o.command))?;
     trace.t.get(k).copied()
+}
+
+/// True if a sample's state and command are finite and within [`BOUND`].
+fn within_bounds(x: &State, command: f64) -> bool {
+    let inside = |v: f64| v.is_finite() && v.abs() <= BOUND;
+    x.iter().all(|v| inside(*v)) && inside(command)
 }
 
 /// True if the trace stayed finite and within [`BOUND`].
@@ -233,42 +278,179 @@ pub fn summarize(
     precision: Precision,
     seed: u64,
 ) -> Summary {
-    let duration = trace.t.last().copied().unwrap_or(0.0);
-    let from = (duration - 5.0).max(0.0) - 1e-9;
-    let count = |flags: u32| trace.out.iter().filter(|o| o.status & flags != 0).count();
-    let optimizer_gains = trace.optimizer_gain.last().copied().unwrap_or([0.0; 5]);
-    let (a, b) = &trace.nominal_model;
-    Summary {
-        mode: mode.label().into(),
-        scenario: scenario.label().into(),
-        preset: preset.label().into(),
-        precision: precision.label().into(),
-        seed,
-        ts: trace.ts,
-        ticks: trace.t.len(),
-        rms_error_deg: rms(trace.error_deg.iter().copied()),
-        rms_error_last5s_deg: rms(trace
-            .t
-            .iter()
-            .zip(&trace.error_deg)
-            .filter(|(t, _)| **t >= from)
-            .map(|(_, e)| *e)),
-        max_abs_error_deg: trace.error_deg.iter().fold(0.0, |m, e| m.max(e.abs())),
-        naci: naci(trace),
-        jtrk: jtrk(trace),
-        tracker_gains: trace.tracker_gain.last().cloned().unwrap_or_default(),
-        optimizer_gains: optimizer_gains.to_vec(),
-        tracker_settle_s: settle_time(&trace.t, &trace.tracker_gain),
-        bounded: bounded(trace),
-        first_unbounded_s: first_unbounded(trace),
-        open_loop_poles: as_pairs(&trace.nominal_open_loop),
-        closed_loop_poles: as_pairs(&closed_loop_poles(a, b, &optimizer_gains, trace.ts)),
-        fault_ticks: count(adaptrack::Status::FAULTS.bits()),
-        rejected_update_ticks: count(adaptrack::Status::REJECTIONS.bits()),
-        guard_ticks: count((adaptrack::Status::TRACKER_GUARD | adaptrack::Status::OPTIMIZER_GUARD).bits()),
-        limited_ticks: count((adaptrack::Status::SATURATED | adaptrack::Status::RATE_LIMITED).bits()),
-        fault: trace.fault.map(|kind| fault_summary(trace, kind)),
-        qlqt: None,
+    let last_t = trace.t.last().copied().unwrap_or(0.0);
+    let mut metrics =
+        RunMetrics::new(trace.ts, last_t, trace.fault, trace.nominal_open_loop.clone(), trace.nominal_model);
+    for k in 0..trace.t.len() {
+        metrics.push(&Row {
+            t: trace.t[k],
+            x: &trace.x[k],
+            error_deg: trace.error_deg[k],
+            out: &trace.out[k],
+            injected: trace.injected[k],
+            tracker_gain: &trace.tracker_gain[k],
+            optimizer_gain: trace.optimizer_gain[k],
+        });
+    }
+    metrics.summary(&RunSpec { preset, precision, seed, ..RunSpec::new(mode, scenario) })
+}
+
+/// What [`RunMetrics`] reads of one sample.
+#[derive(Clone, Copy, Debug)]
+pub struct Row<'a> {
+    /// Time, seconds.
+    pub t: f64,
+    /// Plant state before the command.
+    pub x: &'a State,
+    /// Roll tracking error, degrees.
+    pub error_deg: f64,
+    /// What the controller did.
+    pub out: &'a Output,
+    /// A fault was injected into this sample's measurement.
+    pub injected: bool,
+    /// Tracker gain after the tick (the same length every sample).
+    pub tracker_gain: &'a [f64],
+    /// Optimizer gain after the tick.
+    pub optimizer_gain: [f64; 5],
+}
+
+/// The metrics of one run, accumulated sample by sample: the [`Summary`] that [`summarize`] makes
+/// of a whole [`Trace`], from the same sums in the same order (so the same bits), without keeping
+/// the trace. It keeps only the times and tracker gains (for the settling time). Sweeps and
+/// comparisons run with it ([`crate::sim::summarize_run`]).
+#[derive(Clone, Debug)]
+pub struct RunMetrics {
+    ts: f64,
+    /// The first time counted in the last 5 s.
+    last5s_from: f64,
+    nominal_open_loop: Vec<Complex<f64>>,
+    nominal_model: (Drift, Input),
+    t: Vec<f64>,
+    /// The tracker gains, one after the other.
+    tracker_gains: Vec<f64>,
+    gain_len: usize,
+    last_optimizer_gain: [f64; 5],
+    error: (f64, usize),
+    error_last5s: (f64, usize),
+    max_abs_error_deg: f64,
+    naci: f64,
+    jtrk: f64,
+    first_unbounded_s: Option<f64>,
+    fault_ticks: usize,
+    rejected_update_ticks: usize,
+    guard_ticks: usize,
+    limited_ticks: usize,
+    fault: Option<FaultMetrics>,
+}
+
+impl RunMetrics {
+    /// Metrics for a run at `ts` whose last sample is at `last_t` seconds, with an injected
+    /// `fault` or none, and the nominal model's open-loop poles and discrete matrices (for the
+    /// closed-loop poles of the final gain).
+    pub fn new(
+        ts: f64,
+        last_t: f64,
+        fault: Option<FaultKind>,
+        nominal_open_loop: Vec<Complex<f64>>,
+        nominal_model: (Drift, Input),
+    ) -> Self {
+        Self {
+            ts,
+            last5s_from: (last_t - 5.0).max(0.0) - 1e-9,
+            nominal_open_loop,
+            nominal_model,
+            t: Vec::new(),
+            tracker_gains: Vec::new(),
+            gain_len: 0,
+            last_optimizer_gain: [0.0; 5],
+            error: (0.0, 0),
+            error_last5s: (0.0, 0),
+            max_abs_error_deg: 0.0,
+            naci: 0.0,
+            jtrk: 0.0,
+            first_unbounded_s: None,
+            fault_ticks: 0,
+            rejected_update_ticks: 0,
+            guard_ticks: 0,
+            limited_ticks: 0,
+            fault: fault.map(|kind| FaultMetrics::new(kind, ts)),
+        }
+    }
+
+    /// Room for `samples` samples (the tracker gains get theirs at the first sample).
+    pub fn reserve(&mut self, samples: usize) {
+        self.t.reserve(samples);
+    }
+
+    /// Adds the next sample.
+    ///
+    /// # Panics
+    /// If its tracker gain is not as long as the first sample's.
+    pub fn push(&mut self, row: &Row<'_>) {
+        let k = self.t.len();
+        if k == 0 {
+            self.gain_len = row.tracker_gain.len();
+            self.tracker_gains.reserve(self.t.capacity().max(1) * self.gain_len);
+        }
+        assert_eq!(row.tracker_gain.len(), self.gain_len, "the tracker gain changed length at sample {k}");
+        self.t.push(row.t);
+        self.tracker_gains.extend_from_slice(row.tracker_gain);
+        self.last_optimizer_gain = row.optimizer_gain;
+        let (e, o) = (row.error_deg, row.out);
+        self.error = (self.error.0 + e * e, self.error.1 + 1);
+        if row.t >= self.last5s_from {
+            self.error_last5s = (self.error_last5s.0 + e * e, self.error_last5s.1 + 1);
+        }
+        self.max_abs_error_deg = self.max_abs_error_deg.max(e.abs());
+        self.naci += naci_term(row.x, o.command);
+        self.jtrk += jtrk_term(e, o.command);
+        if self.first_unbounded_s.is_none() && !within_bounds(row.x, o.command) {
+            self.first_unbounded_s = Some(row.t);
+        }
+        let any = |flags: adaptrack::Status| usize::from(o.status & flags.bits() != 0);
+        self.fault_ticks += any(adaptrack::Status::FAULTS);
+        self.rejected_update_ticks += any(adaptrack::Status::REJECTIONS);
+        self.guard_ticks += any(adaptrack::Status::TRACKER_GUARD | adaptrack::Status::OPTIMIZER_GUARD);
+        self.limited_ticks += any(adaptrack::Status::SATURATED | adaptrack::Status::RATE_LIMITED);
+        if let Some(fault) = self.fault.as_mut() {
+            fault.push(k, e, o, row.injected);
+        }
+    }
+
+    /// The summary of the samples added, labelled with the spec's mode, scenario, preset,
+    /// precision and seed.
+    pub fn summary(&self, spec: &RunSpec) -> Summary {
+        let ticks = self.t.len();
+        let gain = |k: usize| &self.tracker_gains[k * self.gain_len..(k + 1) * self.gain_len];
+        let optimizer_gains = self.last_optimizer_gain;
+        let (a, b) = &self.nominal_model;
+        Summary {
+            mode: spec.mode.label().into(),
+            scenario: spec.scenario.label().into(),
+            preset: spec.preset.label().into(),
+            precision: spec.precision.label().into(),
+            seed: spec.seed,
+            ts: self.ts,
+            ticks,
+            rms_error_deg: root_mean(self.error),
+            rms_error_last5s_deg: root_mean(self.error_last5s),
+            max_abs_error_deg: self.max_abs_error_deg,
+            naci: self.naci / ticks.max(1) as f64,
+            jtrk: self.jtrk / ticks.max(1) as f64,
+            tracker_gains: ticks.checked_sub(1).map(|k| gain(k).to_vec()).unwrap_or_default(),
+            optimizer_gains: optimizer_gains.to_vec(),
+            tracker_settle_s: settle_of(&self.t, ticks, gain),
+            bounded: self.first_unbounded_s.is_none(),
+            first_unbounded_s: self.first_unbounded_s,
+            open_loop_poles: as_pairs(&self.nominal_open_loop),
+            closed_loop_poles: as_pairs(&closed_loop_poles(a, b, &optimizer_gains, self.ts)),
+            fault_ticks: self.fault_ticks,
+            rejected_update_ticks: self.rejected_update_ticks,
+            guard_ticks: self.guard_ticks,
+            limited_ticks: self.limited_ticks,
+            fault: self.fault.as_ref().map(|f| f.summary(ticks, self.fault_ticks, self.ts)),
+            qlqt: None,
+        }
     }
 }
 
@@ -294,5 +476,33 @@ mod tests {
         // Still moving in the final 5% of the run.
         let late: Vec<Vec<f64>> = (0..100).map(|k| vec![if k < 97 { 1.0 } else { 2.0 }]).collect();
         assert_eq!(settle_time(&t, &late), None);
+    }
+
+    #[test]
+    fn a_summarised_run_is_the_summary_of_its_trace_bit_for_bit() {
+        use crate::faults::FaultKind;
+        use crate::sim::{Record, RunSpec, simulate, summarize_run};
+        let spec = |mode, scenario, fault, duration| RunSpec {
+            seed: 3,
+            fault,
+            duration: Some(duration),
+            ..RunSpec::new(mode, scenario)
+        };
+        let mut specs = vec![
+            spec(ModeName::Ota2, ScenarioName::Nominal, None, 6.0),
+            spec(ModeName::Sta1, ScenarioName::Uncertain, None, 6.0),
+            spec(ModeName::Pid, ScenarioName::Uncertain, None, 3.0),
+            spec(ModeName::Lqt, ScenarioName::Nominal, None, 1.0),
+        ];
+        for fault in [FaultKind::Dropout, FaultKind::Stuck, FaultKind::Spike, FaultKind::Saturation] {
+            specs.push(spec(ModeName::Ota2, ScenarioName::Uncertain, Some(fault), 10.0));
+        }
+        for s in &specs {
+            let trace = simulate(s, Record::METRICS).unwrap();
+            let whole = summarize(&trace, s.mode, s.scenario, s.preset, s.precision, s.seed);
+            let streamed = summarize_run(s).unwrap();
+            let json = |v: &Summary| serde_json::to_string(v).unwrap();
+            assert_eq!(json(&streamed), json(&whole), "{s:?}");
+        }
     }
 }

@@ -31,6 +31,11 @@ pub trait Policy {
     fn tracker_gain(&self) -> Vec<f64> {
         Vec::new()
     }
+    /// Appends the tracker gain to `out` (what [`Policy::tracker_gain`] returns, without a new
+    /// vector every tick).
+    fn tracker_gain_into(&self, out: &mut Vec<f64>) {
+        out.extend(self.tracker_gain());
+    }
     /// The state-feedback gain K of `u = K x` (zero if the policy has none); closed-loop poles are
     /// those of `A + B K`.
     fn optimizer_gain(&self) -> [f64; 5] {
@@ -92,6 +97,9 @@ where
     }
     fn tracker_gain(&self) -> Vec<f64> {
         self.tracker_gain().iter().map(|g| to_f64(*g)).collect()
+    }
+    fn tracker_gain_into(&self, out: &mut Vec<f64>) {
+        out.extend(self.tracker_gain().iter().map(|g| to_f64(*g)));
     }
     fn optimizer_gain(&self) -> [f64; 5] {
         let k = self.optimizer_gain();

@@ -476,21 +476,54 @@ pub fn drive(
     Ok(())
 }
 
+/// The nominal model at `ts`: its continuous-time open-loop poles and its discrete matrices.
+fn nominal_at(ts: f64) -> (Vec<Complex<f64>>, (crate::plant::Drift, crate::plant::Input)) {
+    let model = ContinuousWing::paper().discretize(ts);
+    (discrete_to_continuous(&crate::linalg::eigenvalues(&model.0), ts), model)
+}
+
+/// Runs a spec and returns only its summary: the same as [`simulate`] with [`Record::METRICS`]
+/// followed by [`crate::metrics::summarize`], bit for bit, without recording the trace (what
+/// sweeps and comparisons run).
+pub fn summarize_run(spec: &RunSpec) -> Result<crate::metrics::Summary> {
+    let mut policy = build_policy(spec)?;
+    let (_, ts, steps, _, _) = timing(spec)?;
+    let (open_loop, model) = nominal_at(ts);
+    let mut metrics = crate::metrics::RunMetrics::new(ts, steps as f64 * ts, spec.fault, open_loop, model);
+    metrics.reserve(steps + 1);
+    let mut gain = Vec::new();
+    drive(spec, policy.as_mut(), |s, policy, _| {
+        gain.clear();
+        policy.tracker_gain_into(&mut gain);
+        metrics.push(&crate::metrics::Row {
+            t: s.t,
+            x: &s.x,
+            error_deg: s.error_deg,
+            out: &s.out,
+            injected: s.injected,
+            tracker_gain: &gain,
+            optimizer_gain: policy.optimizer_gain(),
+        });
+    })?;
+    Ok(metrics.summary(spec))
+}
+
 /// Runs a spec with a given controller and records its trace.
 pub fn simulate_with(spec: &RunSpec, policy: &mut dyn Policy, record: Record) -> Result<Trace> {
     let (_, ts, steps, _, _) = timing(spec)?;
-    let nominal_model = ContinuousWing::paper().discretize(ts);
+    let (nominal_open_loop, nominal_model) = nominal_at(ts);
     let pole_every = record.poles_every_s.map(|s| ((s / ts).round() as usize).max(1));
-    let mut trace = Trace {
-        ts,
-        nominal_open_loop: discrete_to_continuous(&crate::linalg::eigenvalues(&nominal_model.0), ts),
-        nominal_model,
-        fault: spec.fault,
-        ..Trace::default()
-    };
-    trace.t.reserve(steps + 1);
-    trace.x.reserve(steps + 1);
-    trace.out.reserve(steps + 1);
+    let mut trace = Trace { ts, nominal_open_loop, nominal_model, fault: spec.fault, ..Trace::default() };
+    let n = steps + 1;
+    trace.t.reserve(n);
+    trace.reference_deg.reserve(n);
+    trace.x.reserve(n);
+    trace.error_deg.reserve(n);
+    trace.out.reserve(n);
+    trace.injected.reserve(n);
+    trace.tracker_gain.reserve(n);
+    trace.optimizer_gain.reserve(n);
+    trace.state_value.reserve(n);
     drive(spec, policy, |s, policy, plant| {
         trace.t.push(s.t);
         trace.reference_deg.push(s.reference_deg);

@@ -44,6 +44,9 @@ impl Policy for Pid {
     fn tracker_gain(&self) -> Vec<f64> {
         self.gains.to_vec()
     }
+    fn tracker_gain_into(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(&self.gains);
+    }
 }
 
 /// The paper's tracker structure with frozen gains, `C_k = K E_k`, `E_0 = [e_0, e_0, e_0]`.
@@ -74,6 +77,9 @@ impl Policy for FixedTaps {
     }
     fn tracker_gain(&self) -> Vec<f64> {
         self.gains.to_vec()
+    }
+    fn tracker_gain_into(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(&self.gains);
     }
 }
 
