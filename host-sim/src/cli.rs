@@ -583,14 +583,17 @@ mod plant_commands {
         precision: Precision,
         initial_gain: Option<&[f64]>,
     ) -> Result<PlantRun> {
-        if precision != Precision::F64 {
-            return Err(usage("--plant runs the learner in f64 (--precision f32 is the wing's)".into()));
+        if !matches!(precision, Precision::F64 | Precision::F32) {
+            return Err(usage(format!(
+                "--plant runs the learner in f64 or f32, not {} (the fixed-point types are the paper's controller's)",
+                precision.label()
+            )));
         }
         let mut spec = PlantSpec::from_file(path)?;
         if let Some(d) = duration {
             spec.duration = d;
         }
-        PlantRun::new(spec, initial_gain)
+        Ok(PlantRun { precision, ..PlantRun::new(spec, initial_gain)? })
     }
 
     fn check_mode(mode: ModeName) -> Result<()> {

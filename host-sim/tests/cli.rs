@@ -295,7 +295,7 @@ fn bad_plant_files_get_one_line_and_exit_2() {
         &["run", "--plant", &good, "--mode", "qlqt", "--initial-gain", "1,2"],
         "takes 4 numbers",
     );
-    fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--precision", "f32"], "f64");
+    fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--precision", "i32f32"], "f64 or f32");
     fails(&["run", "--plant", "/nonexistent/p.toml", "--mode", "qlqt"], "p.toml");
     // The wing's own options conflict with a plant file.
     fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--scenario", "uncertain"], "--scenario");

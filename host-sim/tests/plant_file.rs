@@ -129,3 +129,27 @@ fn the_learner_on_its_defaults_converges_on_plants_it_was_not_tuned_for() {
         check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 + 1e-5, 24.0, 0.002);
     }
 }
+
+#[test]
+fn in_f32_the_learner_converges_where_it_can_resolve_and_adopts_nothing_where_it_cannot() {
+    use host_sim::scenario::Precision;
+    // Measured: the DC motor and the mass-spring-damper converge in f32 (frozen / LQT - 1 =
+    // 1e-6 and 1e-4, converged by 10 and 16 s); the aircraft's pitch and the wing are too poorly
+    // excited for f32 to resolve (the excitation floor refuses every window): the learner keeps
+    // its zero gain and stays bounded.
+    for (name, converges) in
+        [("dc-motor-speed", true), ("mass-spring-damper", true), ("aircraft-pitch", false), ("wing", false)]
+    {
+        let run = PlantRun { precision: Precision::F32, ..shipped(name) };
+        let (_, s) = run_mode(&run, ModeName::Qlqt, 0).unwrap();
+        let q = s.qlqt.as_ref().unwrap();
+        assert!(s.bounded, "{name}");
+        assert_eq!(s.precision, "f32");
+        if converges {
+            assert!(q.frozen_jtrk_ratio.unwrap() < 1.0005, "{name}: {:?}", q.frozen_jtrk_ratio);
+            assert!(q.converged_s.unwrap() <= 24.0, "{name}: {:?}", q.converged_s);
+        } else {
+            assert_eq!(q.adopted, 0, "{name}");
+        }
+    }
+}

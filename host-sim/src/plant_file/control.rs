@@ -5,8 +5,11 @@
 use anyhow::{Result, anyhow};
 use nalgebra::SVector;
 
+use adaptrack::Scalar;
 use adaptrack::qlqt::reference::ReferenceMemory;
 use adaptrack::qlqt::{LearnerConfig, PolicyGain, QLearner};
+
+use crate::scenario::Precision;
 
 use super::defaults::LearnerSetup;
 use super::model::{Augmented, reference_omega};
@@ -20,50 +23,58 @@ pub trait PlantController: Send {
     fn gain(&self) -> Vec<f64>;
 }
 
-impl<const N: usize, const NR: usize, const NI: usize, const NS: usize, const NZ: usize, const P: usize>
-    PlantController for QLearner<f64, N, NR, NI, NS, NZ, P>
+impl<
+    T: Scalar + Send,
+    const N: usize,
+    const NR: usize,
+    const NI: usize,
+    const NS: usize,
+    const NZ: usize,
+    const P: usize,
+> PlantController for QLearner<T, N, NR, NI, NS, NZ, P>
 {
     fn tick(&mut self, x: &[f64], r: f64) -> (f64, u32) {
-        let x = SVector::<f64, N>::from_fn(|i, _| x.get(i).copied().unwrap_or(f64::NAN));
-        let report = QLearner::tick(self, &x, r);
-        (report.command, report.status.bits())
+        let x = SVector::<T, N>::from_fn(|i, _| T::from_f64(x.get(i).copied().unwrap_or(f64::NAN)));
+        let report = QLearner::tick(self, &x, T::from_f64(r));
+        (report.command.to_f64(), report.status.bits())
     }
     fn gain(&self) -> Vec<f64> {
         let g = QLearner::gain(self);
-        g.state.iter().chain(g.reference.iter()).chain(g.integral.iter()).copied().collect()
+        g.state.iter().chain(g.reference.iter()).chain(g.integral.iter()).map(|k| k.to_f64()).collect()
     }
 }
 
-/// The learner's configuration for a plant file.
-pub fn learner_config<const N: usize, const NR: usize, const NI: usize>(
+/// The learner's configuration for a plant file, in the scalar type `T`.
+pub fn learner_config<T: Scalar, const N: usize, const NR: usize, const NI: usize>(
     spec: &PlantSpec,
     setup: &LearnerSetup,
     seed: u32,
-) -> Result<LearnerConfig<f64, N, NR, NI>> {
-    let scales: [f64; N] = std::array::from_fn(|i| setup.state_scales[i]);
-    let k = |i: usize| setup.initial_gain.get(i).copied().unwrap_or(0.0);
+) -> Result<LearnerConfig<T, N, NR, NI>> {
+    let t = T::from_f64;
+    let scales: [T; N] = std::array::from_fn(|i| t(setup.state_scales[i]));
+    let k = |i: usize| t(setup.initial_gain.get(i).copied().unwrap_or(0.0));
     let u = setup.command_scale;
-    let mut builder = LearnerConfig::<f64, N, NR, NI>::builder(spec.ts, spec.tracked)
+    let mut builder = LearnerConfig::<T, N, NR, NI>::builder(t(spec.ts), spec.tracked)
         .state_scales(scales)
-        .reference_scale(setup.reference_scale)
-        .reference_frequency(reference_omega(&spec.reference))
-        .command_scale(u)
-        .weights(spec.tracking_weight, setup.command_weight)
-        .horizon(setup.horizon)
-        .window(setup.window)
-        .probing(setup.probing * u, 0.25 * setup.probing * u, seed)
-        .probing_frequency(setup.probing_frequency)
+        .reference_scale(t(setup.reference_scale))
+        .reference_frequency(t(reference_omega(&spec.reference)))
+        .command_scale(t(u))
+        .weights(t(spec.tracking_weight), t(setup.command_weight))
+        .horizon(t(setup.horizon))
+        .window(t(setup.window))
+        .probing(t(setup.probing * u), t(0.25 * setup.probing * u), seed)
+        .probing_frequency(t(setup.probing_frequency))
         .initial_gain(PolicyGain {
             state: nalgebra::SMatrix::from_fn(|_, j| k(j)),
             reference: nalgebra::SMatrix::from_fn(|_, j| k(N + j)),
             integral: nalgebra::SMatrix::from_fn(|_, j| k(N + NR + j)),
         });
     if let Some((lo, hi)) = spec.command_limits {
-        builder = builder.command_limits(lo, hi);
+        builder = builder.command_limits(t(lo), t(hi));
     }
     if NI == 1 {
         // The integral's typical magnitude: the reference scale held for a tenth of the horizon.
-        builder = builder.integral(setup.integral_weight, setup.reference_scale * setup.horizon * 0.1);
+        builder = builder.integral(t(setup.integral_weight), t(setup.reference_scale * setup.horizon * 0.1));
     }
     builder.build().map_err(|e| anyhow!("invalid learner configuration: {e}"))
 }
@@ -79,8 +90,9 @@ fn boxed<
     spec: &PlantSpec,
     setup: &LearnerSetup,
     seed: u32,
+    precision: Precision,
 ) -> Result<(Box<dyn PlantController>, Augmented)> {
-    let config = learner_config::<N, NR, NI>(spec, setup, seed)?;
+    let config = learner_config::<f64, N, NR, NI>(spec, setup, seed)?;
     let augmented = Augmented {
         n: N,
         nr: NR,
@@ -91,17 +103,28 @@ fn boxed<
         weights: [config.tracking_weight, config.command_weight, config.integral_weight],
         discount: config.discount(),
     };
-    let learner = QLearner::<f64, N, NR, NI, NS, NZ, P>::try_new(config)
-        .map_err(|e| anyhow!("invalid learner configuration: {e}"))?;
-    Ok((Box::new(learner), augmented))
+    let invalid = |e: adaptrack::ConfigError| anyhow!("invalid learner configuration: {e}");
+    let learner: Box<dyn PlantController> = match precision {
+        Precision::F64 => Box::new(QLearner::<f64, N, NR, NI, NS, NZ, P>::try_new(config).map_err(invalid)?),
+        Precision::F32 => {
+            let config = learner_config::<f32, N, NR, NI>(spec, setup, seed)?;
+            Box::new(QLearner::<f32, N, NR, NI, NS, NZ, P>::try_new(config).map_err(invalid)?)
+        }
+        other => anyhow::bail!(
+            "the learner on a plant file runs in f64 or f32, not {} (the fixed-point types are the paper's controller's)",
+            other.label()
+        ),
+    };
+    Ok((learner, augmented))
 }
 
-/// The learner for a plant file, and the structure of its augmented state (for the LQT it is
-/// compared with).
+/// The learner for a plant file in `precision`, and the structure of its augmented state (for
+/// the LQT it is compared with, always in f64).
 pub fn learner(
     spec: &PlantSpec,
     setup: &LearnerSetup,
     seed: u32,
+    precision: Precision,
 ) -> Result<(Box<dyn PlantController>, Augmented)> {
     macro_rules! learner {
         ($n:literal, $nr:literal, $ni:literal) => {
@@ -112,7 +135,7 @@ pub fn learner(
                 { $n + $nr + $ni },
                 { $n + $nr + $ni + 1 },
                 { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
-            >(spec, setup, seed)
+            >(spec, setup, seed, precision)
         };
     }
     match (spec.n(), setup.nr, setup.ni) {

@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use crate::metrics::rms;
 use crate::qlqt::{QlqtSummary, converged_time, relative_error};
-use crate::scenario::ModeName;
+use crate::scenario::{ModeName, Precision};
 
 use super::control::{LinearPolicy, PlantController, PlantPid, learner};
 use super::defaults::{LearnerSetup, setup};
@@ -28,13 +28,16 @@ pub struct PlantRun {
     pub spec: PlantSpec,
     /// The learner's settings ([`super::defaults`]).
     pub setup: LearnerSetup,
+    /// The learner's scalar type (the baselines run in f64).
+    pub precision: Precision,
 }
 
 impl PlantRun {
-    /// The run of `spec`, with an initial gain from the command line (if any).
+    /// The run of `spec` with the learner in f64, with an initial gain from the command line (if
+    /// any).
     pub fn new(spec: PlantSpec, initial_gain: Option<&[f64]>) -> Result<Self> {
         let setup = setup(&spec, initial_gain)?;
-        Ok(Self { spec, setup })
+        Ok(Self { spec, setup, precision: Precision::F64 })
     }
 }
 
@@ -146,7 +149,7 @@ pub struct PlantSummary {
     pub scenario: String,
     /// Always `defaults` (plus what the file's `[learner]` table overrides).
     pub preset: String,
-    /// Always `f64`.
+    /// The learner's precision (the baselines run in f64).
     pub precision: String,
     /// The seed of the probing signal.
     pub seed: u64,
@@ -192,7 +195,7 @@ pub fn summarize(run: &PlantRun, mode: ModeName, seed: u64, trace: &PlantTrace) 
         mode: mode.label().into(),
         scenario: run.spec.name.clone(),
         preset: "defaults".into(),
-        precision: "f64".into(),
+        precision: run.precision.label().into(),
         seed,
         ts: run.spec.ts,
         ticks: trace.t.len(),
@@ -219,7 +222,8 @@ pub fn summarize(run: &PlantRun, mode: ModeName, seed: u64, trace: &PlantTrace) 
 
 /// The learner (seeded) and the structure of its augmented state.
 pub fn learner_of(run: &PlantRun, seed: u64) -> Result<(Box<dyn PlantController>, Augmented)> {
-    learner(&run.spec, &run.setup, (seed as u32).wrapping_mul(2_654_435_761).wrapping_add(0x5EED))
+    let seed = (seed as u32).wrapping_mul(2_654_435_761).wrapping_add(0x5EED);
+    learner(&run.spec, &run.setup, seed, run.precision)
 }
 
 /// The model-based discounted LQT over the learner's augmented state (same weights, discount
