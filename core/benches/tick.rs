@@ -14,29 +14,17 @@
 use std::hint::black_box;
 use std::time::Duration;
 
-use adaptrack::presets::{self, WingRlsController};
-use adaptrack::{Algorithm, Controller, ControllerConfig, Mode, WingController};
+use adaptrack::{Algorithm, Controller, ControllerConfig, Mode};
 use criterion::{Criterion, criterion_group, criterion_main};
+use flexwing::presets::{self, WingController, WingRlsController};
 use nalgebra::{RealField, SMatrix, SVector};
-
-/// The paper's discrete wing at Ts = 1 ms (as in the `flexwing` crate).
-const A: [[f64; 5]; 5] = [
-    [0.9998, -0.0002, -0.0108, 0.0097, -0.0013],
-    [-0.0015, 0.9789, 0.0074, 0.0, 0.0],
-    [0.0003, 0.0037, 0.9979, 0.0, 0.0],
-    [0.0, 0.0010, 0.0, 1.0000, 0.0],
-    [0.0, 0.0, 0.0010, 0.0, 1.0000],
-];
-const B: [f64; 5] = [0.0, 0.0036, 0.0004, 0.0, 0.0];
-const X0: [f64; 5] = [40.0, 1.6, 0.8, -0.8, 0.2];
 
 /// Samples recorded per trajectory (1 s at 1 kHz).
 const SAMPLES: usize = 1_000;
 
 /// The nominal roll reference, rad.
 fn reference(k: usize) -> f64 {
-    let t = k as f64 * 1e-3;
-    25.0 * (2.0 * std::f64::consts::PI * t / 10.0).sin() * std::f64::consts::PI / 180.0
+    flexwing::reference::nominal_deg(k as f64 * flexwing::TS_PAPER) * flexwing::RAD_PER_DEG
 }
 
 /// The measurements and references `c` (a fresh controller, consumed) sees in closed loop with the
@@ -52,17 +40,13 @@ fn wing_trajectory<
 >(
     mut c: Controller<T, 5, 1, 6, NE, NC, NS, DE, WX, WE>,
 ) -> Vec<(SVector<T, 5>, T)> {
-    let mut x = X0;
+    let mut wing = flexwing::Wing::nominal();
     (0..SAMPLES)
         .map(|k| {
-            let xs = SVector::<T, 5>::from_fn(|i, _| nalgebra::convert(x[i]));
+            let xs = SVector::<T, 5>::from_fn(|i, _| nalgebra::convert(wing.state()[i]));
             let r: T = nalgebra::convert(reference(k));
             let u: f64 = nalgebra::try_convert(c.tick(&xs, r).command[0]).unwrap_or(0.0);
-            let mut next = [0.0; 5];
-            for (i, row) in A.iter().enumerate() {
-                next[i] = row.iter().zip(&x).map(|(a, xj)| a * xj).sum::<f64>() + B[i] * u;
-            }
-            x = next;
+            wing.step(u);
             (xs, r)
         })
         .collect()
@@ -114,7 +98,6 @@ fn chain_trajectory<T: RealField + Copy>() -> Vec<(SVector<T, 7>, T)> {
 }
 
 /// Benchmarks one tick of `controller`, replaying `inputs` cyclically.
-#[allow(clippy::too_many_arguments)] // const generics only
 fn bench_ticks<
     T: RealField + Copy,
     const N: usize,
@@ -159,7 +142,7 @@ fn wing_ticks(c: &mut Criterion) {
     }
 }
 
-/// The `rls` preset (`presets::wing_rls`, as shipped), tracker only and tracker plus optimizer.
+/// The `rls` preset (`flexwing::presets::wing_rls`, as shipped), tracker only and tracker plus optimizer.
 fn rls_ticks(c: &mut Criterion) {
     for (name, mode) in [("rls-sta", Mode::TrackerOnly), ("rls-ota", Mode::TrackerAndOptimizer)] {
         let controller = WingRlsController::<f32>::try_new(presets::wing_rls(mode)).expect("preset");

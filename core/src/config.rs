@@ -10,7 +10,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::learner::LearningSettings;
-use crate::linalg::{all_finite, c, is_spd, is_symmetric};
+use crate::linalg::{all_finite, is_spd, is_symmetric};
 use crate::optimizer::OptimizerConfig;
 use crate::probing::ProbingConfig;
 use crate::safety::{ActuatorConfig, SafetyConfig};
@@ -68,8 +68,12 @@ pub enum ConfigError {
     RateOutOfRange(&'static str),
     /// A value is outside its allowed range (discount, guard, limit, scale, index, allocation).
     OutOfRange(&'static str),
-    /// A lower bound is above its upper bound, or a value is outside the bounds it must respect.
+    /// A lower bound is above its upper bound.
     InvalidRange(&'static str),
+    /// A scalar weight that must be positive is not.
+    NotPositive(&'static str),
+    /// The neutral command lies outside the actuator limits (it could never be applied).
+    NeutralOutsideLimits(&'static str),
     /// A loop learns by recursive least squares but the controller's weight count for it (WX or
     /// WE) is not D (D + 1) / 2 of its critic.
     StorageMismatch(&'static str),
@@ -85,6 +89,10 @@ impl fmt::Display for ConfigError {
             ConfigError::RateOutOfRange(field) => write!(f, "{field}: learning rate must lie in (0, 1)"),
             ConfigError::OutOfRange(field) => write!(f, "{field}: value out of range"),
             ConfigError::InvalidRange(field) => write!(f, "{field}: lower bound above upper bound"),
+            ConfigError::NotPositive(field) => write!(f, "{field}: value must be positive"),
+            ConfigError::NeutralOutsideLimits(field) => {
+                write!(f, "{field}: neutral command outside the actuator limits")
+            }
             ConfigError::StorageMismatch(field) => {
                 write!(
                     f,
@@ -239,8 +247,11 @@ impl<
     /// Checks every value once. The first problem found is returned, naming its field.
     ///
     /// ```
-    /// use adaptrack::{presets, Algorithm, ConfigError, Mode};
-    /// let mut config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+    /// use adaptrack::presets::PlantSpec;
+    /// use adaptrack::{Algorithm, ConfigError, ControllerConfig, Mode};
+    /// let plant = PlantSpec::<f32, 2, 1, 3>::unit(0);
+    /// let mut config: ControllerConfig<f32, 2, 1, 3, 3, 0, 3, 4> =
+    ///     plant.robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
     /// assert!(config.validate().is_ok());
     /// config.tracker.learning.critic.rate = 1.5;
     /// assert_eq!(config.validate(), Err(ConfigError::RateOutOfRange("tracker.learning.critic.rate")));
@@ -263,7 +274,7 @@ impl<
         spd(&t.error_weight, "tracker.error_weight (S)")?;
         finite_scalar(t.command_weight, "tracker.command_weight (M)")?;
         if t.command_weight <= T::zero() {
-            return Err(ConfigError::NotSymmetricPositiveDefinite("tracker.command_weight (M)"));
+            return Err(ConfigError::NotPositive("tracker.command_weight (M)"));
         }
         learning(&t.learning, &TRACKER_FIELDS)?;
         initial_critic::<T, DE, NS, 1>(&t.initial_critic, &t.learning, &TRACKER_FIELDS)?;
@@ -316,7 +327,7 @@ impl<
                 .zip(range.lower.iter().zip(range.upper.iter()))
                 .all(|(n, (l, u))| n >= l && n <= u);
             if !inside {
-                return Err(ConfigError::InvalidRange("safety.neutral_command"));
+                return Err(ConfigError::NeutralOutsideLimits("safety.neutral_command"));
             }
         }
         Ok(())
@@ -498,9 +509,11 @@ impl<
     ///
     /// ```
     /// use adaptrack::fixed_point::Fix64;
-    /// use adaptrack::{presets, Algorithm, Mode, WingController};
-    /// let config = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified).cast::<Fix64>();
-    /// assert!(WingController::<Fix64>::try_new(config).is_ok());
+    /// use adaptrack::presets::PlantSpec;
+    /// use adaptrack::{Algorithm, Controller, Mode};
+    /// let plant = PlantSpec::<f64, 2, 1, 3>::unit(0);
+    /// let config = plant.robust(Mode::TrackerOnly, Algorithm::Modified).cast::<Fix64>();
+    /// assert!(Controller::<Fix64, 2, 1, 3, 3, 0, 3, 4>::try_new(config).is_ok());
     /// ```
     pub fn cast<U: Scalar>(&self) -> ControllerConfig<U, N, M, D, NE, NC, NS, DE> {
         ControllerConfig {
@@ -514,37 +527,28 @@ impl<
     }
 }
 
-/// The identity matrix scaled by `x`, for building weights in configuration code.
-pub fn scaled_identity<T: Scalar, const D: usize>(x: f64) -> SMatrix<T, D, D> {
-    SMatrix::<T, D, D>::identity() * c::<T>(x)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::WingConfig;
     use crate::critic::Algorithm;
-    use crate::presets::wing_robust;
     use crate::safety::CommandRange;
+    use crate::test_plant::{TestConfig, TestController, TestRlsController, paper, rls, robust};
 
-    fn good() -> WingConfig<f64> {
-        wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified)
+    fn good() -> TestConfig<f64> {
+        robust(Mode::TrackerAndOptimizer, Algorithm::Modified)
     }
 
-    fn rejects(edit: impl FnOnce(&mut WingConfig<f64>), expected: ConfigError) {
+    fn rejects(edit: impl FnOnce(&mut TestConfig<f64>), expected: ConfigError) {
         let mut config = good();
         edit(&mut config);
         assert_eq!(config.validate(), Err(expected));
-        assert!(crate::WingController::try_new(config).is_err());
+        assert!(TestController::try_new(config).is_err());
     }
 
     #[test]
     fn presets_are_valid() {
         assert_eq!(good().validate(), Ok(()));
-        assert_eq!(
-            crate::presets::wing_paper::<f32>(Mode::TrackerOnly, Algorithm::Direct).validate(),
-            Ok(())
-        );
+        assert_eq!(paper::<f32>(Mode::TrackerOnly, Algorithm::Direct).validate(), Ok(()));
     }
 
     #[test]
@@ -580,10 +584,8 @@ mod tests {
             |c| c.tracker.error_weight = SMatrix::zeros(),
             ConfigError::NotSymmetricPositiveDefinite("tracker.error_weight (S)"),
         );
-        rejects(
-            |c| c.tracker.command_weight = -1e-4,
-            ConfigError::NotSymmetricPositiveDefinite("tracker.command_weight (M)"),
-        );
+        rejects(|c| c.tracker.command_weight = -1e-4, ConfigError::NotPositive("tracker.command_weight (M)"));
+        rejects(|c| c.tracker.command_weight = 0.0, ConfigError::NotPositive("tracker.command_weight (M)"));
         rejects(
             |c| c.tracker.initial_critic[(3, 3)] = -1.0,
             ConfigError::NotSymmetricPositiveDefinite("tracker.initial_critic"),
@@ -612,7 +614,7 @@ mod tests {
 
     #[test]
     fn rejects_other_values_out_of_range() {
-        rejects(|c| c.tracker.tracked_state = 5, ConfigError::OutOfRange("tracker.tracked_state"));
+        rejects(|c| c.tracker.tracked_state = 2, ConfigError::OutOfRange("tracker.tracked_state"));
         rejects(|c| c.tracker.error_scale = 0.0, ConfigError::OutOfRange("tracker.error_scale"));
         rejects(
             |c| c.tracker.learning.critic.discount = 1.5,
@@ -652,12 +654,12 @@ mod tests {
                     upper: SVector::<f64, 1>::new(2.0),
                 })
             },
-            ConfigError::InvalidRange("safety.neutral_command"),
+            ConfigError::NeutralOutsideLimits("safety.neutral_command"),
         );
         rejects(
             |c| {
-                c.safety.measurement_lower[2] = 5.0;
-                c.safety.measurement_upper[2] = 1.0;
+                c.safety.measurement_lower[1] = 5.0;
+                c.safety.measurement_upper[1] = 1.0;
             },
             ConfigError::InvalidRange("safety.measurement"),
         );
@@ -672,11 +674,10 @@ mod tests {
 
     #[test]
     fn rls_needs_its_storage_and_valid_settings() {
-        use crate::presets::{WingRlsController, wing_rls};
-        let config = wing_rls::<f64>(Mode::TrackerAndOptimizer);
-        assert!(WingRlsController::try_new(config).is_ok());
+        let config = rls(Mode::TrackerAndOptimizer);
+        assert!(TestRlsController::try_new(config).is_ok());
         // The same configuration without covariance storage (WX = WE = 1) is refused.
-        let plain: Result<crate::Controller<f64, 5, 1, 6, 2, 1, 3, 4>, _> =
+        let plain: Result<crate::Controller<f64, 2, 1, 3, 2, 1, 3, 4>, _> =
             crate::Controller::try_new(config);
         assert_eq!(plain.err(), Some(ConfigError::StorageMismatch("tracker.learning.critic.algorithm")));
         let mut bad = config;
@@ -692,5 +693,9 @@ mod tests {
     fn errors_display_their_field() {
         let msg = ConfigError::RateOutOfRange("tracker.learning.actor_rate").to_string();
         assert_eq!(msg, "tracker.learning.actor_rate: learning rate must lie in (0, 1)");
+        let msg = ConfigError::NeutralOutsideLimits("safety.neutral_command").to_string();
+        assert_eq!(msg, "safety.neutral_command: neutral command outside the actuator limits");
+        let msg = ConfigError::NotPositive("tracker.command_weight (M)").to_string();
+        assert_eq!(msg, "tracker.command_weight (M): value must be positive");
     }
 }

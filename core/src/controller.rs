@@ -19,7 +19,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::config::{ConfigError, ControllerConfig, Mode};
 use crate::learner::{LearnOutcome, LoopFlags};
-use crate::linalg::{all_finite, any_saturated, el, pick};
+use crate::linalg::{all_finite, any_nar, el, pick};
 use crate::optimizer::{CriticAction, Optimizer};
 use crate::safety::{LimitedLearning, applied_ratio, check_inputs, shape_command};
 use crate::status::Status;
@@ -54,8 +54,8 @@ pub struct TickReport<T, const M: usize> {
     pub optimizer_command: SVector<T, M>,
     /// The tracker's share C of the applied command.
     pub tracker_command: T,
-    /// The tracking error `e_k` in scaled units (degrees for the wing); on a faulty sample, the
-    /// error of the last good sample.
+    /// The tracking error `e_k` in scaled units ([`crate::tracker::TrackerConfig::error_scale`]); on a
+    /// faulty sample, the error of the last good sample.
     pub tracking_error: T,
     /// The tracker critic's temporal-difference error (zero when it did not learn).
     pub tracker_td_error: T,
@@ -95,8 +95,7 @@ const OPTIMIZER_FLAGS: LoopFlags = LoopFlags {
 /// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic); WX and WE are
 /// the weight counts D (D + 1) / 2 and DE (DE + 1) / 2 of a critic that learns by recursive least
 /// squares (they size its covariance), 1 when neither does. The relations are checked at compile
-/// time (and WX, WE when the configuration is validated). [`crate::WingController`] names the
-/// paper's sizes.
+/// time (and WX, WE when the configuration is validated).
 #[derive(Clone, Debug)]
 pub struct Controller<
     T,
@@ -317,7 +316,7 @@ impl<
         let tracker_cost = cfg.tracker.stage_cost(&errors, tracker_applied);
         self.tracker.pair.remember(&s, &SVector::<T, 1>::new(tracker_applied), tracker_cost);
         self.tracker.push_command(tracker_applied);
-        let mut optimizer_saturated = false;
+        let mut optimizer_nar = false;
         if optimizer_on {
             let action = match cfg.optimizer.critic_action {
                 CriticAction::OwnCommand => optimizer_applied,
@@ -325,18 +324,18 @@ impl<
             };
             let optimizer_cost = cfg.optimizer.stage_cost(&x, &action);
             self.optimizer.pair.remember(&x, &action, optimizer_cost);
-            if T::CAN_SATURATE {
-                optimizer_saturated = optimizer_cost.is_saturated() | any_saturated(&optimizer_request);
+            if T::CAN_BE_NAR {
+                optimizer_nar = optimizer_cost.is_nar() | any_nar(&optimizer_request);
             }
         }
         // Fixed point: a NaR in this tick's error, commands or costs (the learners report their own).
-        if T::CAN_SATURATE {
-            let saturated = error.is_saturated()
-                | tracker_request.is_saturated()
-                | tracker_applied.is_saturated()
-                | tracker_cost.is_saturated()
-                | optimizer_saturated;
-            status.set_if(Status::FIXED_SATURATED, saturated);
+        if T::CAN_BE_NAR {
+            let nar = error.is_nar()
+                | tracker_request.is_nar()
+                | tracker_applied.is_nar()
+                | tracker_cost.is_nar()
+                | optimizer_nar;
+            status.set_if(Status::FIXED_NAR, nar);
         }
         self.run.memory_valid = inputs_ok;
         let limited = shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);
@@ -373,37 +372,17 @@ impl<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::WingController;
     use crate::critic::{Algorithm, QuadraticCritic};
-    use crate::presets::{wing_paper, wing_robust};
     use crate::safety::CommandRange;
+    use crate::test_plant::{ERROR_SCALE, TestController, paper, robust, step as plant_step, x0};
     use nalgebra::SVector;
-
-    fn x0() -> SVector<f64, 5> {
-        SVector::from([40.0, 1.6, 0.8, -0.8, 0.2])
-    }
-
-    /// A crude stand-in plant (the paper's discrete A, B rounded) so that ticks see moving data.
-    fn plant_step(x: &SVector<f64, 5>, u: f64) -> SVector<f64, 5> {
-        let a = SMatrix::<f64, 5, 5>::from_row_slice(&[
-            0.9998, -0.0002, -0.0108, 0.0097, -0.0013, //
-            -0.0015, 0.9789, 0.0074, 0.0, 0.0, //
-            0.0003, 0.0037, 0.9979, 0.0, 0.0, //
-            0.0, 0.0010, 0.0, 1.0, 0.0, //
-            0.0, 0.0, 0.0010, 0.0, 1.0,
-        ]);
-        let b = SVector::<f64, 5>::from([0.0, 0.0036, 0.0004, 0.0, 0.0]);
-        a * x + b * u
-    }
 
     #[test]
     fn first_tick_learns_nothing_and_reseeds_the_error_memory() {
-        let mut c =
-            WingController::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
         let r = c.tick(&x0(), 0.0);
         assert!(r.status.contains(Status::LEARNING_SKIPPED));
-        let e0 = 0.8 * crate::presets::DEGREES_PER_RADIAN;
-        assert!((r.tracking_error - e0).abs() < 1e-12);
+        assert_eq!(r.tracking_error, ERROR_SCALE * (0.0 - x0()[0]));
         assert_eq!(*c.tracker().errors(), SVector::<f64, 3>::repeat(r.tracking_error));
         // Zero actors: nothing is commanded yet.
         assert_eq!(r.command[0], 0.0);
@@ -413,8 +392,8 @@ mod tests {
     fn tick_follows_the_design_order() {
         // Replay two ticks by hand with the public pieces: critic step from z_{k-1} to
         // z'_k = [s_k; K s_k] with the old gain, then the actor step toward the new greedy gain.
-        let config = wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-        let mut c = WingController::try_new(config).unwrap();
+        let config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let mut c = TestController::try_new(config).unwrap();
         let r0 = c.tick(&x0(), 0.0);
         let x1 = plant_step(&x0(), r0.command[0]);
         let z_prev = *c.tracker().actor_critic().last_state_action();
@@ -424,7 +403,7 @@ mod tests {
         let r1 = c.tick(&x1, 0.01);
         assert!(!r1.status.contains(Status::LEARNING_SKIPPED));
 
-        let e1 = crate::presets::DEGREES_PER_RADIAN * (0.01 - x1[3]);
+        let e1 = ERROR_SCALE * (0.01 - x1[0]);
         let s1 = SVector::<f64, 3>::new(e1, r0.tracking_error, r0.tracking_error);
         let z_next = crate::linalg::stack(&s1, &(gain_before * s1));
         let step = critic_before.step(&config.tracker.learning.critic, 1.0, &z_prev, &z_next, cost_prev);
@@ -440,25 +419,24 @@ mod tests {
 
     #[test]
     fn paper_preset_learns_nothing() {
-        let mut c =
-            WingController::try_new(wing_paper(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let mut c = TestController::try_new(paper(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
         let mut x = x0();
         for k in 0..500 {
             let r = c.tick(&x, 0.3 * (k as f64 * 1e-3).sin());
             x = plant_step(&x, r.command[0]);
         }
         assert_eq!(*c.tracker_gain(), SMatrix::<f64, 1, 3>::zeros());
-        assert_eq!(*c.optimizer_gain(), SMatrix::<f64, 1, 5>::zeros());
+        assert_eq!(*c.optimizer_gain(), SMatrix::<f64, 1, 2>::zeros());
         let h = c.tracker().critic_matrix();
         assert_eq!(h.fixed_view::<1, 3>(3, 0).abs().max(), 0.0, "cross terms moved: {h}");
     }
 
     #[test]
     fn bad_measurement_holds_then_goes_neutral_and_never_touches_weights() {
-        let mut config = wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         config.safety.hold_ticks = 3;
         config.safety.neutral_command = SVector::<f64, 1>::new(0.05);
-        let mut c = WingController::try_new(config).unwrap();
+        let mut c = TestController::try_new(config).unwrap();
         let mut x = x0();
         let mut last = 0.0;
         for k in 0..50 {
@@ -498,33 +476,33 @@ mod tests {
 
     #[test]
     fn saturation_clips_and_the_critic_sees_the_applied_command() {
-        let mut config = wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+        let mut config = robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
         config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(1.0, 0.0, 0.0);
         config.actuator.limits =
             Some(CommandRange { lower: SVector::<f64, 1>::new(-2.0), upper: SVector::<f64, 1>::new(2.0) });
-        let mut c = WingController::try_new(config).unwrap();
+        let mut c = TestController::try_new(config).unwrap();
         let r = c.tick(&x0(), 0.0);
-        // C requested = 1 * 45.8 deg -> clipped to 2.
+        // C requested = 1 * -10 error units -> clipped to -2.
         assert!(r.status.contains(Status::SATURATED));
-        assert_eq!(r.command[0], 2.0);
-        assert!((r.tracker_command - 2.0).abs() < 1e-12);
-        assert!((c.tracker().actor_critic().last_state_action()[3] - 2.0).abs() < 1e-12);
+        assert_eq!(r.command[0], -2.0);
+        assert!((r.tracker_command + 2.0).abs() < 1e-12);
+        assert!((c.tracker().actor_critic().last_state_action()[3] + 2.0).abs() < 1e-12);
     }
 
     #[test]
     fn saturated_transitions_are_not_learned_from_unless_asked() {
         for (policy, learns) in [(LimitedLearning::Freeze, false), (LimitedLearning::LearnApplied, true)] {
-            let mut config = wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+            let mut config = robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
             config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(1.0, 0.0, 0.0);
             config.actuator.limits = Some(CommandRange {
                 lower: SVector::<f64, 1>::new(-2.0),
                 upper: SVector::<f64, 1>::new(2.0),
             });
             config.actuator.limited_learning = policy;
-            let mut c = WingController::try_new(config).unwrap();
+            let mut c = TestController::try_new(config).unwrap();
             assert!(c.tick(&x0(), 0.0).status.contains(Status::SATURATED));
             let before = *c.tracker().critic_matrix();
-            let r = c.tick(&plant_step(&x0(), 2.0), 0.0);
+            let r = c.tick(&plant_step(&x0(), -2.0), 0.0);
             assert_eq!(!r.status.contains(Status::LEARNING_SKIPPED), learns, "{policy:?}");
             assert_eq!(*c.tracker().critic_matrix() != before, learns, "{policy:?}");
         }
@@ -532,9 +510,9 @@ mod tests {
 
     #[test]
     fn optimizer_only_mode_leaves_the_tracker_idle() {
-        let mut config = wing_robust::<f64>(Mode::OptimizerOnly, Algorithm::Modified);
-        config.optimizer.initial_gain = SMatrix::<f64, 1, 5>::new(0.0, 0.0, 0.0, -0.1, 0.0);
-        let mut c = WingController::try_new(config).unwrap();
+        let mut config = robust::<f64>(Mode::OptimizerOnly, Algorithm::Modified);
+        config.optimizer.initial_gain = SMatrix::<f64, 1, 2>::new(-0.1, 0.0);
+        let mut c = TestController::try_new(config).unwrap();
         let before = *c.tracker();
         let mut x = x0();
         for _ in 0..20 {
@@ -544,13 +522,12 @@ mod tests {
             x = plant_step(&x, r.command[0]);
         }
         assert_eq!(c.tracker().critic_matrix(), before.critic_matrix());
-        assert_ne!(c.optimizer().critic_matrix(), &SMatrix::<f64, 6, 6>::identity());
+        assert_ne!(c.optimizer().critic_matrix(), &SMatrix::<f64, 3, 3>::identity());
     }
 
     #[test]
     fn invalid_rate_scale_skips_learning_but_still_controls() {
-        let mut c =
-            WingController::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Direct)).unwrap();
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Direct)).unwrap();
         c.tick(&x0(), 0.0);
         let before = *c.tracker();
         let r = c.tick_scaled(&x0(), 0.0, RateScale { critic: f64::NAN, actor: 1.0 });
@@ -562,7 +539,7 @@ mod tests {
     fn eight_by_eight<const N: usize, const M: usize>() {
         // A generic chain of integrators with M inputs, both loops learning.
         type Cfg<const N: usize, const M: usize> = ControllerConfig<f32, N, M, 8, 3, 0, 3, 4>;
-        let base = wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let base = robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         let config: Cfg<N, M> = ControllerConfig {
             mode: Mode::TrackerAndOptimizer,
             tracker: TrackerConfig { tracked_state: 0, ..base.tracker },

@@ -105,14 +105,14 @@ impl<T: Scalar> CriticSettings<T> {
     /// The division comes last, so that the factor keeps its relative precision when the
     /// normalised step `eta` is tiny: computed on its own, in fixed point, `eta` would be rounded
     /// to a multiple of the format's resolution first (I32F32: 2.3e-10, against an `eta` of 4e-9
-    /// after a 70 degree reference jump, a 3 % error in the step; `tests/tests/fixed_properties.rs`
+    /// after a large reference jump in the paper's example, a 3 % error in the step; `tests/tests/fixed_properties.rs`
     /// found it). For floats the two orders differ in the last bits only.
     ///
     /// With `rate * rate_scale <= 1` (every preset: rates up to 0.5, the uncertain scenario's scale
     /// below 2) the product cannot overflow where the step itself does not. Beyond that, a huge
     /// TD error can overflow the product (infinite, or NaR in fixed point) where dividing first
     /// would not: the candidate then fails its health check, is not committed and raises
-    /// `*_CRITIC_REJECTED` (and `FIXED_SATURATED`); the weights stay as they were.
+    /// `*_CRITIC_REJECTED` (and `FIXED_NAR`); the weights stay as they were.
     #[inline]
     pub(crate) fn step(&self, rate_scale: T, td_error: T, norm2: T) -> T {
         let scaled = self.rate * rate_scale * td_error;

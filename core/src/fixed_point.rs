@@ -8,10 +8,10 @@
 //! NaR behaves like a float's NaN: every operation with a NaR operand gives NaR, every comparison
 //! with it is false, and [`Scalar::is_finite`] is false for it. So the
 //! core's existing checks handle it without a line of fixed-point-specific code in the learning
-//! loops: a saturated critic or actor update fails its health check and is not committed (the
-//! `*_REJECTED` flags), a saturated command is a `COMMAND_FAULT` and gets the safe command, and the
-//! controller raises [`Status::FIXED_SATURATED`](crate::Status::FIXED_SATURATED) on every tick
-//! in which a saturation occurred. Learned weights never hold a NaR.
+//! loops: a critic or actor update holding a NaR fails its health check and is not committed (the
+//! `*_REJECTED` flags), a NaR command is a `COMMAND_FAULT` and gets the safe command, and the
+//! controller raises [`Status::FIXED_NAR`](crate::Status::FIXED_NAR) on every tick in which a
+//! NaR occurred. Learned weights never hold a NaR.
 //!
 //! Why NaR and not clamping to `+-MAX`: a clamped intermediate is a wrong number that looks right
 //! (a clamped `1 + |phi|^2` gives a critic step that is too large, and the next tick computes
@@ -20,30 +20,13 @@
 //! do clamp finite values (a configured limit of 1e12 means "no limit" in I32F32), and turn NaN
 //! and infinities into NaR.
 //!
-//! # Formats, and the ranges they were chosen from
+//! # Formats
 //!
 //! One format for every quantity keeps the code free of conversions: [`Fix64`] = I32F32 (range
-//! +-2.1e9, resolution 2.3e-10). The largest magnitudes in f64 runs of the robust preset (measured
-//! by `tests/tests/fixed_point.rs`, which prints them and checks the head room; nominal /
-//! uncertain scenario):
-//!
-//! | quantity | nominal | uncertain |
-//! | --- | ---: | ---: |
-//! | tracking error (deg) | 45.8 | 60.8 |
-//! | states (SI; v_l dominates) | 40.0 | 40.0 |
-//! | command U_T | 64.6 | 94.6 |
-//! | tracker critic entries | 2.0 | 2.0 |
-//! | state critic entries (OTA2) | 5.0e3 | 1.6e3 |
-//! | tracker gains | 0.59 | 0.57 |
-//! | TD errors, tracker / state critic | 8.7 / 1.1e3 | 137 / 2.1e3 |
-//! | `|phi|^2` of the tracker's Algorithm 2 step | 3.1e4 | 1.5e6 |
-//! | smallest normalised step `0.1 / (1 + |phi|^2)` | 3.3e-6 | 6.8e-8 |
-//!
-//! Every quantity has a head room above 100 in I32F32, and the smallest step is 290 of its units.
-//! The exact state Q-function at Ts = 1 ms (entries up to 2.9e5, its largest term at the initial
-//! state 1.2e6) fits too; the `rls` preset's state covariance (1e10) does not. [`Fix32`] = I16F16
-//! (range 32768, resolution 1.5e-5) holds the signals but not `|phi|^2` of the uncertain transient,
-//! and rounds the smallest steps to zero.
+//! +-2.1e9, resolution 2.3e-10) carries every quantity of the paper's example with a head room
+//! above 100 (the ranges it was chosen from, measured by `tests/tests/fixed_point.rs`, are tabled
+//! with that plant's presets). [`Fix32`] = I16F16 (range 32768, resolution 1.5e-5) is too narrow
+//! for the squared norms of the normalised critic step and rounds the smallest steps to zero.
 
 use core::cmp::Ordering;
 use core::fmt;
@@ -311,7 +294,7 @@ macro_rules! scalar_impl {
     ($fixed:ty, $name:literal, $bytes:literal, $tag:literal) => {
         impl Scalar for Fixed<$fixed> {
             const NAME: &'static str = $name;
-            const CAN_SATURATE: bool = true;
+            const CAN_BE_NAR: bool = true;
 
             #[inline]
             fn from_f64(x: f64) -> Self {
@@ -366,7 +349,7 @@ macro_rules! scalar_impl {
             }
 
             #[inline(always)]
-            fn is_saturated(self) -> bool {
+            fn is_nar(self) -> bool {
                 self.is_nar()
             }
         }
@@ -438,7 +421,7 @@ mod tests {
             assert!(nar.partial_cmp(&x).is_none() && x.partial_cmp(&nar).is_none() && nar != x);
         }
         assert!((-nar).is_nar() && Scalar::abs(nar).is_nar() && nar != nar);
-        assert!(!Scalar::is_finite(nar) && Scalar::is_saturated(nar));
+        assert!(!Scalar::is_finite(nar) && Scalar::is_nar(nar));
         assert!(Scalar::to_f64(nar).is_nan());
     }
 

@@ -19,7 +19,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::actor::LinearActor;
 use crate::critic::{Algorithm, CriticSettings, QuadraticCritic};
 use crate::linalg::{
-    all_finite, all_within, any_saturated, commit_if, commit_if_opaque, pick, stack, upper_within,
+    all_finite, all_within, any_nar, commit_if, commit_if_opaque, pick, stack, upper_within,
 };
 use crate::status::Status;
 
@@ -114,8 +114,9 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> 
         &self.critic
     }
 
-    /// The actor.
-    pub fn actor(&self) -> &LinearActor<T, M, S> {
+    /// The actor (its gain is public as [`crate::Controller::tracker_gain`] and
+    /// [`crate::Controller::optimizer_gain`]).
+    pub(crate) fn actor(&self) -> &LinearActor<T, M, S> {
         &self.actor
     }
 
@@ -208,13 +209,13 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> 
         status.set_if(flags.actor_rejected, enabled & guard_ok & !actor_healthy);
         status.set_if(flags.covariance_reset, commit_critic & covariance_reset);
         // Fixed point: a NaR anywhere in this step's candidates (they were refused above).
-        if T::CAN_SATURATE {
-            let saturated = step.td_error.is_saturated()
-                | any_saturated(&step.matrix)
-                | any_saturated(&covariance)
-                | any_saturated(&target)
-                | any_saturated(&new_gain);
-            status.set_if(Status::FIXED_SATURATED, saturated);
+        if T::CAN_BE_NAR {
+            let nar = step.td_error.is_nar()
+                | any_nar(&step.matrix)
+                | any_nar(&covariance)
+                | any_nar(&target)
+                | any_nar(&new_gain);
+            status.set_if(Status::FIXED_NAR, nar);
         }
         LearnOutcome { td_error: pick(enabled, step.td_error, T::zero()), status }
     }

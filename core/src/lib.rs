@@ -21,19 +21,24 @@
 //! ([`safety`], [`Status`]), and an update that fails its health check is never committed.
 //!
 //! ```
-//! use adaptrack::{presets, Algorithm, Mode, WingController};
+//! use adaptrack::presets::PlantSpec;
+//! use adaptrack::{Algorithm, Controller, Mode};
 //! use nalgebra::SVector;
 //!
-//! // The paper's wing, tracker plus optimizer, Algorithm 2, the robust preset, in f32.
-//! let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-//! let mut controller = WingController::<f32>::try_new(config)?;
-//! // Each 1 ms: measure X = [v_l, p, r, phi, psi] (SI, rad) and the roll reference (rad).
-//! let x = SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
-//! let report = controller.tick(&x, 0.1);
-//! let command = report.command[0]; // U_T for the control bar
+//! // A plant of two states [position, velocity] and one command, the position tracked:
+//! // tracker plus optimizer, Algorithm 2, the robust preset with unit weights, in f32.
+//! let plant = PlantSpec::<f32, 2, 1, 3>::unit(0);
+//! let config = plant.robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+//! let mut controller = Controller::<f32, 2, 1, 3, 3, 0, 3, 4>::try_new(config)?; // validated once
+//! // Each sample: measure X (the plant's units) and the reference for the tracked state.
+//! let report = controller.tick(&SVector::from([0.5, 0.0]), 1.0);
+//! let command = report.command[0]; // U_T for the actuator
 //! assert!(command.is_finite() && report.status.is_empty() == false); // first tick: no learning yet
 //! # Ok::<(), adaptrack::ConfigError>(())
 //! ```
+//!
+//! The crate knows no plant: sizes are const generics, weights and units come from the
+//! configuration (the paper's example plant has its model and presets in a crate of its own).
 //!
 //! Logging for the code that embeds the crate goes through the [`log`] shim (features `defmt` or
 //! `log`, at most one).
@@ -61,6 +66,9 @@ pub mod snapshot;
 pub mod status;
 pub mod tracker;
 
+#[cfg(test)]
+mod test_plant;
+
 pub use config::{ConfigError, ControllerConfig, Mode};
 pub use controller::{Controller, RateScale, TickReport};
 pub use critic::{Algorithm, Regressor};
@@ -68,9 +76,3 @@ pub use learner::{ActorStep, LearningSettings};
 pub use scalar::Scalar;
 pub use snapshot::{SnapshotError, SnapshotScalar};
 pub use status::Status;
-
-/// The controller for the paper's flexible wing: 5 states, 1 control, a 6 x 6 state critic,
-/// 3 error samples and a 4 x 4 tracker critic.
-pub type WingController<T> = Controller<T, 5, 1, 6, 3, 0, 3, 4>;
-
-pub use presets::WingConfig;

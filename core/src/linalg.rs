@@ -27,7 +27,12 @@ pub(crate) fn el<T: Scalar, const R: usize>(v: &SVector<T, R>, i: usize) -> T {
     v.get(i).copied().unwrap_or_else(T::zero)
 }
 
-/// Branch-free selection of a scalar: `a` if `cond`, else `b`.
+/// Selection: `a` if `cond`, else `b`. Both are computed before the call, so in the source the
+/// work does not depend on `cond`; the plain `if` is left to LLVM, which for scalars and small
+/// vectors emits a conditional select rather than a branch in the timing firmware (the timing
+/// tests, `tests/tests/timing_mcu.rs`, hold every run's spread of instructions to 5 %). Not a
+/// guarantee for every target or size: [`commit_if`] and [`commit_if_opaque`] are the selections
+/// written to stay branch-free.
 #[inline(always)]
 pub(crate) fn pick<T: Copy>(cond: bool, a: T, b: T) -> T {
     if cond { a } else { b }
@@ -103,8 +108,8 @@ pub(crate) fn commit_if_opaque<T: Scalar, const R: usize, const C: usize>(
 
 /// True if any entry is a fixed-point NaR (never, for floats: the fold then compiles to nothing).
 #[inline]
-pub(crate) fn any_saturated<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
-    entries(m).iter().fold(false, |any, x| any | x.is_saturated())
+pub(crate) fn any_nar<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
+    entries(m).iter().fold(false, |any, x| any | x.is_nar())
 }
 
 /// True if every entry has magnitude at most `limit` (false for NaN entries).

@@ -3,8 +3,7 @@
 //! minimum-energy path while the tracker follows the reference.
 //!
 //! Sizes are const generics: N measured states, M controls and D = N + M critic entries (the
-//! paper's 6 x 6 critic for the wing's 5 states and one control bar; up to 8 x 8 is supported and
-//! tested). The stage cost is the paper's `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
+//! paper's 6 x 6 critic for its 5 states and one control; up to 8 x 8 is supported and tested). The stage cost is the paper's `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
 
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
@@ -77,8 +76,9 @@ impl<T: Scalar, const N: usize, const M: usize, const D: usize, const WX: usize>
         &self.pair
     }
 
-    /// The current optimizer gain `Upsilon_a` (M x N).
-    pub fn gain(&self) -> &SMatrix<T, M, N> {
+    /// The current optimizer gain `Upsilon_a` (M x N); public as
+    /// [`crate::Controller::optimizer_gain`].
+    pub(crate) fn gain(&self) -> &SMatrix<T, M, N> {
         self.pair.actor().gain()
     }
 
@@ -102,13 +102,15 @@ mod tests {
 
     #[test]
     fn cost_by_hand() {
-        // Q = diag(0.0625, 25, 25, 100, 100), R = 907, X = [4, 0.2, 0, 0.1, 0], U = 0.01:
-        // X^T Q X = 1 + 1 + 0 + 1 + 0 = 3; U R U = 0.0907 -> cost = 1.54535.
-        let config =
-            crate::presets::wing_paper::<f64>(crate::Mode::TrackerAndOptimizer, crate::Algorithm::Direct)
+        // Q = diag(0.0625, 25), R = 907, X = [4, 0.2], U = 0.01:
+        // X^T Q X = 1 + 1 = 2; U R U = 0.0907 -> cost = 1.04535.
+        let mut config =
+            crate::test_plant::paper::<f64>(crate::Mode::TrackerAndOptimizer, crate::Algorithm::Direct)
                 .optimizer;
-        let x = SVector::<f64, 5>::from([4.0, 0.2, 0.0, 0.1, 0.0]);
+        config.state_weight = SMatrix::from_diagonal(&SVector::from([0.0625, 25.0]));
+        config.control_weight = SMatrix::from_element(907.0);
+        let x = SVector::<f64, 2>::from([4.0, 0.2]);
         let cost = config.stage_cost(&x, &SVector::<f64, 1>::new(0.01));
-        assert!((cost - 1.54535).abs() < 1e-12, "{cost}");
+        assert!((cost - 1.04535).abs() < 1e-12, "{cost}");
     }
 }

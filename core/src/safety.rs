@@ -58,9 +58,9 @@ pub struct CommandRange<T, const M: usize> {
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum LimitedLearning {
     /// Learn nothing from a transition that starts with a saturated or rate-limited command
-    /// (the default): such samples do not follow the linear policies the critics evaluate. In
-    /// host-sim's `saturation` fault (limit +-5) learning from them drove the tracker gain of STA1
-    /// to about -8e5 per degree and lost the roll; freezing keeps it near 0.33 and recovers.
+    /// (the default): such samples do not follow the linear policies the critics evaluate, and
+    /// learning from them can destroy a gain under a tight limit (docs/REPRODUCTION.md measures it on
+    /// the paper's example).
     Freeze,
     /// Learn from them, the critics seeing the command as applied (not as requested).
     LearnApplied,

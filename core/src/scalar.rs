@@ -65,15 +65,15 @@ pub trait Scalar:
     /// The largest finite value.
     fn max_finite() -> Self;
 
-    /// True for types whose arithmetic can give a NaR ([`Self::is_saturated`]); false for floats,
-    /// so that the saturation checks compile to nothing there.
-    const CAN_SATURATE: bool = false;
+    /// True for types whose arithmetic can give a NaR ([`Self::is_nar`]); false for floats,
+    /// so that the NaR checks compile to nothing there.
+    const CAN_BE_NAR: bool = false;
 
     /// True if the value is the result of an overflow or a division by zero in fixed-point
     /// arithmetic (NaR). Always false for floats, whose overflow gives an infinity that the
     /// finiteness checks report on their own.
     #[inline(always)]
-    fn is_saturated(self) -> bool {
+    fn is_nar(self) -> bool {
         false
     }
 
@@ -144,7 +144,7 @@ mod tests {
         assert_eq!(<f32 as Scalar>::NAME, "f32");
         assert_eq!(<f64 as Scalar>::NAME, "f64");
         assert!(!Scalar::is_finite(f64::NAN));
-        assert!(!Scalar::is_saturated(f64::INFINITY));
+        assert!(!Scalar::is_nar(f64::INFINITY));
         assert_eq!(<f64 as Scalar>::max_finite(), f64::MAX);
         assert_eq!(Scalar::to_f64(1.5f32), 1.5);
     }

@@ -23,17 +23,20 @@
 //! | L-4..L | CRC-32 (IEEE, as in zlib) of bytes 0..L-4 |
 //!
 //! ```
-//! use adaptrack::{presets, Algorithm, Mode, WingController};
+//! use adaptrack::presets::PlantSpec;
+//! use adaptrack::{Algorithm, Controller, Mode};
 //! use nalgebra::SVector;
 //!
-//! let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-//! let mut controller = WingController::<f32>::try_new(config).unwrap();
-//! controller.tick(&SVector::from([40.0, 1.6, 0.8, -0.8, 0.2]), 0.0);
+//! type Two = Controller<f32, 2, 1, 3, 3, 0, 3, 4>; // two states, one command
+//! let plant = PlantSpec::<f32, 2, 1, 3>::unit(0);
+//! let config = plant.robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+//! let mut controller = Two::try_new(config).unwrap();
+//! controller.tick(&SVector::from([0.5, 0.0]), 1.0);
 //!
-//! let mut image = [0u8; WingController::<f32>::SNAPSHOT_LEN];
+//! let mut image = [0u8; Two::SNAPSHOT_LEN];
 //! controller.snapshot(&mut image).unwrap();
 //!
-//! let mut rebooted = WingController::<f32>::try_new(config).unwrap();
+//! let mut rebooted = Two::try_new(config).unwrap();
 //! rebooted.restore(&image).unwrap();
 //! rebooted.restart(); // after a reboot: keep the weights, forget the stale transition
 //! assert_eq!(rebooted.tracker_gain(), controller.tracker_gain());
@@ -63,9 +66,12 @@ const MAGIC: [u8; 4] = *b"ADTK";
 const HEADER_LEN: usize = 36;
 const CRC_LEN: usize = 4;
 
+/// The widest [`SnapshotScalar`] a configuration hash takes (a wider one fails to compile).
+pub const MAX_SCALAR_BYTES: usize = 16;
+
 /// A scalar that can be written to and read from a snapshot.
 pub trait SnapshotScalar: Copy {
-    /// Bytes per value.
+    /// Bytes per value, at most [`MAX_SCALAR_BYTES`].
     const BYTES: usize;
     /// Tag identifying the type in a snapshot.
     const TAG: u8;
@@ -222,7 +228,9 @@ impl<T: SnapshotScalar> ConfigHasher<T> {
         self.bytes(&v.to_le_bytes());
     }
     pub(crate) fn scalar(&mut self, v: T) {
-        let mut buf = [0u8; 16];
+        // A wider scalar would not fit the buffer and hash nothing: refused at compile time.
+        const { assert!(T::BYTES <= MAX_SCALAR_BYTES, "SnapshotScalar::BYTES above MAX_SCALAR_BYTES") };
+        let mut buf = [0u8; MAX_SCALAR_BYTES];
         v.write_le(&mut buf);
         self.bytes(buf.get(..T::BYTES).unwrap_or(&[]));
     }
@@ -342,7 +350,8 @@ impl<
     pub const SNAPSHOT_SCALARS: usize =
         DE * DE + NS + WE * WE + NE + NC + DE + 2 + D * D + M * N + WX * WX + D + 2 + M + M + 1 + N + 1;
 
-    /// Length of a snapshot in bytes (for the wing in f32: 36 + 88 * 4 + 4 = 392 bytes).
+    /// Length of a snapshot in bytes: a 36-byte header, the scalars and a 4-byte CRC (for 5
+    /// states, 1 command, 3 errors in f32: 36 + 88 * 4 + 4 = 392 bytes).
     pub const SNAPSHOT_LEN: usize = HEADER_LEN + Self::SNAPSHOT_SCALARS * T::BYTES + CRC_LEN;
 
     /// The FNV-1a hash of the configuration (sizes, scalar type and every field) that a snapshot
@@ -569,19 +578,22 @@ fn hash_config<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::WingController;
-    use crate::presets::wing_robust;
+    use crate::test_plant::{TestController, TestRlsController, rls, robust, step, x0};
     use nalgebra::SVector;
 
-    fn trained() -> WingController<f64> {
-        let mut c =
-            WingController::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
-        let mut x = SVector::<f64, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
-        for k in 0..300 {
-            let r = c.tick(&x, 0.2 * (k as f64 * 1e-3).sin());
-            x[3] += 1e-3 * x[1];
-            x[1] += 3.6e-3 * r.command[0] - 0.02 * x[1];
+    /// A controller after `ticks` closed-loop ticks on the test plant.
+    fn run<C: FnMut(&SVector<f64, 2>, f64) -> f64>(ticks: usize, mut tick: C) -> SVector<f64, 2> {
+        let mut x = x0();
+        for k in 0..ticks {
+            let u = tick(&x, 0.2 * (k as f64 * 1e-2).sin());
+            x = step(&x, u);
         }
+        x
+    }
+
+    fn trained() -> TestController<f64> {
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        run(300, |x, r| c.tick(x, r).command[0]);
         c
     }
 
@@ -594,15 +606,15 @@ mod tests {
     #[test]
     fn round_trip_is_bit_exact_and_the_restored_controller_continues_identically() {
         let a = trained();
-        let mut image = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let mut image = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         a.snapshot(&mut image).unwrap();
-        let mut b = WingController::try_new(*a.config()).unwrap();
+        let mut b = TestController::try_new(*a.config()).unwrap();
         b.restore(&image).unwrap();
-        let mut again = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let mut again = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         b.snapshot(&mut again).unwrap();
         assert_eq!(image, again);
         let (mut a, mut b) = (a, b);
-        let x = SVector::<f64, 5>::from([38.0, 1.0, 0.5, -0.5, 0.25]);
+        let x = SVector::<f64, 2>::from([0.8, -0.1]);
         for k in 0..50 {
             let ra = a.tick(&x, 0.01 * k as f64);
             let rb = b.tick(&x, 0.01 * k as f64);
@@ -613,17 +625,17 @@ mod tests {
     #[test]
     fn every_single_bit_flip_is_rejected_and_leaves_the_controller_untouched() {
         let a = trained();
-        let mut image = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let mut image = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         a.snapshot(&mut image).unwrap();
-        let mut fresh = WingController::try_new(*a.config()).unwrap();
-        let mut before = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let mut fresh = TestController::try_new(*a.config()).unwrap();
+        let mut before = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         fresh.snapshot(&mut before).unwrap();
         for bit in 0..image.len() * 8 {
             let mut bad = image;
             bad[bit / 8] ^= 1 << (bit % 8);
             assert!(fresh.restore(&bad).is_err(), "bit {bit} flip accepted");
         }
-        let mut after = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let mut after = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         fresh.snapshot(&mut after).unwrap();
         assert_eq!(before, after);
     }
@@ -631,29 +643,27 @@ mod tests {
     #[test]
     fn snapshot_from_another_configuration_is_rejected() {
         let a = trained();
-        let mut image = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let mut image = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         a.snapshot(&mut image).unwrap();
         let mut other_config = *a.config();
         other_config.tracker.learning.critic.rate = 0.05;
-        let mut other = WingController::try_new(other_config).unwrap();
+        let mut other = TestController::try_new(other_config).unwrap();
         assert_eq!(other.restore(&image), Err(SnapshotError::ConfigurationMismatch));
-        let mut sta =
-            WingController::<f64>::try_new(wing_robust(Mode::TrackerOnly, Algorithm::Modified)).unwrap();
+        let mut sta = TestController::<f64>::try_new(robust(Mode::TrackerOnly, Algorithm::Modified)).unwrap();
         assert_eq!(sta.restore(&image), Err(SnapshotError::ConfigurationMismatch));
         // Another scalar type has another length.
         let mut f32c =
-            WingController::<f32>::try_new(wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified))
-                .unwrap();
+            TestController::<f32>::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
         assert!(matches!(f32c.restore(&image), Err(SnapshotError::WrongLength { .. })));
     }
 
     #[test]
     fn each_error_is_reported() {
         let a = trained();
-        let len = WingController::<f64>::SNAPSHOT_LEN;
-        let mut image = [0u8; WingController::<f64>::SNAPSHOT_LEN];
+        let len = TestController::<f64>::SNAPSHOT_LEN;
+        let mut image = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         a.snapshot(&mut image).unwrap();
-        let mut c = WingController::try_new(*a.config()).unwrap();
+        let mut c = TestController::try_new(*a.config()).unwrap();
         assert_eq!(
             c.restore(&image[..len - 1]),
             Err(SnapshotError::WrongLength { expected: len, got: len - 1 })
@@ -678,17 +688,11 @@ mod tests {
 
     #[test]
     fn rls_controller_round_trips_with_its_covariances_and_probes() {
-        use crate::presets::{WingRlsController, wing_rls};
-        let mut a = WingRlsController::<f64>::try_new(wing_rls(Mode::TrackerAndOptimizer)).unwrap();
-        let mut x = SVector::<f64, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
-        for k in 0..100 {
-            let r = a.tick(&x, 0.2 * (k as f64 * 1e-3).sin());
-            x[3] += 1e-3 * x[1];
-            x[1] += 3.6e-3 * r.command[0] - 0.02 * x[1];
-        }
-        let mut image = [0u8; WingRlsController::<f64>::SNAPSHOT_LEN];
+        let mut a = TestRlsController::<f64>::try_new(rls(Mode::TrackerAndOptimizer)).unwrap();
+        let x = run(100, |x, r| a.tick(x, r).command[0]);
+        let mut image = [0u8; TestRlsController::<f64>::SNAPSHOT_LEN];
         a.snapshot(&mut image).unwrap();
-        let mut b = WingRlsController::<f64>::try_new(*a.config()).unwrap();
+        let mut b = TestRlsController::<f64>::try_new(*a.config()).unwrap();
         b.restore(&image).unwrap();
         assert_eq!(b.optimizer().actor_critic().covariance(), a.optimizer().actor_critic().covariance());
         for k in 0..50 {
@@ -697,8 +701,28 @@ mod tests {
     }
 
     #[test]
-    fn wing_f32_snapshot_length() {
-        assert_eq!(WingController::<f32>::SNAPSHOT_SCALARS, 88);
-        assert_eq!(WingController::<f32>::SNAPSHOT_LEN, 392);
+    fn the_configuration_hash_covers_every_byte_of_a_scalar() {
+        fn hash<T: SnapshotScalar>(v: T) -> u32 {
+            let mut h = ConfigHasher::<T>::new();
+            h.scalar(v);
+            h.hash
+        }
+        // The lowest and the highest byte of each width.
+        assert_ne!(hash(1.0f64), hash(1.0f64 + f64::EPSILON));
+        assert_ne!(hash(1.0f64), hash(-1.0f64));
+        assert_ne!(hash(1.0f32), hash(1.0f32 + f32::EPSILON));
+        assert_ne!(hash(1.0f32), hash(-1.0f32));
+        let fix = crate::fixed_point::Fix64::from_f64;
+        assert_ne!(hash(fix(1.0)), hash(fix(1.0) + crate::fixed_point::Fix64::DELTA));
+        assert_ne!(hash(fix(1.0)), hash(fix(-1.0)));
+    }
+
+    #[test]
+    fn snapshot_length_by_hand() {
+        // Tracker: critic 16, gain 3, covariance 1, errors 3, last z 4, cost and amplitude 2;
+        // optimizer: critic 9, gain 2, covariance 1, last z 3, cost and amplitude 2; last command,
+        // held parts 2, reference 1, measurement 2.
+        assert_eq!(TestController::<f32>::SNAPSHOT_SCALARS, 29 + 17 + 1 + 2 + 1 + 2);
+        assert_eq!(TestController::<f32>::SNAPSHOT_LEN, 36 + 52 * 4 + 4);
     }
 }

@@ -41,9 +41,9 @@ flags! {
     NEUTRAL = 5, "neutral";
     /// No critic or actor was updated this tick (first tick, a fault this tick or the last).
     LEARNING_SKIPPED = 6, "learning-skipped";
-    /// The tracker critic's control block failed its guard (Pi_cc <= guard): actor step skipped.
+    /// The tracker critic's control block failed its guard (`H_cc <= guard`): actor step skipped.
     TRACKER_GUARD = 7, "tracker-guard";
-    /// The state critic's control block failed its guard (H_uu <= guard): actor step skipped.
+    /// The state critic's control block failed its guard (`H_cc <= guard`): actor step skipped.
     OPTIMIZER_GUARD = 8, "optimizer-guard";
     /// The tracker critic update was rejected (non-finite, beyond its limit, or its guard failed
     /// with rejection enabled); the last good critic was kept.
@@ -62,11 +62,11 @@ flags! {
     TRACKER_COVARIANCE_RESET = 15, "tracker-covariance-reset";
     /// The state critic's RLS covariance left its bounds and was reset to `P_0`.
     OPTIMIZER_COVARIANCE_RESET = 16, "optimizer-covariance-reset";
-    /// Fixed point only: an operation of this tick overflowed its format (or divided by zero) and
-    /// gave NaR (see [`crate::fixed_point`]); every result that depended on it was refused (a
-    /// critic or actor update, flagged `*_REJECTED`) or replaced (a command, `COMMAND_FAULT`).
-    /// Never set for floats.
-    FIXED_SATURATED = 17, "fixed-saturated";
+    /// Fixed point only (formerly `FIXED_SATURATED`, same bit): an operation of this tick
+    /// overflowed its format (or divided by zero) and gave NaR (see [`crate::fixed_point`]);
+    /// every result that depended on it was refused (a critic or actor update, flagged
+    /// `*_REJECTED`) or replaced (a command, `COMMAND_FAULT`). Never set for floats.
+    FIXED_NAR = 17, "fixed-nar";
     /// Q-learning LQT ([`crate::qlqt`]): an evaluation window ended and its greedy gain was
     /// adopted (it is on trial for the next window).
     GAIN_ADOPTED = 18, "gain-adopted";

@@ -17,10 +17,10 @@ use crate::probing::{Probe, ProbingConfig};
 /// Configuration of the tracker loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize> {
-    /// Index i of the tracked entry of the measurement X (the roll angle, 3, for the wing).
+    /// Index i of the tracked entry of the measurement X.
     pub tracked_state: usize,
     /// Scale on the tracking error, `e_k = scale (T_k - X_k[i])`: the tracking-error units per
-    /// unit of the measured state (180/pi, degrees per radian, for the wing: docs/DESIGN.md decision 1).
+    /// unit of the measured state (docs/DESIGN.md decision 1).
     pub error_scale: T,
     /// The error weight S (NE x NE, symmetric positive definite), per squared scaled error unit.
     pub error_weight: SMatrix<T, NE, NE>,
@@ -74,8 +74,8 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
         &self.pair
     }
 
-    /// The current tracker gain `Omega_a` (1 x NS).
-    pub fn gain(&self) -> &SMatrix<T, 1, NS> {
+    /// The current tracker gain `Omega_a` (1 x NS); public as [`crate::Controller::tracker_gain`].
+    pub(crate) fn gain(&self) -> &SMatrix<T, 1, NS> {
         self.pair.actor().gain()
     }
 
@@ -137,12 +137,12 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
 mod tests {
     use super::*;
     use crate::presets::robust_tracker_critic;
+    use crate::test_plant::robust;
     use nalgebra::{RowVector3, Vector3};
 
     #[test]
     fn error_memory_shifts_and_reseeds() {
-        let config =
-            crate::presets::wing_robust::<f64>(crate::Mode::TrackerOnly, crate::Algorithm::Modified).tracker;
+        let config = robust::<f64>(crate::Mode::TrackerOnly, crate::Algorithm::Modified).tracker;
         let mut tracker: Tracker<f64, 3, 0, 3, 4> = Tracker::new(&config);
         tracker.set_errors(Vector3::new(1.0, 2.0, 3.0));
         assert_eq!(tracker.errors_after(9.0, false), Vector3::new(9.0, 1.0, 2.0));
@@ -152,8 +152,9 @@ mod tests {
     #[test]
     fn cost_by_hand() {
         // S = 1e-4 I, M = 1e-4, E = [1, 2, 3], C = 4: 1/2 (1e-4 * 14 + 1e-4 * 16) = 1.5e-3.
-        let config =
-            crate::presets::wing_robust::<f64>(crate::Mode::TrackerOnly, crate::Algorithm::Modified).tracker;
+        let mut config = robust::<f64>(crate::Mode::TrackerOnly, crate::Algorithm::Modified).tracker;
+        config.error_weight = SMatrix::identity() * 1e-4;
+        config.command_weight = 1e-4;
         let cost = config.stage_cost(&Vector3::new(1.0, 2.0, 3.0), 4.0);
         assert!((cost - 1.5e-3).abs() < 1e-18);
     }

@@ -19,7 +19,8 @@
 pub mod markers;
 pub mod stress;
 
-use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status, TickReport, WingController, presets};
+use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status, TickReport};
+use flexwing::presets::{self, WingConfig, WingController};
 use nalgebra::SVector;
 
 /// Ticks of the nominal scenario: 10 s at 1 kHz, samples k = 0..=10 000.
@@ -36,7 +37,7 @@ pub struct RunResult {
     pub optimizer_gain: [f64; 5],
     /// RMS of the true roll error (f64 plant against the f64 reference), degrees.
     pub rms_error_deg: f64,
-    /// Ticks whose status had [`Status::FIXED_SATURATED`].
+    /// Ticks whose status had [`Status::FIXED_NAR`].
     pub saturated_ticks: u32,
     /// Ticks whose status had a fault flag.
     pub fault_ticks: u32,
@@ -44,7 +45,7 @@ pub struct RunResult {
 
 /// The robust preset for `mode` with Algorithm 2, built in f64 and converted to `T` (as host-sim
 /// builds its fixed-point controllers).
-pub fn config<T: Scalar>(mode: Mode) -> adaptrack::WingConfig<T> {
+pub fn config<T: Scalar>(mode: Mode) -> WingConfig<T> {
     presets::wing_robust::<f64>(mode, Algorithm::Modified).cast::<T>()
 }
 
@@ -66,7 +67,7 @@ pub fn run<T: Scalar>(
         let x = SVector::<T, 5>::from_fn(|i, _| T::from_f64(state.get(i).copied().unwrap_or(0.0)));
         let report = tick(&mut controller, &x, T::from_f64(reference_rad));
         rms.push(flexwing::roll_error_deg(reference_rad, &state));
-        saturated_ticks += u32::from(report.status.contains(Status::FIXED_SATURATED));
+        saturated_ticks += u32::from(report.status.contains(Status::FIXED_NAR));
         fault_ticks += u32::from(report.status.is_fault());
         wing.step(report.command.get(0).copied().unwrap_or_else(T::zero).to_f64());
     }

@@ -47,12 +47,13 @@ mod firmware {
     use core::panic::PanicInfo;
 
     use adaptrack::fixed_point::Fix64;
-    use adaptrack::{Mode, Scalar, TickReport, WingController};
+    use adaptrack::{Mode, Scalar, TickReport};
     use adaptrack_fixed::markers::measured;
     use adaptrack_fixed::stress::{SEGMENT_TICKS, run_stress};
     use adaptrack_fixed::{NOMINAL_TICKS, RunResult, run};
     use cortex_m_rt::{ExceptionFrame, entry, exception};
     use cortex_m_semihosting::{debug, hio};
+    use flexwing::presets::WingController;
     use nalgebra::SVector;
 
     /// Empty regions measured first: the cost of the markers themselves, subtracted from the counts.

@@ -19,9 +19,8 @@
 //! measure the same thing.
 
 use adaptrack::safety::{ActuatorConfig, CommandRange};
-use adaptrack::{
-    Algorithm, ConfigError, Mode, Scalar, Status, TickReport, WingConfig, WingController, presets,
-};
+use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status, TickReport};
+use flexwing::presets::{self, WingConfig, WingController};
 use nalgebra::{SMatrix, SVector};
 
 pub use adaptrack_timing_scenario::{

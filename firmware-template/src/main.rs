@@ -27,7 +27,7 @@ mod firmware {
     use core::panic::PanicInfo;
     use core::sync::atomic::{AtomicBool, Ordering};
 
-    use adaptrack::{Algorithm, Mode, WingController, presets};
+    use adaptrack::{Algorithm, Mode};
     use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
     use adaptrack_firmware::store::WeightStore;
     use adaptrack_firmware::store::flash::FlashStore;
@@ -43,6 +43,7 @@ mod firmware {
     use critical_section::Mutex;
     #[cfg(feature = "defmt")]
     use defmt_rtt as _;
+    use flexwing::presets::{self, WingController};
 
     /// The SysTick clock: the processor clock of QEMU's mps2-an386 (25 MHz). On a real board it
     /// comes from the HAL's clock configuration.

@@ -145,7 +145,8 @@ impl<const N: usize> WeightStore for RamStore<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use adaptrack::{Algorithm, Mode, WingController, presets};
+    use adaptrack::{Algorithm, Mode};
+    use flexwing::presets::{self, WingController};
 
     #[test]
     fn too_large_is_reported() {
@@ -160,7 +161,7 @@ mod tests {
         const LEN: usize = WingController::<f32>::SNAPSHOT_LEN;
         let config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         let mut c = WingController::<f32>::try_new(config).unwrap();
-        let x = nalgebra::SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
+        let x = nalgebra::SVector::<f32, 5>::from(flexwing::X0_PAPER.map(|v| v as f32));
         for _ in 0..20 {
             c.tick(&x, 0.1);
         }

@@ -27,7 +27,8 @@
 //! an overrun count and the worst-case time used.
 //!
 //! ```
-//! use adaptrack::{presets, Algorithm, Mode, WingController};
+//! use adaptrack::{Algorithm, Mode};
+//! use flexwing::presets::{self, WingController};
 //! use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
 //! use adaptrack_firmware::task::ClosedLoop;
 //!
@@ -242,8 +243,9 @@ impl DeadlineMonitor {
 mod tests {
     use super::*;
     use crate::sim::{DegreesProfile, SimulatedWing};
-    use adaptrack::{Algorithm, Mode, WingController, presets};
+    use adaptrack::{Algorithm, Mode};
     use core::convert::Infallible;
+    use flexwing::presets::{self, WingController};
 
     fn controller() -> WingController<f32> {
         WingController::try_new(presets::wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap()

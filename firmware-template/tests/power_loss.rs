@@ -16,17 +16,18 @@
 // A test fails by panicking.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use adaptrack::{Algorithm, Mode, SnapshotError, WingController, presets};
+use adaptrack::{Algorithm, Mode, SnapshotError};
 use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
 use adaptrack_firmware::store::WeightStore;
 use adaptrack_firmware::store::flash::{FlashStore, FlashStoreError};
 use adaptrack_firmware::store::sim_flash::{SimFlash, SimFlashError, Torn};
 use adaptrack_firmware::task::WingLoop;
+use flexwing::presets::{self, WingConfig, WingController};
 
 const LEN: usize = WingController::<f32>::SNAPSHOT_LEN;
 type Image = [u8; LEN];
 
-fn config() -> adaptrack::WingConfig<f32> {
+fn config() -> WingConfig<f32> {
     presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified)
 }
 
@@ -291,7 +292,7 @@ fn a_record_of_another_configuration_is_refused_and_the_controller_untouched() {
     // The other configuration: the same wing with Algorithm 1 instead of 2.
     let other_config = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Direct);
     let mut other = WingController::<f32>::try_new(other_config).unwrap();
-    let x = nalgebra::SVector::<f32, 5>::from([40.0, 1.6, 0.8, -0.8, 0.2]);
+    let x = nalgebra::SVector::<f32, 5>::from(flexwing::X0_PAPER.map(|v| v as f32));
     for _ in 0..30 {
         other.tick(&x, 0.1);
     }

@@ -40,12 +40,9 @@
 
 pub mod markers;
 
-use adaptrack::presets::{self, WingRlsConfig, WingRlsController};
 use adaptrack::safety::{ActuatorConfig, CommandRange, SafetyConfig};
-use adaptrack::{
-    Algorithm, ConfigError, Controller, ControllerConfig, Mode, Status, TickReport, WingConfig,
-    WingController,
-};
+use adaptrack::{Algorithm, ConfigError, Controller, ControllerConfig, Mode, Status, TickReport};
+use flexwing::presets::{self, WingConfig, WingController, WingRlsConfig, WingRlsController};
 use nalgebra::{SMatrix, SVector};
 
 pub use adaptrack_timing_scenario::{
@@ -234,7 +231,7 @@ pub fn wing_config(run: Run, segment: Segment) -> WingConfig<f32> {
 }
 
 /// The wing's configuration for one segment of an `rls` run ([`Run::RlsSta`], [`Run::RlsOta`]):
-/// the `rls` preset (`presets::wing_rls`) in the run's mode, with the state critic's initial
+/// the `rls` preset (`flexwing::presets::wing_rls`) in the run's mode, with the state critic's initial
 /// covariance [`RLS_STATE_COVARIANCE`] and the state actor's gain bound [`RLS_STATE_GAIN_LIMIT`]
 /// (so that in `f32` its state critic learns at all), and the segment's limits and guards.
 pub fn rls_config(run: Run, segment: Segment) -> WingRlsConfig<f32> {

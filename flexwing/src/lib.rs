@@ -128,6 +128,9 @@ pub fn step(a: &[[f64; STATES]; STATES], b: &[f64; STATES], x: &[f64; STATES], u
 #[cfg(feature = "learner")]
 pub mod learner;
 
+#[cfg(feature = "presets")]
+pub mod presets;
+
 /// Reference trajectories for the roll angle, in degrees (convert with [`RAD_PER_DEG`]).
 pub mod reference {
     /// The nominal scenario: two opposite turns, `phi_d(t) = 25 sin(2 pi t / 10)` degrees.

@@ -3,7 +3,8 @@
 //! bit for bit.
 #![no_main]
 
-use adaptrack::{Algorithm, Mode, WingController, presets};
+use adaptrack::{Algorithm, Mode};
+use flexwing::presets::{self, WingController};
 use libfuzzer_sys::fuzz_target;
 
 const LEN: usize = WingController::<f32>::SNAPSHOT_LEN;

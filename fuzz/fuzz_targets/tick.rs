@@ -5,7 +5,8 @@
 #![no_main]
 
 use adaptrack::safety::CommandRange;
-use adaptrack::{Algorithm, Mode, RateScale, WingController, presets};
+use adaptrack::{Algorithm, Mode, RateScale};
+use flexwing::presets::{self, WingController};
 use libfuzzer_sys::fuzz_target;
 use nalgebra::SVector;
 

@@ -8,7 +8,8 @@
 //! variables `APPLIED`, `OPT_AMP`, `OPT_LIMIT`, `OPT_ACTOR`, `OPT_LAMBDA` change the optimizer.
 //! Prints the jtrk, NACI and last-5 s RMS (medians over the seeds), the bounded count and the
 //! final gains.
-use adaptrack::{Controller, ControllerConfig, Mode, presets};
+use adaptrack::{Controller, ControllerConfig, Mode};
+use flexwing::presets;
 use host_sim::metrics::summarize;
 use host_sim::policy::Policy;
 use host_sim::scenario::{ModeName, Precision, PresetName, ScenarioName};
@@ -55,7 +56,7 @@ fn tweak<const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
     }
     if a.len() > 7 {
         t.initial_gain[0] = a[7];
-        t.initial_critic = presets::robust_tracker_critic(&t.initial_gain);
+        t.initial_critic = adaptrack::presets::robust_tracker_critic(&t.initial_gain);
     }
     c
 }

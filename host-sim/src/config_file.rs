@@ -440,7 +440,8 @@ impl Overrides {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use adaptrack::{Algorithm, Mode, presets};
+    use adaptrack::{Algorithm, Mode};
+    use flexwing::presets;
 
     #[test]
     fn overrides_apply() {

@@ -11,8 +11,9 @@ use nalgebra::{DMatrix, SVector};
 use serde::Serialize;
 
 use adaptrack::qlqt::{LearnerConfig, PolicyGain, reference::ReferenceMemory};
-use adaptrack::{RateScale, Scalar, SnapshotScalar, WingController, presets};
+use adaptrack::{RateScale, Scalar, SnapshotScalar};
 pub use flexwing::learner::WingLearner;
+use flexwing::presets::{self, WingController};
 
 use crate::baselines::lqt::components;
 use crate::linalg::{dare, lqr_gain};

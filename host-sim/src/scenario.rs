@@ -91,7 +91,7 @@ pub enum PresetName {
     /// The paper as printed: identity critics, zero actors, rate 1e-4 not normalised.
     Paper,
     /// Beyond the paper: recursive-least-squares critics, a tracker state with past commands,
-    /// actors lagging toward the greedy gains, decaying probing noise (`adaptrack::presets::wing_rls`).
+    /// actors lagging toward the greedy gains, decaying probing noise (`flexwing::presets::wing_rls`).
     Rls,
 }
 

@@ -10,7 +10,8 @@ use nalgebra::{Complex, RealField};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use adaptrack::{ControllerConfig, RateScale, WingConfig, WingController, presets};
+use adaptrack::{ControllerConfig, RateScale};
+use flexwing::presets::{self, WingConfig, WingController};
 
 use crate::config_file::Overrides;
 use crate::faults::{FaultKind, FaultPlan, PLAUSIBLE_LOWER, PLAUSIBLE_REFERENCE, SATURATION_LIMIT};

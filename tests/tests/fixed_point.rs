@@ -12,7 +12,8 @@
 //!   `phi^T P phi` overflows on about one tick in five), while the RLS tracker fits.
 
 use adaptrack::fixed_point::{Fix32, Fix64};
-use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status, WingController, presets};
+use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status};
+use flexwing::presets::{self, WingController};
 use host_sim::metrics::summarize;
 use host_sim::scenario::{ModeName, Precision, PresetName, ScenarioName};
 use host_sim::sim::{Record, RunSpec, Trace, simulate, simulate_with};
@@ -29,7 +30,7 @@ fn rms(mode: ModeName, scenario: ScenarioName, trace: &Trace, precision: Precisi
 }
 
 fn saturated_ticks(trace: &Trace) -> usize {
-    trace.out.iter().filter(|o| o.status & Status::FIXED_SATURATED.bits() != 0).count()
+    trace.out.iter().filter(|o| o.status & Status::FIXED_NAR.bits() != 0).count()
 }
 
 /// Stated tolerance of the fixed-point RMS errors, relative to f64's.
@@ -250,7 +251,7 @@ fn the_exact_state_q_function_at_1_ms_fits_i32f32_but_not_i16f16() {
     assert!(WingController::<Fix32>::try_new(config_with(h).cast::<Fix32>()).is_err());
 }
 
-fn config_with(h: SMatrix<f64, 6, 6>) -> adaptrack::WingConfig<f64> {
+fn config_with(h: SMatrix<f64, 6, 6>) -> presets::WingConfig<f64> {
     let mut config = presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
     config.optimizer.initial_critic = h;
     config
@@ -276,7 +277,7 @@ fn an_rls_state_critic_overflows_i32f32_while_the_rls_tracker_fits() {
         let s64 = summarize(&t64, name, ScenarioName::Nominal, PresetName::Rls, Precision::F64, 0);
         let sfx = summarize(&tfx, name, ScenarioName::Nominal, PresetName::Rls, Precision::I32F32, 0);
         let (sat, refused, reset) = (
-            count(&tfx, Status::FIXED_SATURATED),
+            count(&tfx, Status::FIXED_NAR),
             count(&tfx, Status::OPTIMIZER_CRITIC_REJECTED),
             count(&tfx, Status::OPTIMIZER_COVARIANCE_RESET),
         );

@@ -1,5 +1,5 @@
 //! Overflow properties of the fixed-point controller (issue 9): inputs at the edges of I32F32's
-//! range produce the `FIXED_SATURATED` status, never a panic or a wrapped value.
+//! range produce the `FIXED_NAR` status, never a panic or a wrapped value.
 //!
 //! Each case warms an f64 and an I32F32 controller up on the same 50 ticks of the wing (they then
 //! agree to about 1e-6), then gives both the same edge tick: measurement entries and reference drawn
@@ -12,15 +12,16 @@
 //!   makes `|phi|^2` large and the normalised step small, which I32F32 rounds to about 1e-3: the
 //!   commands then differ by up to about 2e-4 relative);
 //! - whenever f64's result leaves I32F32's range (a command or error beyond 2.1e9), the fixed tick
-//!   reports `FIXED_SATURATED`;
-//! - every NaR in the fixed report comes with `FIXED_SATURATED` or an input fault, and the learned
+//!   reports `FIXED_NAR`;
+//! - every NaR in the fixed report comes with `FIXED_NAR` or an input fault, and the learned
 //!   weights never hold a NaR.
 //!
 //! A second property runs 20 arbitrary edge ticks in a row and checks the same invariants on every
 //! one. 256 and 64 cases.
 
 use adaptrack::fixed_point::Fix64;
-use adaptrack::{Algorithm, Mode, Scalar, Status, TickReport, WingController, presets};
+use adaptrack::{Algorithm, Mode, Scalar, Status, TickReport};
+use flexwing::presets::{self, WingController};
 use nalgebra::SVector;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -94,7 +95,7 @@ fn weights_are_real(c: &WingController<Fix64>) -> bool {
 /// The invariants every fixed-point tick keeps, whatever its input.
 fn check_tick(r: &TickReport<Fix64, 1>, c: &WingController<Fix64>) -> Result<(), TestCaseError> {
     prop_assert!(!r.command[0].is_nar(), "NaR command, status {}", r.status);
-    let excused = r.status.intersects(Status::FIXED_SATURATED | Status::FAULTS);
+    let excused = r.status.intersects(Status::FIXED_NAR | Status::FAULTS);
     for v in report_values(r) {
         prop_assert!(!v.is_nar() || excused, "NaR in the report without a flag: {}", r.status);
     }
@@ -120,7 +121,7 @@ proptest! {
         let ra = a.tick(&x64, r64);
         let rb = b.tick(&xf, rf);
         check_tick(&rb, &b)?;
-        let saturated = rb.status.contains(Status::FIXED_SATURATED);
+        let saturated = rb.status.contains(Status::FIXED_NAR);
         let max = Fix64::MAX.to_f64();
         let f64_out_of_range = ra.tracking_error.abs() > max
             || ra.tracker_command.abs() > max
@@ -160,14 +161,10 @@ fn a_roll_angle_at_the_formats_edge_saturates_and_gets_the_safe_command() {
     let (_, mut b, x) = warm_up(Mode::TrackerOnly);
     let held = *b.last_command();
     let mut edge = to_fixed(&x);
-    edge[presets::WING_ROLL_INDEX] = Fix64::MAX;
+    edge[flexwing::ROLL] = Fix64::MAX;
     let r = b.tick(&edge, Fix64::from_f64(0.1));
     // e = 57.3 (0.1 - MAX) overflows: NaR error, NaR command, safe command held.
-    assert!(
-        r.status.contains(Status::FIXED_SATURATED | Status::COMMAND_FAULT | Status::HOLDING),
-        "{}",
-        r.status
-    );
+    assert!(r.status.contains(Status::FIXED_NAR | Status::COMMAND_FAULT | Status::HOLDING), "{}", r.status);
     assert!(r.tracking_error.is_nar());
     assert_eq!(r.command, held);
     assert!(weights_are_real(&b));
@@ -177,6 +174,6 @@ fn a_roll_angle_at_the_formats_edge_saturates_and_gets_the_safe_command() {
     for _ in 0..4 {
         last = b.tick(&to_fixed(&x), Fix64::from_f64(0.1));
     }
-    assert!(!last.status.intersects(Status::FIXED_SATURATED | Status::FAULTS), "{}", last.status);
+    assert!(!last.status.intersects(Status::FIXED_NAR | Status::FAULTS), "{}", last.status);
     assert!(!last.command[0].is_nar());
 }

@@ -1,6 +1,7 @@
 //! f32 and f64 instances of the same controller on the same plant agree to within f32 rounding.
 
-use adaptrack::{Algorithm, Mode, WingController, presets};
+use adaptrack::{Algorithm, Mode};
+use flexwing::presets::{self, WingController};
 use nalgebra::SVector;
 
 fn run<T: nalgebra::RealField + Copy + Into<f64>>(mode: Mode, algorithm: Algorithm) -> Vec<(f64, Vec<f64>)> {

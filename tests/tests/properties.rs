@@ -6,7 +6,8 @@
 //! in closed loop with recovery (each about 4,500 ticks).
 
 use adaptrack::safety::CommandRange;
-use adaptrack::{Algorithm, Controller, Mode, Status, WingConfig, WingController, presets};
+use adaptrack::{Algorithm, Controller, Mode, Status};
+use flexwing::presets::{self, WingConfig, WingController};
 use nalgebra::{RealField, SVector};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;

@@ -25,7 +25,8 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use adaptrack::{Algorithm, Mode, WingController, presets};
+use adaptrack::{Algorithm, Mode};
+use flexwing::presets::{self, WingController};
 use nalgebra::{RealField, SVector};
 
 /// Ticks per repetition (100 s of the 1 kHz loop).

@@ -255,7 +255,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
             }
             let n = el(&sf.neutral_command, 0);
             if n < lower || n > upper {
-                return Err(ConfigError::OutOfRange("safety.neutral_command (outside actuator.limits)"));
+                return Err(ConfigError::NeutralOutsideLimits("safety.neutral_command"));
             }
         }
         if let Some(rate) = &self.actuator.rate_limit {

@@ -12,7 +12,7 @@
 //! `s_{k+1} = T s_k + B_1 u_k`, and the discounted cost
 //! `sum_k gamma^k (S e_k^2 + M u_k^2 + S_i xi_k^2)`, `gamma = 1 - Ts / tau`, has a quadratic
 //! Q-function `Q(s, u) = z^T H z` over `z = [s; u]` (NZ = N + NR + NI + 1; 8 x 8 for the paper's
-//! wing with NR = 2). The optimal policy is `u = K s` with `K = -H_uu^{-1} H_us`: feedback on
+//! 5-state example with NR = 2). The optimal policy is `u = K s` with `K = -H_uu^{-1} H_us`: feedback on
 //! the state plus feedforward of the reference (the LQT gain).
 //!
 //! # How it learns (policy iteration, evaluated by least squares)
@@ -84,8 +84,8 @@ use reference::ReferenceMemory;
 use supervisor::Supervisor;
 
 /// The learner's type for N measured states, NR reference states and NI integral states, with
-/// the derived sizes computed: `learner_type!(f32, 5, 2, 0)` is the paper's wing with an 8 x 8
-/// critic. The arguments must be constants (literals or const items).
+/// the derived sizes computed: `learner_type!(f32, 5, 2, 0)` is 5 states and 2 reference states, an
+/// 8 x 8 critic. The arguments must be constants (literals or const items).
 #[macro_export]
 macro_rules! learner_type {
     ($t:ty, $n:expr, $nr:expr, $ni:expr) => {

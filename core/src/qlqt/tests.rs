@@ -283,6 +283,9 @@ fn builder_validation_names_the_field() {
     );
     let ok = b().command_limits(-2.0, 4.0).build().unwrap();
     assert_eq!(ok.safety.neutral_command[0], 1.0);
+    let mut outside = ok;
+    outside.safety.neutral_command[0] = 5.0;
+    assert_eq!(outside.validate(), Err(ConfigError::NeutralOutsideLimits("safety.neutral_command")));
     assert_eq!(ok.window_ticks(), 200);
     assert!((ok.discount() - 0.999).abs() < 1e-15);
 }

@@ -11,7 +11,7 @@
 //! | any | an input or command fault ([`Status::FAULTS`]), a safe command applied ([`Status::HOLDING`], [`Status::NEUTRAL`]) |
 //! | Algorithms 1 and 2 (value iteration; `paper`, `robust` presets) | a critic or actor update refused ([`Status::REJECTIONS`]), a critic guard failed ([`Status::TRACKER_GUARD`], [`Status::OPTIMIZER_GUARD`]: the greedy gain is undefined) |
 //! | RLS critics (`rls` preset) | the above, and a covariance reset ([`Status::TRACKER_COVARIANCE_RESET`], [`Status::OPTIMIZER_COVARIANCE_RESET`]: the estimate was thrown away) |
-//! | fixed point | the above, and an overflow ([`Status::FIXED_SATURATED`]) |
+//! | fixed point | the above, and an overflow ([`Status::FIXED_NAR`]) |
 //!
 //! Saturation and rate limiting (`SATURATED`, `RATE_LIMITED`) are normal operation and do not
 //! block; neither does `LEARNING_SKIPPED` alone (the first tick after a start or restart; the
@@ -61,7 +61,7 @@ impl SavePolicy {
             | Status::OPTIMIZER_GUARD.bits()
             | Status::TRACKER_COVARIANCE_RESET.bits()
             | Status::OPTIMIZER_COVARIANCE_RESET.bits()
-            | Status::FIXED_SATURATED.bits(),
+            | Status::FIXED_NAR.bits(),
     );
 
     /// A snapshot every `period_ticks` ticks at most, after `quiet_ticks` clean ticks, with the

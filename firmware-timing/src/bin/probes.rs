@@ -23,13 +23,14 @@ mod firmware {
 
     use adaptrack::actor::LinearActor;
     use adaptrack::critic::{CriticSettings, QuadraticCritic, quadratic_basis};
-    use adaptrack::presets::{self, WingRlsController};
-    use adaptrack::{Algorithm, Mode, WingController};
+    use adaptrack::presets::{rls_learning, robust_learning};
+    use adaptrack::{Algorithm, Mode};
     use adaptrack_timing::Plant as _;
     use adaptrack_timing::markers::measured;
     use adaptrack_timing::{RunController, WingPlant};
     use cortex_m_rt::{ExceptionFrame, entry, exception};
     use cortex_m_semihosting::{debug, hio};
+    use flexwing::presets::{self, WingController, WingRlsController};
     use nalgebra::{SMatrix, SVector};
 
     fn say(name: &str) {
@@ -118,9 +119,9 @@ mod firmware {
         say("empty");
         black_box(measured(0u32, |x| x));
 
-        let modified = presets::robust_learning::<f32>(Algorithm::Modified).critic;
-        let direct = presets::robust_learning::<f32>(Algorithm::Direct).critic;
-        let rls = presets::rls_learning::<f32>(0.9995, 1.0, 0.999, 0.1).critic;
+        let modified = robust_learning::<f32>(Algorithm::Modified).critic;
+        let direct = robust_learning::<f32>(Algorithm::Direct).critic;
+        let rls = rls_learning::<f32>(0.9995, 1.0, 0.999, 0.1).critic;
         critic_step::<4>(&modified, "critic_step/4/modified");
         critic_step::<6>(&modified, "critic_step/6/modified");
         critic_step::<8>(&modified, "critic_step/8/modified");

@@ -38,7 +38,7 @@ pub const SAVE_PERIOD_TICKS: u32 = 600 * adaptrack_firmware::TICK_HZ;
 #[rtic::app(device = stm32f4xx_hal::pac, peripherals = true)]
 mod app {
     use adaptrack::safety::CommandRange;
-    use adaptrack::{Algorithm, Mode, WingController, presets};
+    use adaptrack::{Algorithm, Mode};
     use adaptrack_firmware::TICK_HZ;
     use adaptrack_firmware::hal::actuator::BarLimits;
     use adaptrack_firmware::pwm::{DutySpan, PwmControlBar};
@@ -48,6 +48,7 @@ mod app {
     use adaptrack_firmware::store::{Error as _, WeightStore};
     use adaptrack_firmware::task::WingLoop;
     use cortex_m::peripheral::DWT;
+    use flexwing::presets::{self, WingController};
     use nalgebra::SVector;
     use stm32f4xx_hal::flash::{FlashExt, LockedFlash};
     use stm32f4xx_hal::gpio::{Output, PC1};
