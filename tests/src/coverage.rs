@@ -25,7 +25,7 @@ pub enum Path {
     Rejected,
     /// An input or command fault ([`Status::FAULTS`]).
     Fault,
-    /// Fixed point: an operation overflowed its format (`FIXED_SATURATED`).
+    /// Fixed point: an operation overflowed its format (`FIXED_NAR`).
     FixedSaturated,
     /// Q-learning LQT: a window's gain was adopted.
     Adopted,
@@ -73,7 +73,7 @@ impl Path {
             Path::Saturated => s.contains(Status::SATURATED),
             Path::Rejected => s.intersects(Status::REJECTIONS),
             Path::Fault => s.is_fault(),
-            Path::FixedSaturated => s.contains(Status::FIXED_SATURATED),
+            Path::FixedSaturated => s.contains(Status::FIXED_NAR),
             Path::Adopted => s.contains(Status::GAIN_ADOPTED),
             Path::Refused => s.contains(Status::GAIN_REFUSED),
             Path::Reverted => s.contains(Status::GAIN_REVERTED),

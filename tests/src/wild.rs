@@ -11,8 +11,9 @@
 
 use adaptrack::qlqt::PolicyGain;
 use adaptrack::safety::{CommandRange, LimitedLearning};
-use adaptrack::{Algorithm, Mode, Scalar, Status, WingController, presets};
+use adaptrack::{Algorithm, Mode, Scalar, Status};
 use flexwing::learner::WingLearner;
+use flexwing::presets::{self, WingController};
 use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 

@@ -20,11 +20,12 @@
 //! Every case is drawn from a fixed seed.
 
 use adaptrack::safety::CommandRange;
-use adaptrack::{Algorithm, Controller, Mode, Status, WingConfig, WingController, presets};
+use adaptrack::{Algorithm, Controller, Mode, Status};
 use adaptrack_tests::coverage::{Coverage, Path, run_cases};
 use adaptrack_tests::wild::{
     CONTROLLER_MINIMUM, CONTROLLER_TICKS, controller_cases, controller_loop, learner_cases, learner_loop,
 };
+use flexwing::presets::{self, WingConfig, WingController};
 use nalgebra::{RealField, SVector};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
