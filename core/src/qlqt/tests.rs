@@ -279,6 +279,10 @@ fn builder_validation_names_the_field() {
     assert_eq!(b().weights(1.0, 0.0).build(), Err(ConfigError::OutOfRange("command_weight")));
     assert_eq!(b().horizon(0.005).build(), Err(ConfigError::OutOfRange("horizon (must exceed sample_time)")));
     assert!(matches!(b().window(0.1).build(), Err(ConfigError::OutOfRange(f)) if f.starts_with("window")));
+    let start_error =
+        Err(ConfigError::OutOfRange("horizon_start (must exceed sample_time, at most horizon)"));
+    assert_eq!(b().horizon(5.0).horizon_start(6.0).build(), start_error);
+    assert_eq!(b().horizon_start(0.01).build(), start_error);
     assert_eq!(b().command_limits(1.0, -1.0).build(), Err(ConfigError::InvalidRange("actuator.limits")));
     assert_eq!(
         b().probing(0.1, 0.2, 1).build(),
