@@ -436,6 +436,10 @@ pub trait RunController<const N: usize> {
 
     /// The state the tracker follows (where the fault schedule puts its infinity).
     fn tracked_state(&self) -> usize;
+
+    /// How many consecutive faulty ticks hold the last good command before the neutral one (the
+    /// configuration's `safety.hold_ticks`).
+    fn hold_ticks(&self) -> u32;
 }
 
 impl<
@@ -456,6 +460,10 @@ impl<
 
     fn tracked_state(&self) -> usize {
         self.config().tracker.tracked_state
+    }
+
+    fn hold_ticks(&self) -> u32 {
+        self.config().safety.hold_ticks
     }
 }
 
@@ -550,6 +558,10 @@ impl RunController<5> for QlqtLearner {
 
     fn tracked_state(&self) -> usize {
         self.config().tracked_state
+    }
+
+    fn hold_ticks(&self) -> u32 {
+        self.config().safety.hold_ticks
     }
 }
 
@@ -682,11 +694,75 @@ mod tests {
         assert!(adopted >= 3 && refused >= 3, "adopted {adopted}, refused {refused}");
     }
 
+    /// The longest run of consecutive ticks with a bad measurement in the schedule of a controller
+    /// tracking state `tracked`: `(first tick, length)`.
+    fn longest_measurement_burst(tracked: usize) -> (u32, u32) {
+        let bad = |k: u32| matches!(fault_at(k, tracked), Fault::Measurement { .. });
+        let (mut best, mut run) = ((0, 0), 0);
+        for k in 0..SEGMENT_TICKS {
+            run = if bad(k) { run + 1 } else { 0 };
+            if run > best.1 {
+                best = (k + 1 - run, run);
+            }
+        }
+        best
+    }
+
+    /// Checks that the schedule's longest burst of bad measurements outlasts the controller's
+    /// hold time and that the controller goes through it held, then neutral; returns problems.
+    struct BurstCheck {
+        name: String,
+        problems: Vec<String>,
+    }
+
+    impl SegmentVisitor for BurstCheck {
+        fn visit<const N: usize, C: RunController<N>, P: Plant<N>>(&mut self, mut c: C, mut plant: P) {
+            let (hold, (start, len)) = (c.hold_ticks(), longest_measurement_burst(c.tracked_state()));
+            let name = &self.name;
+            // A clean tick on each side (the fault count starts at 0 and is seen to end), inside
+            // the segment, and longer than the hold time so that the neutral command is reached.
+            if !(start > 0 && start + len < SEGMENT_TICKS) {
+                self.problems.push(format!("{name}: burst {start}+{len} not inside the segment"));
+                return;
+            }
+            if !(hold > 0 && len > hold) {
+                self.problems.push(format!("{name}: burst of {len} ticks, hold time {hold}: never neutral"));
+            }
+            let mut statuses = [Status::NONE; SEGMENT_TICKS as usize];
+            drive(&mut c, &mut plant, &mut |c, x, r| c.tick(x, r), &mut |k, r| {
+                statuses[k as usize] = r.status
+            });
+            let at = |k: u32| statuses[k as usize];
+            let (before, after) = (at(start - 1), at(start + len));
+            let safe_command = [Status::MEASUREMENT_FAULT, Status::HOLDING, Status::NEUTRAL];
+            if safe_command.iter().any(|f| before.contains(*f) || after.contains(*f)) {
+                self.problems.push(format!("{name}: faulty next to the burst: {before} / {after}"));
+            }
+            for j in 0..len {
+                let s = at(start + j);
+                let (want, not) = if j < hold {
+                    (Status::HOLDING, Status::NEUTRAL)
+                } else {
+                    (Status::NEUTRAL, Status::HOLDING)
+                };
+                if !s.contains(Status::MEASUREMENT_FAULT | want) || s.contains(not) {
+                    self.problems.push(format!("{name}: burst tick {j} (hold {hold}): {s}"));
+                }
+            }
+        }
+    }
+
     #[test]
-    fn fault_schedule() {
-        assert_eq!(fault_at(0, 3), Fault::None);
-        assert_eq!(fault_at(850, 3), Fault::Reference);
-        let burst = (0..SEGMENT_TICKS).filter(|k| (750..780).contains(k)).count();
-        assert_eq!(burst, 30);
+    fn the_nan_burst_outlasts_the_hold_time_so_every_segment_holds_then_goes_neutral() {
+        let mut problems = Vec::new();
+        for run in Run::ALL {
+            for segment in Segment::ALL {
+                let name = format!("{}/{}", run.label(), segment.label());
+                let mut check = BurstCheck { name, problems: Vec::new() };
+                with_segment(run, segment, &mut check).unwrap();
+                problems.append(&mut check.problems);
+            }
+        }
+        assert!(problems.is_empty(), "{}", problems.join("\n"));
     }
 }
