@@ -1,7 +1,8 @@
 //! The firmware binary for `thumbv7em-none-eabihf` (Cortex-M4F): the bare-metal half of the
 //! template. Everything board-independent is in the library (`adaptrack_firmware`); this file adds
-//! the reset entry, the 1 kHz SysTick task, deadline-overrun counting, logging, and the panic and
-//! fault handlers.
+//! the reset entry, the 1 kHz SysTick task, deadline-overrun counting (the SysTick period is the
+//! task's instruction budget, 1 ms at 168 MHz: see `PERIOD`), logging, and the panic and fault
+//! handlers.
 //!
 //! Out of the box it runs the nominal OTA2 scenario on QEMU's `mps2-an386` board, with the wing
 //! simulated on the MCU: 10 s of simulated time (10 001 ticks), then it prints the final gains,
@@ -34,8 +35,10 @@ mod firmware {
     use adaptrack_firmware::store::gate::{SaveGate, SavePolicy};
     use adaptrack_firmware::store::sim_flash::SimFlash;
     use adaptrack_firmware::summary::RunSummary;
-    use adaptrack_firmware::task::{DeadlineMonitor, WingLoop};
-    use adaptrack_firmware::{NOMINAL_TICKS, TICK_HZ};
+    use adaptrack_firmware::task::{DeadlineMonitor, WingLoop, period_for_budget};
+    use adaptrack_firmware::{
+        NOMINAL_TICKS, QEMU_ICOUNT_INSTRUCTIONS_PER_S, TASK_BUDGET_INSTRUCTIONS, TICK_HZ,
+    };
     use cortex_m::peripheral::syst::SystClkSource;
     use cortex_m::peripheral::{SCB, SYST};
     use cortex_m_rt::{ExceptionFrame, entry, exception};
@@ -48,8 +51,21 @@ mod firmware {
     /// comes from the HAL's clock configuration.
     const CORE_CLOCK_HZ: u32 = 25_000_000;
 
-    /// SysTick counts per tick (1 ms).
-    const PERIOD: u32 = CORE_CLOCK_HZ / TICK_HZ;
+    /// How fast the core executes: under the runner's `-icount shift=0` (`.cargo/config.toml`)
+    /// QEMU runs one instruction per nanosecond of virtual time, whatever the board's clock, so
+    /// `CORE_CLOCK_HZ / TICK_HZ` would give the task 1 000 000 instructions, about 50 times its
+    /// work. On a board: the core clock (about one instruction a cycle).
+    const INSTRUCTIONS_PER_S: u64 = QEMU_ICOUNT_INSTRUCTIONS_PER_S;
+
+    /// SysTick counts per tick: the time in which this core executes [`TASK_BUDGET_INSTRUCTIONS`]
+    /// (what a 168 MHz Cortex-M4F runs in 1 ms); under QEMU 168 000 ns of virtual time, 4 200
+    /// counts. The period is the deadline: a tick whose work exceeds the budget finds SysTick
+    /// pending at its end and is counted as an overrun. On a board at 168 MHz the same formula
+    /// gives `CORE_CLOCK_HZ / TICK_HZ`.
+    const PERIOD: u32 = match period_for_budget(TASK_BUDGET_INSTRUCTIONS, INSTRUCTIONS_PER_S, CORE_CLOCK_HZ) {
+        Some(period) => period,
+        None => panic!("the task's budget is no SysTick period at this clock"),
+    };
 
     /// Length of a snapshot of the wing controller (f32).
     const IMAGE_LEN: usize = WingController::<f32>::SNAPSHOT_LEN;
@@ -225,7 +241,8 @@ mod firmware {
                 .all(|(a, b)| a.to_bits() == b.to_bits())
     }
 
-    /// SysTick at 1 kHz from the processor clock, interrupt enabled.
+    /// SysTick from the processor clock, one interrupt every [`PERIOD`] counts (one tick of the
+    /// 1 kHz task at 168 MHz: see [`PERIOD`]), interrupt enabled.
     fn start_tick(syst: &mut SYST) {
         syst.set_clock_source(SystClkSource::Core);
         syst.set_reload(PERIOD - 1);

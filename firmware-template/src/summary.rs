@@ -62,7 +62,8 @@ pub struct RunSummary {
     pub rms_error_seen_deg: f64,
     /// Ticks run.
     pub ticks: u32,
-    /// Ticks that did not finish before the next period.
+    /// Ticks that did not finish before the next period (the firmware's period is the task's
+    /// budget: see `TASK_BUDGET_INSTRUCTIONS`).
     pub overruns: u32,
     /// Ticks on which the controller flagged a fault.
     pub fault_ticks: u32,
@@ -125,6 +126,7 @@ impl RunSummary {
         write_count_line(w, "fault_ticks", self.fault_ticks.into())?;
         write_count_line(w, "io_errors", self.io_errors.into())?;
         write_count_line(w, "period_counts", self.period_counts.into())?;
+        write_count_line(w, "timer_hz", self.timer_hz.into())?;
         write_count_line(w, "max_tick_counts", self.max_tick_counts.into())?;
         write_count_line(w, "mean_tick_counts", self.mean_tick_counts.into())?;
         write_count_line(w, "stack_bytes", self.stack_bytes.into())?;
@@ -179,6 +181,8 @@ mod tests {
             "optimizer_gain[4] 0 0x00000000",
             "rms_error_deg 2.5 ",
             "ticks 10001",
+            "period_counts 25000",
+            "timer_hz 25000000",
             "restore_check_ok 1",
         ] {
             assert!(out.contains(key), "{key:?} missing from\n{out}");

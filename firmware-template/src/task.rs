@@ -169,6 +169,29 @@ impl<const N: usize, const D: usize, const NE: usize, const NC: usize, const NS:
     }
 }
 
+/// The timer period, in counts of a `timer_hz` timer, in which a core executing
+/// `instructions_per_s` instructions a second runs `budget` instructions: `budget * timer_hz /
+/// instructions_per_s`, rounded down (a tick never gets more than its budget). `None` if that is
+/// 0 or more than SysTick's 24-bit reload allows (2^24 counts), or if `instructions_per_s` is 0.
+///
+/// Under QEMU's `-icount shift=0` (10^9 instructions a second) with the mps2-an386's 25 MHz
+/// SysTick, a 168 000-instruction budget (1 ms at 168 MHz) is 4 200 counts; on a 168 MHz board
+/// (about one instruction a cycle) it is 168 000 counts of the core clock, 1 ms.
+///
+/// ```
+/// use adaptrack_firmware::task::period_for_budget;
+/// assert_eq!(period_for_budget(168_000, 1_000_000_000, 25_000_000), Some(4_200));
+/// assert_eq!(period_for_budget(168_000, 168_000_000, 168_000_000), Some(168_000));
+/// assert_eq!(period_for_budget(10, 1_000_000_000, 25_000_000), None); // under one count
+/// ```
+pub const fn period_for_budget(budget: u32, instructions_per_s: u64, timer_hz: u32) -> Option<u32> {
+    if instructions_per_s == 0 {
+        return None;
+    }
+    let counts = budget as u64 * timer_hz as u64 / instructions_per_s;
+    if counts == 0 || counts > 1 << 24 { None } else { Some(counts as u32) }
+}
+
 /// Deadline bookkeeping for a periodic task driven by a down-counting timer such as SysTick.
 ///
 /// At the end of each tick the firmware reads the counter and whether the timer has expired
@@ -320,6 +343,19 @@ mod tests {
         assert!(outcome.report.command[0].is_finite());
         assert_eq!(*task.controller().tracker_gain(), gains);
         assert_eq!((task.stats().sensor_errors, task.stats().fault_ticks), (1, 1));
+    }
+
+    #[test]
+    fn the_period_is_the_budget_rounded_down_and_fits_systick() {
+        // 40 instructions a count: 4 200 counts is exactly 168 000 instructions; 39 over a
+        // multiple of 40 is rounded away (the tick gets less, never more).
+        assert_eq!(period_for_budget(168_039, 1_000_000_000, 25_000_000), Some(4_200));
+        assert_eq!(period_for_budget(40, 1_000_000_000, 25_000_000), Some(1));
+        assert_eq!(period_for_budget(39, 1_000_000_000, 25_000_000), None);
+        assert_eq!(period_for_budget(1 << 24, 1, 1), Some(1 << 24));
+        assert_eq!(period_for_budget((1 << 24) + 1, 1, 1), None);
+        assert_eq!(period_for_budget(u32::MAX, 1, u32::MAX), None); // no overflow in u64
+        assert_eq!(period_for_budget(168_000, 0, 25_000_000), None);
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! so "1 ms at 168 MHz" is 168 000 instructions.
 
 /// 1 ms at 168 MHz (a Cortex-M4F such as the STM32F407): every Cortex-M4F run's goal, and the
-/// firmware template's whole 1 kHz task's deadline.
+/// firmware template's whole 1 kHz task's deadline: its SysTick period under QEMU is this many
+/// instructions (`TASK_BUDGET_INSTRUCTIONS`), so each tick over it is an overrun.
 pub const M4F_1MS: u64 = 168_000;
 
 /// The paper's OTA2 controller (robust preset, `f32`) on the Cortex-M4F.

@@ -12,11 +12,13 @@
 //! reference's `sin`, the RMS's `sqrt`) comes from `libm` on both sides, so the bit patterns must
 //! match exactly. A mismatch is reported with its size in ulps and as a relative difference.
 //!
-//! Deadline: the firmware counts overruns of its SysTick period, 25 000 counts of QEMU's 25 MHz
-//! clock; under `-icount shift=0` (1 instruction = 1 ns) that period is 1 000 000 instructions,
-//! a 1 GHz core. So the test also holds the task's worst time (`max_tick_counts`: controller tick,
-//! simulated plant and logging, from the start of the period) to the tick budget of a real board:
-//! 1 ms at 168 MHz, [`M4F_1MS`] instructions, i.e. 4 200 SysTick counts ([`check_deadline`]).
+//! Deadline: the firmware's SysTick period is the task's budget, 1 ms of a 168 MHz Cortex-M4F,
+//! [`M4F_1MS`] instructions: under `-icount shift=0` (1 instruction = 1 ns) that is 168 us of
+//! virtual time, 4 200 counts of QEMU's 25 MHz SysTick. A tick that runs over the budget finds
+//! SysTick pending at its end and is counted in `overruns`, so `overruns 0` holds every one of
+//! the 10 001 ticks (controller tick, simulated plant and logging) to the budget. The test also
+//! checks that the period the firmware reports is that budget (so it cannot be loosened without
+//! failing here) and that the worst task (`max_tick_counts`) fits it ([`check_deadline`]).
 //!
 //! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/ci.sh` installs
 //! both). Fails with a clear message when QEMU is missing; `ADAPTRACK_SKIP_QEMU=1` skips it (with a
@@ -134,15 +136,26 @@ fn ulps_f64(a: f64, b: f64) -> u64 {
     u64::try_from(key(a).abs_diff(key(b))).unwrap_or(u64::MAX)
 }
 
-/// The deadline check: the task's worst time, `max_tick_counts` SysTick counts of a
-/// `period_counts`-count 1 ms period (so `1e6 / period_counts` instructions a count under
-/// `-icount shift=0`), within [`M4F_1MS`] instructions. Returns the worst in instructions.
-fn check_deadline(max_tick_counts: u64, period_counts: u64) -> Result<u64, String> {
-    if period_counts == 0 {
-        return Err("period_counts is 0".to_owned());
+/// Instructions per second of virtual time under the runner's `-icount shift=0`.
+const ICOUNT_INSTRUCTIONS_PER_S: u64 = 1_000_000_000;
+
+/// The deadline check, from the firmware's `period_counts`, `timer_hz` and `max_tick_counts`: its
+/// SysTick period (the deadline an overrun is counted against) must be [`M4F_1MS`] instructions
+/// exactly (`10^9 / timer_hz` instructions a count), and the worst task must fit it. Returns the
+/// worst task in instructions.
+fn check_deadline(max_tick_counts: u64, period_counts: u64, timer_hz: u64) -> Result<u64, String> {
+    if timer_hz == 0 || !ICOUNT_INSTRUCTIONS_PER_S.is_multiple_of(timer_hz) {
+        return Err(format!("timer_hz {timer_hz}: not a whole number of instructions a count"));
     }
-    // Instructions, rounded up: 1 ms of virtual time is 1 000 000 instructions.
-    let worst = (max_tick_counts * 1_000_000).div_ceil(period_counts);
+    let per_count = ICOUNT_INSTRUCTIONS_PER_S / timer_hz;
+    let deadline = period_counts * per_count;
+    if deadline != M4F_1MS {
+        return Err(format!(
+            "the firmware's deadline (its SysTick period) is {period_counts} counts, {deadline} instructions, \
+             not the tick budget of 1 ms at 168 MHz ({M4F_1MS} instructions)"
+        ));
+    }
+    let worst = max_tick_counts * per_count;
     if worst > M4F_1MS {
         return Err(format!(
             "the firmware's worst task took {max_tick_counts} of {period_counts} SysTick counts, {worst} \
@@ -155,12 +168,15 @@ fn check_deadline(max_tick_counts: u64, period_counts: u64) -> Result<u64, Strin
 #[test]
 fn the_deadline_check_fails_over_1_ms_at_168_mhz() {
     // 40 instructions a count: 4 200 counts is the budget exactly, 4 201 is over.
-    assert_eq!(check_deadline(519, 25_000), Ok(20_760));
-    assert_eq!(check_deadline(4_200, 25_000), Ok(168_000));
-    assert!(check_deadline(4_201, 25_000).unwrap_err().contains("over the tick budget"));
-    // Within the firmware's own 25 000-count period (no overrun) but over the budget.
-    assert!(check_deadline(24_000, 25_000).is_err());
-    assert!(check_deadline(1, 0).is_err());
+    assert_eq!(check_deadline(518, 4_200, 25_000_000), Ok(20_720));
+    assert_eq!(check_deadline(4_200, 4_200, 25_000_000), Ok(168_000));
+    assert!(check_deadline(4_201, 4_200, 25_000_000).unwrap_err().contains("over the tick budget"));
+    // A period other than the budget: the old 1 kHz period of the 25 MHz clock (1 000 000
+    // instructions), or one a count short.
+    assert!(check_deadline(518, 25_000, 25_000_000).unwrap_err().contains("not the tick budget"));
+    assert!(check_deadline(518, 4_199, 25_000_000).unwrap_err().contains("not the tick budget"));
+    assert!(check_deadline(1, 4_200, 0).is_err());
+    assert!(check_deadline(1, 4_200, 24_000_000).is_err());
 }
 
 #[test]
@@ -196,10 +212,18 @@ fn firmware_on_qemu_matches_the_host_bit_for_bit() {
         std::array::from_fn(|i| f32_value(&values, &format!("optimizer_gain[{i}]"), &stdout));
     let fw_rms = f64_value(&values, "rms_error_deg", &stdout);
     assert_eq!(count(&values, "ticks", &stdout), 10_001, "the firmware ran the wrong number of ticks");
-    assert_eq!(count(&values, "overruns", &stdout), 0, "deadline overruns on the emulated MCU:\n{stdout}");
-    let worst =
-        check_deadline(count(&values, "max_tick_counts", &stdout), count(&values, "period_counts", &stdout))
-            .unwrap_or_else(|e| panic!("{e}\n{stdout}"));
+    assert_eq!(
+        count(&values, "overruns", &stdout),
+        0,
+        "ticks over the budget of 1 ms at 168 MHz ({M4F_1MS} instructions, the firmware's SysTick period) \
+         on the emulated MCU:\n{stdout}"
+    );
+    let worst = check_deadline(
+        count(&values, "max_tick_counts", &stdout),
+        count(&values, "period_counts", &stdout),
+        count(&values, "timer_hz", &stdout),
+    )
+    .unwrap_or_else(|e| panic!("{e}\n{stdout}"));
     eprintln!("firmware_qemu: worst task {worst} instructions of the {M4F_1MS}-instruction deadline");
     assert_eq!(count(&values, "fault_ticks", &stdout), 0, "the controller flagged faults:\n{stdout}");
     // The weight store: a snapshot every second plus one on shutdown, and the last one restores.
