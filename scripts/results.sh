@@ -1,11 +1,85 @@
 #!/usr/bin/env bash
 # Regenerates every table and figure quoted in README.md and docs/REPRODUCTION.md: JSON and text
-# into out/results/, figures into docs/figures/. About a minute on two cores.
-# Usage: bash scripts/results.sh
+# into out/results/, figures into docs/figures/, and the tables between the markers
+# `<!-- results:NAME begin -->` / `<!-- results:NAME end -->` of README.md and docs/REPRODUCTION.md
+# (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on two cores.
+#
+# `--check` regenerates only the seeded runs behind the marked tables (the four plant files, compare
+# nominal and uncertain, reproduce nominal: a few seconds), rewrites copies of the two files and
+# fails with a diff when the committed ones differ. The 1000-seed sweep's blocks (`sweep`,
+# `compare-median`) are left out of the check (the sweep alone takes 10-15 s in release); add
+# `--sweep` to check them too. `--debug` uses the debug build (what `cargo test` builds, so CI
+# reuses it) instead of building host-sim in release; the results are the same to the bit.
+# Usage: bash scripts/results.sh [--check [--sweep] [--debug]]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build -q -p host-sim --release
-hs=target/release/host-sim
+
+check=0 sweep=0 profile=release
+for arg in "$@"; do
+  case "$arg" in
+    --check) check=1 ;;
+    --sweep) sweep=1 ;;
+    --debug) profile=debug ;;
+    *) echo "usage: bash scripts/results.sh [--check [--sweep] [--debug]]" >&2; exit 2 ;;
+  esac
+done
+if [ "$check" = 0 ] && { [ "$sweep" = 1 ] || [ "$profile" = debug ]; }; then
+  echo "--sweep and --debug go with --check" >&2; exit 2
+fi
+
+# Cargo puts the host workspace's builds in target/ (scripts/ci-lib.sh points CARGO_TARGET_DIR at
+# the inner workspaces' directory).
+unset CARGO_TARGET_DIR
+if [ "$profile" = release ]; then
+  cargo build -q -p host-sim --release --bins
+else
+  # The binaries `cargo test --workspace` builds (same features: no rebuild after the test build).
+  cargo test -q --workspace --no-run
+fi
+hs=target/$profile/host-sim
+tables=target/$profile/results-tables
+plants=(wing dc-motor-speed mass-spring-damper aircraft-pitch)
+docs=(README.md docs/REPRODUCTION.md)
+
+# The runs behind the marked tables (file names as results-tables reads them).
+table_runs() {
+  local r=$1
+  "$hs" reproduce --out "$r/reproduce_nominal" >"$r/reproduce_nominal.txt"
+  for scenario in nominal uncertain; do
+    "$hs" compare --scenario "$scenario" --json "$r/compare_robust_$scenario.json" >/dev/null
+  done
+  for p in "${plants[@]}"; do
+    "$hs" compare --plant "docs/plants/$p.toml" --json "$r/plant_$p.json" >/dev/null
+    "$hs" run --plant "docs/plants/$p.toml" --mode qlqt --out "$r/plant_${p}_qlqt" >/dev/null
+  done
+}
+
+if [ "$check" = 1 ]; then
+  tmp="$(mktemp -d)"
+  trap 'rm -rf "$tmp"' EXIT
+  table_runs "$tmp"
+  skip=(--skip sweep --skip compare-median)
+  note=" (not checked: the sweep's blocks; --sweep checks them)"
+  if [ "$sweep" = 1 ]; then
+    "$hs" sweep --seeds 1000 --mode sta1 --mode sta2 --mode ota1 --mode ota2 --mode lqt --mode pid \
+      --json "$tmp/sweep_robust_1000.json" >/dev/null
+    skip=()
+    note=""
+  fi
+  mkdir -p "$tmp/docs/docs"
+  for d in "${docs[@]}"; do cp "$d" "$tmp/docs/$d"; done
+  "$tables" "$tmp" "${docs[@]/#/$tmp/docs/}" "${skip[@]}"
+  status=0
+  for d in "${docs[@]}"; do diff -u "$d" "$tmp/docs/$d" || status=1; done
+  if [ "$status" != 0 ]; then
+    echo "the generated tables differ from the committed ones (above: committed, then fresh);" \
+      "bash scripts/results.sh rewrites them" >&2
+    exit 1
+  fi
+  echo "the generated tables of ${docs[*]} match a fresh run$note"
+  exit 0
+fi
+
 r=out/results
 f=docs/figures
 mkdir -p "$r" "$f"
@@ -49,4 +123,12 @@ cp out/uncertain/ota2/poles.png "$f/uncertain_ota2_poles.png"
 cp out/paper/roll.png "$f/paper_preset_roll.png"
 cp out/rls/ota2/actors.png "$f/rls_ota2_actors.png"
 cp out/fault-saturation/roll.png "$f/fault_saturation_roll.png"
-echo "results in $r, figures in $f"
+
+# The marked tables: the runs above give reproduce_nominal.txt, compare_robust_*.json and
+# sweep_robust_1000.json.
+for p in "${plants[@]}"; do
+  run "plant_${p}_compare" compare --plant "docs/plants/$p.toml" --json "$r/plant_$p.json"
+  run "plant_${p}_qlqt" run --plant "docs/plants/$p.toml" --mode qlqt --out "$r/plant_${p}_qlqt"
+done
+"$tables" "$r" "${docs[@]}"
+echo "results in $r, figures in $f, tables in ${docs[*]}"
