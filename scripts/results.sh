@@ -4,8 +4,8 @@
 # `<!-- results:NAME begin -->` / `<!-- results:NAME end -->` of README.md and docs/REPRODUCTION.md
 # (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on two cores.
 #
-# `--check` regenerates only the seeded runs behind the marked tables (the four plant files, compare
-# nominal and uncertain, reproduce nominal: a few seconds), rewrites copies of the two files and
+# `--check` regenerates only the seeded runs behind the marked tables (reproduce and compare on the
+# wing, the four faults, the four plant files: a few seconds), rewrites copies of the two files and
 # fails with a diff when the committed ones differ. The 1000-seed sweep's blocks (`sweep`,
 # `compare-median`) are left out of the check (the sweep alone takes 10-15 s in release); add
 # `--sweep` to check them too. `--debug` uses the debug build (what `cargo test` builds, so CI
@@ -51,6 +51,9 @@ table_runs() {
   for p in "${plants[@]}"; do
     "$hs" compare --plant "docs/plants/$p.toml" --json "$r/plant_$p.json" >/dev/null
     "$hs" run --plant "docs/plants/$p.toml" --mode qlqt --out "$r/plant_${p}_qlqt" >/dev/null
+  done
+  for fault in dropout stuck spike saturation; do
+    "$hs" run --mode ota2 --fault "$fault" --out "$r/fault_$fault" >/dev/null
   done
 }
 
@@ -124,11 +127,9 @@ cp out/paper/roll.png "$f/paper_preset_roll.png"
 cp out/rls/ota2/actors.png "$f/rls_ota2_actors.png"
 cp out/fault-saturation/roll.png "$f/fault_saturation_roll.png"
 
-# The marked tables: the runs above give reproduce_nominal.txt, compare_robust_*.json and
-# sweep_robust_1000.json.
-for p in "${plants[@]}"; do
-  run "plant_${p}_compare" compare --plant "docs/plants/$p.toml" --json "$r/plant_$p.json"
-  run "plant_${p}_qlqt" run --plant "docs/plants/$p.toml" --mode qlqt --out "$r/plant_${p}_qlqt"
-done
-"$tables" "$r" "${docs[@]}"
+# The marked tables: their runs again (a few seconds) into one folder, with the sweep above.
+mkdir -p "$r/tables"
+table_runs "$r/tables"
+cp "$r/sweep_robust_1000.json" "$r/tables/"
+"$tables" "$r/tables" "${docs[@]}"
 echo "results in $r, figures in $f, tables in ${docs[*]}"

@@ -353,6 +353,51 @@ fn plants(inp: &Inputs) -> Result<String> {
     Ok(s)
 }
 
+/// The injected faults of docs/REPRODUCTION.md's "Faults" table, with what each injects (the
+/// scenario's fault plan, host-sim/src/faults.rs).
+const FAULTS: [(&str, &str); 4] = [
+    ("dropout", "dropout (4 x 50 ms NaN on phi)"),
+    ("spike", "spike (10 outliers of +-10 rad)"),
+    ("stuck", "stuck (phi frozen 0.5 s)"),
+    ("saturation", "saturation (+-5, the transient asks for 30)"),
+];
+
+/// docs/REPRODUCTION.md, "Faults": `host-sim run --mode ota2 --fault KIND` (summary.json).
+fn faults(inp: &Inputs) -> Result<String> {
+    let mut s = String::from(
+        "| fault | corrupted samples | flagged | RMS during | RMS after | recovered |\n\
+         | --- | ---: | ---: | ---: | ---: | ---: |\n",
+    );
+    for (kind, label) in FAULTS {
+        let run = inp.json(&format!("fault_{kind}/summary.json"))?;
+        let f = &run["fault"];
+        ensure!(f["kind"] == kind && run["mode"] == "ota2", "fault_{kind}: unexpected run {}", short(f));
+        let injected = num(f, "injected_ticks")?;
+        let flagged = num(f, "ticks_in_fault")?;
+        let (corrupted, flagged) = if kind == "saturation" {
+            ensure!(
+                num(&run, "limited_ticks")? == injected,
+                "saturation: limited ticks differ from injected"
+            );
+            (format!("{injected} saturated"), String::new())
+        } else if flagged == 0.0 {
+            (format!("{injected}"), "0 (undetectable by range checks)".into())
+        } else {
+            (format!("{injected}"), format!("{flagged}"))
+        };
+        let recovery = num(f, "recovery_s")?;
+        s += &table_row(&[
+            label.into(),
+            corrupted,
+            flagged,
+            sig(num(f, "rms_during_deg")?, 3),
+            fixed(num(f, "rms_after_deg")?, 3),
+            if recovery == 0.0 { "at once".into() } else { format!("{} s", fixed(recovery, 2)) },
+        ]);
+    }
+    Ok(s.replace(" |  |", " | |"))
+}
+
 /// README.md, "Results": what `cargo run -p host-sim --release` prints (its table's rows, without
 /// the borders), from `host-sim reproduce`'s output as scripts/results.sh saves it.
 fn readme_reproduce(inp: &Inputs) -> Result<String> {
@@ -375,13 +420,14 @@ fn readme_reproduce(inp: &Inputs) -> Result<String> {
 
 type Generator = fn(&Inputs) -> Result<String>;
 
-const BLOCKS: [(&str, Generator); 7] = [
+const BLOCKS: [(&str, Generator); 8] = [
     ("readme-reproduce", readme_reproduce),
     ("control-laws", control_laws),
     ("tracking", tracking),
     ("sweep", sweep),
     ("compare", compare),
     ("compare-median", compare_median),
+    ("faults", faults),
     ("plants", plants),
 ];
 
