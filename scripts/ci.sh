@@ -53,6 +53,11 @@ unset CARGO_TARGET_DIR
 step "host tests (with the QEMU tests: host/firmware agreement, timing budgets and goals)"
 cargo test --workspace
 
+# The tables between results markers in README.md and docs/REPRODUCTION.md against a fresh seeded
+# run (the 1000-seed sweep included), with the debug binaries just built: no release build.
+step "generated tables (scripts/results.sh --check --sweep --debug)"
+bash scripts/results.sh --check --sweep --debug
+
 # The core for thumbv7em-none-eabihf with no default features, in release: firmware-timing/ builds
 # exactly that (it depends on adaptrack with `default-features = false` and no features, with the
 # same dependency versions as Cargo.lock), so it is not built a second time here.
