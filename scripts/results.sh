@@ -4,8 +4,8 @@
 # `<!-- results:NAME begin -->` / `<!-- results:NAME end -->` of README.md and docs/REPRODUCTION.md
 # (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on two cores.
 #
-# `--check` regenerates only the seeded runs behind the marked tables (reproduce and compare on the
-# wing, the four faults, the four plant files: a few seconds), rewrites copies of the two files and
+# `--check` regenerates only the seeded runs behind the marked tables (reproduce, compare and poles
+# on the wing, the four faults, the four plant files: a few seconds), rewrites copies of the two files and
 # fails with a diff when the committed ones differ. The 1000-seed sweep's blocks (`sweep`,
 # `compare-median`) are left out of the check (the sweep alone takes 10-15 s in release); add
 # `--sweep` to check them too. `--debug` uses the debug build (what `cargo test` builds, so CI
@@ -40,6 +40,9 @@ hs=target/$profile/host-sim
 tables=target/$profile/results-tables
 plants=(wing dc-motor-speed mass-spring-damper aircraft-pitch)
 docs=(README.md docs/REPRODUCTION.md)
+# The paper's printed optimizer gains (its table "Final control laws").
+paper_ota1=-0.0535,-0.0897,-0.1386,-0.3704,-0.3545
+paper_ota2=-0.0422,-0.1487,-0.3479,-0.4356,-0.1217
 
 # The runs behind the marked tables (file names as results-tables reads them).
 table_runs() {
@@ -48,6 +51,9 @@ table_runs() {
   for scenario in nominal uncertain; do
     "$hs" compare --scenario "$scenario" --json "$r/compare_robust_$scenario.json" >/dev/null
   done
+  "$hs" compare --preset rls --json "$r/compare_rls_nominal.json" >/dev/null
+  "$hs" poles "--gains=$paper_ota1" >"$r/poles_paper_ota1.txt"
+  "$hs" poles "--gains=$paper_ota2" >"$r/poles_paper_ota2.txt"
   for p in "${plants[@]}"; do
     "$hs" compare --plant "docs/plants/$p.toml" --json "$r/plant_$p.json" >/dev/null
     "$hs" run --plant "docs/plants/$p.toml" --mode qlqt --out "$r/plant_${p}_qlqt" >/dev/null
@@ -103,8 +109,8 @@ run sweep_rls_100 sweep --preset rls --seeds 100 --json "$r/sweep_rls_100.json"
 run regulator_rls regulator --preset rls --json "$r/regulator_rls.json"
 run regulator_robust regulator --preset robust --json "$r/regulator_robust.json"
 run tune tune
-run poles_paper_ota1 poles --gains=-0.0535,-0.0897,-0.1386,-0.3704,-0.3545
-run poles_paper_ota2 poles --gains=-0.0422,-0.1487,-0.3479,-0.4356,-0.1217
+run poles_paper_ota1 poles "--gains=$paper_ota1"
+run poles_paper_ota2 poles "--gains=$paper_ota2"
 for preset in robust rls; do
   for g in 0.5 2; do
     run "sensitivity_${preset}_g$g" compare --preset "$preset" --config "docs/configs/initial_gain_$g.toml" --json "$r/sensitivity_${preset}_g$g.json"

@@ -125,6 +125,79 @@ fn table_row(cells: &[String]) -> String {
     format!("| {} |\n", cells.join(" | "))
 }
 
+/// A pole as docs/REPRODUCTION.md writes it: 4 decimals, `0` for a pole at the origin.
+fn pole(x: &str) -> String {
+    if x == "-0.0000" || x == "0.0000" { "0".into() } else { x.into() }
+}
+
+/// The poles `host-sim poles` prints on its line starting with `which`, in the table's order
+/// (decreasing real part: the reverse of host-sim's).
+fn printed_poles(text: &str, which: &str) -> Result<String> {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(which))
+        .ok_or_else(|| anyhow!("no `{which}` line in host-sim poles' output"))?;
+    let (_, list) = line.split_once("): ").ok_or_else(|| anyhow!("unreadable poles line `{line}`"))?;
+    let mut poles: Vec<String> = list.trim().split(", ").map(pole).collect();
+    poles.reverse();
+    Ok(poles.join(", "))
+}
+
+/// A run's `closed_loop_poles` ([re, im] pairs) in the table's order, conjugate pairs as `a +- bi`.
+fn json_poles(v: &Value) -> Result<String> {
+    let mut poles: Vec<(f64, f64)> = v["closed_loop_poles"]
+        .as_array()
+        .ok_or_else(|| anyhow!("no closed_loop_poles in {}", short(v)))?
+        .iter()
+        .map(|p| Some((p.get(0)?.as_f64()?, p.get(1)?.as_f64()?)))
+        .collect::<Option<_>>()
+        .ok_or_else(|| anyhow!("unreadable closed_loop_poles"))?;
+    poles.sort_by(|a, b| b.0.total_cmp(&a.0));
+    Ok(poles
+        .iter()
+        .filter(|p| p.1 >= 0.0)
+        .map(
+            |&(re, im)| {
+                if im > 0.0 { format!("{} +- {}i", fixed(re, 4), fixed(im, 4)) } else { pole(&fixed(re, 4)) }
+            },
+        )
+        .collect::<Vec<_>>()
+        .join(", "))
+}
+
+/// docs/REPRODUCTION.md, "Closed-loop poles": `host-sim poles` with the paper's printed gains
+/// (scripts/results.sh's poles_paper_ota{1,2}.txt), the robust and rls runs of `compare`; the
+/// paper's column is quoted.
+fn poles(inp: &Inputs) -> Result<String> {
+    let ota1 = inp.text("poles_paper_ota1.txt")?;
+    let ota2 = inp.text("poles_paper_ota2.txt")?;
+    let open = printed_poles(&ota1, "open-loop")?;
+    ensure!(open == printed_poles(&ota2, "open-loop")?, "the two poles runs disagree on the open loop");
+    let robust = inp.compare("nominal")?;
+    for mode in ["ota1", "ota2"] {
+        ensure!(
+            gains(mode_row(&robust, mode)?, "optimizer_gains")? == "0",
+            "robust {mode}'s optimizer moved"
+        );
+    }
+    let rls = rows(&inp.json("compare_rls_nominal.json")?)?;
+    let mut s = String::from("| | paper | ours |\n| --- | --- | --- |\n");
+    s += &table_row(&["open loop".into(), "0, -0.2752 +- 0.8834i, -0.5088, -22.5902".into(), open]);
+    s += &table_row(&[
+        "paper's OTA1 gains, closed loop".into(),
+        "-0.0169 +- 0.9393i, -0.3771, -0.8736, -22.7489".into(),
+        printed_poles(&ota1, "closed-loop")?,
+    ]);
+    s += &table_row(&[
+        "paper's OTA2 gains, closed loop".into(),
+        "-0.0768 +- 0.9409i, -0.1152, -1.2600, -22.8079".into(),
+        printed_poles(&ota2, "closed-loop")?,
+    ]);
+    s += "| our OTA1/OTA2 (robust) | | = open loop (optimizer gain 0) |\n";
+    s += &table_row(&["our OTA2 (rls preset)".into(), String::new(), json_poles(mode_row(&rls, "ota2")?)?]);
+    Ok(s.replace(" |  |", " | |"))
+}
+
 /// docs/REPRODUCTION.md, "Final control laws": ours from `compare` (nominal); the paper's printed
 /// gains are quoted, not measured.
 fn control_laws(inp: &Inputs) -> Result<String> {
@@ -420,8 +493,9 @@ fn readme_reproduce(inp: &Inputs) -> Result<String> {
 
 type Generator = fn(&Inputs) -> Result<String>;
 
-const BLOCKS: [(&str, Generator); 8] = [
+const BLOCKS: [(&str, Generator); 9] = [
     ("readme-reproduce", readme_reproduce),
+    ("poles", poles),
     ("control-laws", control_laws),
     ("tracking", tracking),
     ("sweep", sweep),
