@@ -5,11 +5,12 @@
 # (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on two cores.
 #
 # `--check` regenerates only the seeded runs behind the marked tables (reproduce, compare and poles
-# on the wing, the four faults, the four plant files: a few seconds), rewrites copies of the two files and
-# fails with a diff when the committed ones differ. The 1000-seed sweep's blocks (`sweep`,
-# `compare-median`) are left out of the check (the sweep alone takes 10-15 s in release); add
-# `--sweep` to check them too. `--debug` uses the debug build (what `cargo test` builds, so CI
-# reuses it) instead of building host-sim in release; the results are the same to the bit.
+# on the wing, the four faults, the four plant files: a few seconds), rewrites copies of the two
+# files and fails with a diff when the committed ones differ. The 1000-seed sweep's blocks (`sweep`,
+# `compare-median`) are left out of the check (the sweep alone takes 10-15 s in release, 45 s of
+# CPU in debug); add `--sweep` to check them too. `--debug` uses the debug build (what `cargo test`
+# builds, so CI reuses it) instead of building host-sim in release; the results are the same to the
+# bit.
 # Usage: bash scripts/results.sh [--check [--sweep] [--debug]]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -43,6 +44,8 @@ docs=(README.md docs/REPRODUCTION.md)
 # The paper's printed optimizer gains (its table "Final control laws").
 paper_ota1=-0.0535,-0.0897,-0.1386,-0.3704,-0.3545
 paper_ota2=-0.0422,-0.1487,-0.3479,-0.4356,-0.1217
+# The 1000-seed sweep of the uncertain scenario (its JSON is sweep_robust_1000.json).
+sweep_1000=(sweep --seeds 1000 --mode sta1 --mode sta2 --mode ota1 --mode ota2 --mode lqt --mode pid)
 
 # The runs behind the marked tables (file names as results-tables reads them).
 table_runs() {
@@ -70,8 +73,7 @@ if [ "$check" = 1 ]; then
   skip=(--skip sweep --skip compare-median)
   note=" (not checked: the sweep's blocks; --sweep checks them)"
   if [ "$sweep" = 1 ]; then
-    "$hs" sweep --seeds 1000 --mode sta1 --mode sta2 --mode ota1 --mode ota2 --mode lqt --mode pid \
-      --json "$tmp/sweep_robust_1000.json" >/dev/null
+    "$hs" "${sweep_1000[@]}" --json "$tmp/sweep_robust_1000.json" >/dev/null
     skip=()
     note=""
   fi
@@ -104,7 +106,7 @@ for preset in robust rls; do
     run "compare_${preset}_${scenario}" compare --preset "$preset" --scenario "$scenario" --json "$r/compare_${preset}_${scenario}.json"
   done
 done
-run sweep_robust_1000 sweep --seeds 1000 --mode sta1 --mode sta2 --mode ota1 --mode ota2 --mode lqt --mode pid --json "$r/sweep_robust_1000.json"
+run sweep_robust_1000 "${sweep_1000[@]}" --json "$r/sweep_robust_1000.json"
 run sweep_rls_100 sweep --preset rls --seeds 100 --json "$r/sweep_rls_100.json"
 run regulator_rls regulator --preset rls --json "$r/regulator_rls.json"
 run regulator_robust regulator --preset robust --json "$r/regulator_robust.json"
