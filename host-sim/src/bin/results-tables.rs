@@ -608,3 +608,47 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn significant_digits_keep_trailing_zeros_and_carry() {
+        assert_eq!(sig(0.006590, 4), "0.006590");
+        assert_eq!(sig(0.0099996, 4), "0.01000");
+        assert_eq!(sig(122.9507, 3), "123");
+        assert_eq!(sig(2.2060, 3), "2.21");
+        assert_eq!(sig(195.0472, 3), "195");
+        assert_eq!(fixed(4.908483460017484, 3), "4.908");
+    }
+
+    #[test]
+    fn markers_are_whole_lines_with_one_name() {
+        assert_eq!(marker("<!-- results:sweep begin -->\n", "begin"), Some("sweep"));
+        assert_eq!(marker("<!-- results:sweep end -->", "end"), Some("sweep"));
+        assert_eq!(marker("<!-- results:sweep end -->", "begin"), None);
+        assert_eq!(marker("<!-- results: begin -->", "begin"), None);
+        assert_eq!(marker("text <!-- results:sweep begin -->", "begin"), None);
+    }
+
+    #[test]
+    fn a_skipped_block_is_kept_and_bad_markers_are_errors() {
+        let inp = Inputs { dir: PathBuf::from("/nonexistent") };
+        let skip: BTreeSet<String> = ["sweep".to_string()].into();
+        let text = "a\n<!-- results:sweep begin -->\nold\n<!-- results:sweep end -->\nb\n";
+        let (out, found) = rewrite(text, &inp, &skip, Path::new("x.md")).unwrap();
+        assert_eq!((out.as_str(), found), (text, vec!["sweep".to_string()]));
+        for bad in [
+            "<!-- results:sweep begin -->\nold\n",
+            "<!-- results:sweep begin -->\n<!-- results:plants end -->\n",
+            "<!-- results:nosuch begin -->\n<!-- results:nosuch end -->\n",
+            "x <!-- results:sweep end -->\n",
+        ] {
+            assert!(rewrite(bad, &inp, &skip, Path::new("x.md")).is_err(), "{bad:?}");
+        }
+        // Not skipped, the block needs its input, and says which.
+        let err = rewrite(text, &inp, &BTreeSet::new(), Path::new("x.md")).unwrap_err();
+        assert!(format!("{err:#}").contains("sweep_robust_1000.json"), "{err:#}");
+    }
+}
