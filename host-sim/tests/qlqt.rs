@@ -15,11 +15,12 @@ fn the_learner_alone_reaches_the_lqt_gain_within_ten_seconds() {
     let s = spec(ModeName::Qlqt);
     let trace = simulate(&s, Record::METRICS).unwrap();
     let q = report(&s, &trace).unwrap();
-    // Measured: converged from 7.0 s, gain error 1e-4, frozen policy 1.0000 x the LQT's.
+    // Measured: converged from 5.0 s (annealed from a 0.25 s horizon), gain error 3e-4, frozen
+    // policy 1.00001 x the LQT's.
     let converged = q.converged_s.expect("never within 5 % of the LQT gain");
     assert!(converged <= 8.0, "converged at {converged} s");
-    assert!(q.gain_error_rel.unwrap() < 2e-3, "{:?}", q.gain_error_rel);
-    assert!(q.frozen_jtrk_ratio.unwrap() < 1.002, "{:?}", q.frozen_jtrk_ratio);
+    assert!(q.gain_error_rel.unwrap() < 7e-4, "{:?}", q.gain_error_rel);
+    assert!(q.frozen_jtrk_ratio.unwrap() < 1.00003, "{:?}", q.frozen_jtrk_ratio);
     assert_eq!(q.reverted, 0);
 }
 
@@ -29,12 +30,12 @@ fn the_combined_mode_hands_over_once_converged_and_stays_bounded() {
     let trace = simulate(&s, Record::METRICS).unwrap();
     assert!(host_sim::metrics::bounded(&trace));
     let q = report(&s, &trace).unwrap();
-    // Measured: converged from 7.0 s (the tracker acts until then), gain error 3e-5.
+    // Measured: converged from 5.0 s (the tracker acts until then), gain error 3e-4.
     assert!(q.converged_s.unwrap() <= 8.0, "{:?}", q.converged_s);
-    // Its tracking cost is the paper's tracker's within 5 % (measured +2.6 %: the handover).
+    // Its tracking cost is the paper's tracker's within 0.5 % (measured +0.24 %: the handover).
     let sta2 = simulate(&spec(ModeName::Sta2), Record::METRICS).unwrap();
     let ratio = host_sim::metrics::jtrk(&trace) / host_sim::metrics::jtrk(&sta2);
-    assert!(ratio < 1.05, "combined / STA2 jtrk = {ratio}");
+    assert!(ratio < 1.005, "combined / STA2 jtrk = {ratio}");
 }
 
 #[test]

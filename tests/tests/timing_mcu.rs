@@ -56,7 +56,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 | 168 000 |
 /// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 | 168 000 |
 /// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 | 168 000 |
-/// | qlqt | 11 960 | 12 131 | 1.41 % | 12 374 | 15 000 |
+/// | qlqt | 11 973 | 12 177 | 1.68 % | 12 374 | 15 000 |
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
