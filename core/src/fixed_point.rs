@@ -466,6 +466,13 @@ mod tests {
         assert_eq!(Fix64::read_le(&buf[..7]), None);
     }
 
+    /// Operand bits: any pattern a third of the time (sums and differences in range half the
+    /// time, products almost never), magnitudes below 2^40 (products in range) and below 2^20
+    /// (fractions, products that round) the rest, so every branch of the exactness checks runs.
+    fn operand_bits() -> impl Strategy<Value = i64> {
+        prop_oneof![any::<i64>(), -(1i64 << 40)..(1i64 << 40), -(1i64 << 20)..(1i64 << 20)]
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 512, rng_seed: RngSeed::Fixed(6), .. ProptestConfig::default() })]
         /// The fixed-work division gives the `fixed` crate's result bit for bit (`F::MIN`, NaR,
@@ -492,7 +499,7 @@ mod tests {
         /// operand was NaR, or the divisor zero). Never a wrapped value. The reference is exact
         /// integer arithmetic on the bits (i128).
         #[test]
-        fn operations_are_exact_or_nar_never_wrapped(a in any::<i64>(), b in any::<i64>()) {
+        fn operations_are_exact_or_nar_never_wrapped(a in operand_bits(), b in operand_bits()) {
             let (x, y) = (Fixed(I32F32::from_bits(a)), Fixed(I32F32::from_bits(b)));
             let either_nar = x.is_nar() || y.is_nar();
             let (a, b) = (i128::from(a), i128::from(b));

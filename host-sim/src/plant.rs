@@ -294,15 +294,19 @@ mod tests {
     }
 
     #[test]
-    fn open_loop_poles_match_the_paper_table() {
+    fn open_loop_poles_are_those_of_the_printed_matrices_not_the_paper_table() {
         let poles = ContinuousWing::paper().poles();
         let has = |re: f64, im: f64, tol: f64| {
             poles.iter().any(|p| (p.re - re).abs() < tol && (p.im - im).abs() < tol)
         };
-        assert!(has(0.0, 0.0, 1e-6), "{poles:?}");
-        assert!(has(-0.27, 0.91, 0.03) && has(-0.27, -0.91, 0.03), "{poles:?}");
-        assert!(has(-0.50, 0.0, 0.03), "{poles:?}");
-        assert!(has(-22.6, 0.0, 0.1), "{poles:?}");
+        // The eigenvalues of the printed A (docs/REPRODUCTION.md), to 1e-4: 0,
+        // -0.27121 +- 0.90706i, -0.50107, -22.60958.
+        assert!(has(0.0, 0.0, 1e-9), "{poles:?}");
+        assert!(has(-0.27121, 0.90706, 1e-4) && has(-0.27121, -0.90706, 1e-4), "{poles:?}");
+        assert!(has(-0.50107, 0.0, 1e-4), "{poles:?}");
+        assert!(has(-22.60958, 0.0, 1e-4), "{poles:?}");
+        // The paper's table (-0.2752 +- 0.8834i, -0.5088, -22.5902) is not what its matrices give.
+        assert!(!has(-0.2752, 0.8834, 1e-3) && !has(-0.5088, 0.0, 1e-3) && !has(-22.5902, 0.0, 1e-3));
     }
 
     #[test]
