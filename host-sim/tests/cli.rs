@@ -297,6 +297,10 @@ fn bad_plant_files_get_one_line_and_exit_2() {
     );
     fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--precision", "i32f32"], "f64 or f32");
     fails(&["run", "--plant", "/nonexistent/p.toml", "--mode", "qlqt"], "p.toml");
+    fails_with_usage(
+        &["run", "--plant", &good, "--mode", "qlqt", "--duration", "0.001"],
+        "shorter than two samples",
+    );
     // The wing's own options conflict with a plant file.
     fails_with_usage(&["run", "--plant", &good, "--mode", "qlqt", "--scenario", "uncertain"], "--scenario");
 }

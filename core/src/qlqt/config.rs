@@ -138,7 +138,7 @@ fn positive<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
     if !x.is_finite() {
         Err(ConfigError::NonFinite(field))
     } else if x <= T::zero() {
-        Err(ConfigError::OutOfRange(field))
+        Err(ConfigError::NotPositive(field))
     } else {
         Ok(())
     }

@@ -269,14 +269,14 @@ fn builder_validation_names_the_field() {
     let b = || LearnerConfig::<f64, 2, 1, 0>::builder(0.01, 0);
     assert_eq!(
         LearnerConfig::<f64, 2, 1, 0>::builder(0.0, 0).build(),
-        Err(ConfigError::OutOfRange("sample_time"))
+        Err(ConfigError::NotPositive("sample_time"))
     );
     assert_eq!(
         LearnerConfig::<f64, 2, 1, 0>::builder(0.01, 2).build(),
         Err(ConfigError::OutOfRange("tracked_state"))
     );
     assert_eq!(b().state_scales([1.0, f64::NAN]).build(), Err(ConfigError::NonFinite("state_scale")));
-    assert_eq!(b().weights(1.0, 0.0).build(), Err(ConfigError::OutOfRange("command_weight")));
+    assert_eq!(b().weights(1.0, 0.0).build(), Err(ConfigError::NotPositive("command_weight")));
     assert_eq!(b().horizon(0.005).build(), Err(ConfigError::OutOfRange("horizon (must exceed sample_time)")));
     assert!(matches!(b().window(0.1).build(), Err(ConfigError::OutOfRange(f)) if f.starts_with("window")));
     let start_error =

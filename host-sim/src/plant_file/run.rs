@@ -36,6 +36,13 @@ impl PlantRun {
     /// The run of `spec` with the learner in f64, with an initial gain from the command line (if
     /// any).
     pub fn new(spec: PlantSpec, initial_gain: Option<&[f64]>) -> Result<Self> {
+        if spec.ticks() < 2 {
+            return Err(super::PlantFileError(format!(
+                "`duration` = {} s is shorter than two samples of `ts` = {} s",
+                spec.duration, spec.ts
+            ))
+            .into());
+        }
         let setup = setup(&spec, initial_gain)?;
         Ok(Self { spec, setup, precision: Precision::F64 })
     }
