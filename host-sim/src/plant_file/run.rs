@@ -325,12 +325,14 @@ pub fn run_mode(run: &PlantRun, mode: ModeName, seed: u64) -> Result<(PlantTrace
         ModeName::Lqt => {
             let (mut lqt, _) = lqt_policy(run)?;
             let trace = simulate(run, &mut lqt, false);
-            Ok((trace.clone(), summarize(run, mode, seed, &trace)))
+            let summary = summarize(run, mode, seed, &trace);
+            Ok((trace, summary))
         }
         ModeName::Pid => {
             let tuned = tuned_pid(run);
             let trace = simulate(run, &mut PlantPid::new(tuned.gains, &run.spec), false);
-            Ok((trace.clone(), summarize(run, mode, seed, &trace)))
+            let summary = summarize(run, mode, seed, &trace);
+            Ok((trace, summary))
         }
         other => bail!(
             "--mode {} is the paper's wing controller; with --plant use qlqt, lqt or pid",
