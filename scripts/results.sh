@@ -46,6 +46,10 @@ paper_ota1=-0.0535,-0.0897,-0.1386,-0.3704,-0.3545
 paper_ota2=-0.0422,-0.1487,-0.3479,-0.4356,-0.1217
 # The 1000-seed sweep of the uncertain scenario (its JSON is sweep_robust_1000.json).
 sweep_1000=(sweep --seeds 1000 --mode sta1 --mode sta2 --mode ota1 --mode ota2 --mode lqt --mode pid)
+qlqt_sweep_1000=(sweep --seeds 1000 --mode qlqt --mode qlqt-ota)
+rls_sweep_100=(sweep --preset rls --seeds 100)
+# As results-tables writes them (QLQT_INITIAL_GAINS), without the brackets.
+qlqt_initial_gains=(0,0,0,-20,0,20,0 0.2,-2,-1,-50,0,50,3)
 
 # The runs behind the marked tables (file names as results-tables reads them).
 table_runs() {
@@ -64,16 +68,46 @@ table_runs() {
   for fault in dropout stuck spike saturation; do
     "$hs" run --mode ota2 --fault "$fault" --out "$r/fault_$fault" >/dev/null
   done
+  # The rls preset's targets (docs/REPRODUCTION.md, "Beyond the paper").
+  for preset in robust rls; do
+    "$hs" regulator --preset "$preset" --json "$r/regulator_$preset.json" >/dev/null
+    for g in 0.5 2; do
+      "$hs" compare --preset "$preset" --config "docs/configs/initial_gain_$g.toml" \
+        --json "$r/sensitivity_${preset}_g$g.json" >/dev/null
+    done
+  done
+  # The Q-learning LQT's targets (docs/REPRODUCTION.md), nominal wing, seed 0.
+  "$hs" run --mode qlqt --out "$r/qlqt_10" >/dev/null
+  "$hs" run --mode qlqt --duration 30 --save "$r/qlqt.snapshot" --out "$r/qlqt_30" >/dev/null
+  "$hs" run --mode qlqt --duration 30 --restore "$r/qlqt.snapshot" --out "$r/qlqt_restored" >/dev/null
+  "$hs" run --mode qlqt --precision f32 --out "$r/qlqt_f32" >/dev/null
+  for d in 10 30; do
+    "$hs" run --mode qlqt-ota --duration "$d" --out "$r/qlqt_ota_$d" >/dev/null
+    "$hs" run --mode sta2 --duration "$d" --out "$r/sta2_$d" >/dev/null
+  done
+  "$hs" run --mode lqt --duration 30 --out "$r/lqt_30" >/dev/null
+  local i=0
+  for g in "${qlqt_initial_gains[@]}"; do
+    i=$((i + 1))
+    "$hs" run --mode qlqt "--initial-gain=$g" --out "$r/qlqt_gain_$i" >/dev/null
+  done
+  for change in b=0.5@5 a=1.5@5; do
+    for mode in qlqt qlqt-ota pid lqt; do
+      "$hs" run --mode "$mode" --duration 30 --change "$change" --out "$r/change_${change%%=*}_$mode" >/dev/null
+    done
+  done
 }
 
 if [ "$check" = 1 ]; then
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
   table_runs "$tmp"
-  skip=(--skip sweep --skip compare-median)
+  skip=(--skip sweep --skip compare-median --skip qlqt-sweep --skip rls-targets)
   note=" (not checked: the sweep's blocks; --sweep checks them)"
   if [ "$sweep" = 1 ]; then
     "$hs" "${sweep_1000[@]}" --json "$tmp/sweep_robust_1000.json" >/dev/null
+    "$hs" "${qlqt_sweep_1000[@]}" --json "$tmp/sweep_qlqt_1000.json" >/dev/null
+    "$hs" "${rls_sweep_100[@]}" --json "$tmp/sweep_rls_100.json" >/dev/null
     skip=()
     note=""
   fi
@@ -107,7 +141,8 @@ for preset in robust rls; do
   done
 done
 run sweep_robust_1000 "${sweep_1000[@]}" --json "$r/sweep_robust_1000.json"
-run sweep_rls_100 sweep --preset rls --seeds 100 --json "$r/sweep_rls_100.json"
+run sweep_qlqt_1000 "${qlqt_sweep_1000[@]}" --json "$r/sweep_qlqt_1000.json"
+run sweep_rls_100 "${rls_sweep_100[@]}" --json "$r/sweep_rls_100.json"
 run regulator_rls regulator --preset rls --json "$r/regulator_rls.json"
 run regulator_robust regulator --preset robust --json "$r/regulator_robust.json"
 run tune tune
@@ -138,6 +173,6 @@ cp out/fault-saturation/roll.png "$f/fault_saturation_roll.png"
 # The marked tables: their runs again (a few seconds) into one folder, with the sweep above.
 mkdir -p "$r/tables"
 table_runs "$r/tables"
-cp "$r/sweep_robust_1000.json" "$r/tables/"
+cp "$r/sweep_robust_1000.json" "$r/sweep_qlqt_1000.json" "$r/sweep_rls_100.json" "$r/tables/"
 "$tables" "$r/tables" "${docs[@]}"
 echo "results in $r, figures in $f, tables in ${docs[*]}"

@@ -491,9 +491,401 @@ fn readme_reproduce(inp: &Inputs) -> Result<String> {
     Ok(s)
 }
 
+/// `host-sim run --mode qlqt ...` summaries of docs/REPRODUCTION.md's Q-learning targets, by the
+/// folder scripts/results.sh writes each into.
+fn summary(inp: &Inputs, run: &str) -> Result<Value> {
+    inp.json(&format!("{run}/summary.json"))
+}
+
+/// `yes` or `no`.
+fn met(ok: bool) -> String {
+    if ok { "yes".into() } else { "no".into() }
+}
+
+/// A relative difference as a signed percentage, `+0.24 %`.
+fn percent_change(x: f64, of: f64) -> String {
+    format!("{:+.2} %", 100.0 * (x / of - 1.0))
+}
+
+/// The gain of a summary as numbers.
+fn gain_vector(v: &Value, key: &str) -> Result<Vec<f64>> {
+    v[key]
+        .as_array()
+        .ok_or_else(|| anyhow!("`{key}` is not an array in {}", short(v)))?
+        .iter()
+        .map(|x| x.as_f64().ok_or_else(|| anyhow!("`{key}` has a non-number")))
+        .collect()
+}
+
+/// `bounded`, or when the run was not, when it first left the bound.
+fn boundedness(v: &Value) -> Result<String> {
+    if v["bounded"] == true {
+        Ok("bounded".into())
+    } else {
+        Ok(format!("a state or the command beyond 1e3 at {} s", fixed(num(v, "first_unbounded_s")?, 1)))
+    }
+}
+
+/// The initial gains of the `--initial-gain` row (besides the zero gain), as scripts/results.sh
+/// passes them.
+const QLQT_INITIAL_GAINS: [&str; 2] = ["[0,0,0,-20,0,20,0]", "[0.2,-2,-1,-50,0,50,3]"];
+
+/// docs/REPRODUCTION.md, "A learner that converges": the targets measured on the nominal wing
+/// (seed 0), `host-sim run --mode qlqt|qlqt-ota|sta2|lqt|pid [--duration 30] [--precision f32]
+/// [--initial-gain ...] [--save F | --restore F] [--change ...]`.
+fn qlqt(inp: &Inputs) -> Result<String> {
+    let (q10, q30, f32_run) = (summary(inp, "qlqt_10")?, summary(inp, "qlqt_30")?, summary(inp, "qlqt_f32")?);
+    let (c10, c30) = (summary(inp, "qlqt_ota_10")?, summary(inp, "qlqt_ota_30")?);
+    let (sta10, sta30, lqt30) = (summary(inp, "sta2_10")?, summary(inp, "sta2_30")?, summary(inp, "lqt_30")?);
+    ensure!(f32_run["precision"] == "f32" && q30["ticks"] == 30001, "unexpected qlqt runs");
+    let mut s = String::from("| target | measured | met |\n| --- | --- | --- |\n");
+    let converged = num(&q10, "converged_s")?;
+    s += &table_row(&[
+        "nominal f64: `converged_s` <= 10".into(),
+        format!(
+            "{} s; gain error {:.0e} at 10 s, {:.0e} at 30 s",
+            fixed(converged, 1),
+            num(&q10, "gain_error_rel")?,
+            num(&q30, "gain_error_rel")?
+        ),
+        met(converged <= 10.0),
+    ]);
+    let f32_adopted = num(&f32_run, "adopted")?;
+    s += &table_row(&if f32_adopted == 0.0 {
+        ["nominal f32: `converged_s` <= 10".into(), "adopts no gain (see below)".into(), met(false)]
+    } else {
+        let c = f32_run["converged_s"].as_f64();
+        [
+            "nominal f32: `converged_s` <= 10".into(),
+            format!(
+                "{f32_adopted} gains adopted, `converged_s` {}",
+                c.map_or("none".into(), |c| fixed(c, 1))
+            ),
+            met(c.is_some_and(|c| c <= 10.0)),
+        ]
+    });
+    let (fr10, fr30) = (num(&q10, "frozen_jtrk_ratio")?, num(&q30, "frozen_jtrk_ratio")?);
+    s += &table_row(&[
+        "nominal `frozen_jtrk_ratio` <= 1.02".into(),
+        format!("{} (10 s), {} (30 s)", fixed(fr10, 5), fixed(fr30, 5)),
+        met(fr10.max(fr30) <= 1.02),
+    ]);
+    let rms = |v: &Value| num(v, "rms_error_last5s_deg");
+    let (rl, rc, rq) = (rms(&q30)?, rms(&c30)?, rms(&lqt30)?);
+    s += &table_row(&[
+        "last-5 s RMS <= 3 x the LQT's (30 s)".into(),
+        format!(
+            "learner {} deg, combined {} deg, LQT {} deg: {} x and {} x",
+            sig(rl, 3),
+            sig(rc, 3),
+            sig(rq, 3),
+            fixed(rl / rq, 0),
+            fixed(rc / rq, 0)
+        ),
+        met(rl.max(rc) <= 3.0 * rq),
+    ]);
+    s += &table_row(&[
+        "combined mode: converged".into(),
+        format!(
+            "`converged_s` {} s, gain error {:.0e} at 10 s; frozen ratio {}",
+            fixed(num(&c10, "converged_s")?, 1),
+            num(&c10, "gain_error_rel")?,
+            fixed(num(&c10, "frozen_jtrk_ratio")?, 5)
+        ),
+        "-".into(),
+    ]);
+    let (jc10, js10, jc30, js30) =
+        (num(&c10, "jtrk")?, num(&sta10, "jtrk")?, num(&c30, "jtrk")?, num(&sta30, "jtrk")?);
+    s += &table_row(&[
+        "combined, nominal 10 s: jtrk no worse than STA2's".into(),
+        format!(
+            "{} vs {} ({}); over 30 s {} vs {} ({})",
+            sig(jc10, 4),
+            sig(js10, 4),
+            percent_change(jc10, js10),
+            sig(jc30, 4),
+            sig(js30, 4),
+            percent_change(jc30, js30)
+        ),
+        met(jc10 <= js10),
+    ]);
+    let starts = [summary(inp, "qlqt_gain_1")?, summary(inp, "qlqt_gain_2")?];
+    let finals: Vec<Vec<f64>> = [&q10, &starts[0], &starts[1]]
+        .iter()
+        .map(|v| gain_vector(v, "policy_gain"))
+        .collect::<Result<_>>()?;
+    let norm = |g: &[f64]| g.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let mut spread = 0.0_f64;
+    for a in &finals {
+        for b in &finals {
+            let diff: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+            spread = spread.max(norm(&diff) / norm(b));
+        }
+    }
+    s += &table_row(&[
+        "three `--initial-gain` end within 5 %".into(),
+        format!(
+            "zero, `{}`, `{}`: final gains within {} % of each other; converged at {} / {} / {} s (a given gain starts at the full horizon: no annealing)",
+            QLQT_INITIAL_GAINS[0],
+            QLQT_INITIAL_GAINS[1],
+            sig(100.0 * spread, 1),
+            fixed(converged, 1),
+            fixed(num(&starts[0], "converged_s")?, 1),
+            fixed(num(&starts[1], "converged_s")?, 1)
+        ),
+        met(spread <= 0.05),
+    ]);
+    let restored = summary(inp, "qlqt_restored")?;
+    let ratio = num(&restored, "jtrk")? / num(&lqt30, "jtrk")?;
+    s += &table_row(&[
+        "nominal second run from `--restore`: jtrk <= 1.03 x LQT".into(),
+        format!(
+            "{} x over 30 s (`converged_s` {})",
+            fixed(ratio, 4),
+            fixed(num(&restored, "converged_s")?, 1)
+        ),
+        met(ratio <= 1.03),
+    ]);
+    for change in ["b=0.5@5", "a=1.5@5"] {
+        let key = &change[..1];
+        let run = |mode: &str| summary(inp, &format!("change_{key}_{mode}"));
+        let (alone, combined, pid, lqt) = (run("qlqt")?, run("qlqt-ota")?, run("pid")?, run("lqt")?);
+        let reconverged = |v: &Value| v["reconverged_s"].as_f64();
+        let ok = |v: &Value| v["bounded"] == true && reconverged(v).is_some_and(|r| r <= 10.0);
+        let describe = |v: &Value| -> Result<String> {
+            let reverts = num(v, "reverted")?;
+            Ok(format!(
+                "{}, reconverged {}{}, jtrk {}",
+                boundedness(v)?,
+                reconverged(v).map_or("never".into(), |r| format!("{} s", fixed(r, 1))),
+                match reverts as u64 {
+                    0 => String::new(),
+                    1 => " (one revert)".into(),
+                    n => format!(" ({n} reverts)"),
+                },
+                sig(num(v, "jtrk")?, 3)
+            ))
+        };
+        s += &table_row(&[
+            format!("`--change {change}`, 30 s: bounded, `reconverged_s` <= 10"),
+            format!(
+                "learner alone: {}; combined: {}; frozen PID {}, nominal-designed LQT {}",
+                describe(&alone)?,
+                describe(&combined)?,
+                sig(num(&pid, "jtrk")?, 3),
+                sig(num(&lqt, "jtrk")?, 3)
+            ),
+            match (ok(&alone), ok(&combined)) {
+                (true, true) => "yes".into(),
+                (false, true) => "combined yes, alone no".into(),
+                (true, false) => "alone yes, combined no".into(),
+                (false, false) => "no".into(),
+            },
+        ]);
+    }
+    Ok(s)
+}
+
+/// docs/REPRODUCTION.md, "A learner that converges": the uncertain scenario over 1000 seeds,
+/// `host-sim sweep --seeds 1000 --mode qlqt --mode qlqt-ota` beside the robust sweep's STA2, LQT
+/// and PID.
+fn qlqt_sweep(inp: &Inputs) -> Result<String> {
+    let sw = inp.json("sweep_qlqt_1000.json")?;
+    let robust = sweep_modes(&inp.sweep()?)?;
+    let modes = sweep_modes(&sw)?;
+    ensure!(sw["scenario"] == "uncertain" && sw["seeds"] == 1000, "unexpected qlqt sweep {}", short(&sw));
+    let median =
+        |rows: &[Value], mode: &str| -> Result<f64> { stat(mode_row(rows, mode)?, "jtrk", "median") };
+    let bounded = |mode: &str| -> Result<String> {
+        let b = num(mode_row(&modes, mode)?, "fraction_bounded")?;
+        Ok(if b == 1.0 { "100 %".into() } else { format!("{} %", fixed(100.0 * b, 1)) })
+    };
+    let (combined, sta2) = (median(&modes, "qlqt-ota")?, median(&robust, "sta2")?);
+    let mut s = String::from("| target (uncertain scenario) | measured | met |\n| --- | --- | --- |\n");
+    s += &table_row(&[
+        "combined, uncertain median (1000 seeds): no worse than STA2".into(),
+        format!(
+            "{} vs {} ({}); LQT {}, PID {}",
+            sig(combined, 4),
+            sig(sta2, 4),
+            percent_change(combined, sta2),
+            sig(median(&robust, "lqt")?, 4),
+            sig(median(&robust, "pid")?, 4)
+        ),
+        met(combined <= sta2),
+    ]);
+    let all = bounded("qlqt")? == "100 %" && bounded("qlqt-ota")? == "100 %";
+    s += &table_row(&[
+        "uncertain, 1000 seeds, 100 % bounded".into(),
+        format!(
+            "learner alone {} (but it adopts no gain there: jtrk median {}, see below); combined {}",
+            bounded("qlqt")?,
+            sig(median(&modes, "qlqt")?, 3),
+            bounded("qlqt-ota")?
+        ),
+        if all { "yes (alone: bounded, not learning)".into() } else { met(false) },
+    ]);
+    Ok(s)
+}
+
+/// The tracker's final tap sum (STA2) of a `host-sim compare` run.
+fn tap_sum(rows: &[Value]) -> Result<f64> {
+    Ok(gain_vector(mode_row(rows, "sta2")?, "tracker_gains")?.iter().sum())
+}
+
+/// The row "OTA beats STA on jtrk and NACI" of the rls targets: `(ota, sta)` pairs.
+fn ota_against_sta(
+    case: &str,
+    jtrk: (f64, f64),
+    naci: (f64, f64),
+    naci_decimals: usize,
+    command: &str,
+) -> String {
+    let ((jo, js), (no, ns)) = (jtrk, naci);
+    let by = |ota: f64, sta: f64| fixed(100.0 * (1.0 - ota / sta), 2);
+    table_row(&[
+        format!("OTA beats STA on jtrk and NACI, {case}"),
+        format!(
+            "jtrk {} vs {}, NACI {} vs {} (`{command}`)",
+            sig(jo, 4),
+            sig(js, 4),
+            fixed(no, naci_decimals),
+            fixed(ns, naci_decimals)
+        ),
+        if jo < js && no < ns {
+            format!("yes, by {}% and {}%", by(jo, js), by(no, ns))
+        } else {
+            format!("**no** (OTA {}% worse)", fixed(100.0 * (jo / js - 1.0).max(no / ns - 1.0), 1))
+        },
+    ])
+}
+
+/// docs/REPRODUCTION.md, "Beyond the paper", its targets: `host-sim regulator`, `compare` and
+/// `sweep --seeds 100` with the `rls` preset, beside `robust`, and `compare --config
+/// docs/configs/initial_gain_G.toml` for the sensitivity to the initial gain.
+fn rls_targets(inp: &Inputs) -> Result<String> {
+    let regulator = inp.json("regulator_rls.json")?;
+    let errors =
+        regulator["relative_error"].as_array().ok_or_else(|| anyhow!("regulator: no relative_error"))?;
+    let error_at = |t: f64| -> Result<String> {
+        errors
+            .iter()
+            .find(|e| e[0].as_f64() == Some(t))
+            .and_then(|e| e[1].as_f64())
+            .map(|e| format!("{}%", fixed(100.0 * e, 1)))
+            .ok_or_else(|| anyhow!("regulator: no error at {t} s"))
+    };
+    let within = regulator["within_10pct_from_s"].as_f64();
+    let robust_regulator = inp.json("regulator_robust.json")?;
+    let robust_final = robust_regulator["relative_error"]
+        .as_array()
+        .and_then(|e| e.last())
+        .and_then(|e| e[1].as_f64())
+        .ok_or_else(|| anyhow!("regulator_robust: no relative_error"))?;
+    let mut s = String::from("| target | measured | met? |\n| --- | --- | --- |\n");
+    s += &table_row(&[
+        "Regulator (tracker off, reference 0): learned gain within 10% of the discounted DARE gain within 10 s".into(),
+        format!(
+            "{} at 1 s, {} at 2 s, {} at 10 s; within 10% from {} on (`host-sim regulator --preset rls`). `robust`: {}% (gain stays 0)",
+            error_at(1.0)?,
+            error_at(2.0)?,
+            error_at(10.0)?,
+            within.map_or("never".into(), |t| format!("{} s", fixed(t, 2))),
+            fixed(100.0 * robust_final, 0)
+        ),
+        if within.is_some_and(|t| t <= 10.0) { "**yes**".into() } else { "**no**".into() },
+    ]);
+    let rls = rows(&inp.json("compare_rls_nominal.json")?)?;
+    let robust = inp.compare("nominal")?;
+    let (ota, sta) = (mode_row(&rls, "ota2")?, mode_row(&rls, "sta2")?);
+    s += &ota_against_sta(
+        "nominal",
+        (num(ota, "jtrk")?, num(sta, "jtrk")?),
+        (num(ota, "naci")?, num(sta, "naci")?),
+        4,
+        "host-sim compare --preset rls",
+    );
+    let sweep = inp.json("sweep_rls_100.json")?;
+    ensure!(sweep["preset"] == "rls" && sweep["seeds"] == 100, "unexpected rls sweep {}", short(&sweep));
+    let modes = sweep_modes(&sweep)?;
+    let median = |mode: &str, metric: &str| stat(mode_row(&modes, mode)?, metric, "median");
+    let js = median("sta2", "jtrk")?;
+    s += &ota_against_sta(
+        "uncertain median (100 seeds)",
+        (median("ota2", "jtrk")?, js),
+        (median("ota2", "naci")?, median("sta2", "naci")?),
+        3,
+        "host-sim sweep --preset rls --seeds 100",
+    );
+    let ratio = |rows: &[Value]| -> Result<f64> {
+        Ok(num(mode_row(rows, "sta2")?, "jtrk")? / num(mode_row(rows, "lqt")?, "jtrk")?)
+    };
+    let (r_rls, r_robust) = (ratio(&rls)?, ratio(&robust)?);
+    s += &table_row(&[
+        "Tracker jtrk within 1.05 x lqt, nominal".into(),
+        format!("{} (robust: {})", fixed(r_rls, 3), fixed(r_robust, 3)),
+        if r_rls <= 1.05 { "**yes**".into() } else { "**no**".into() },
+    ]);
+    let robust_sweep = sweep_modes(&inp.sweep()?)?;
+    let lqt = stat(mode_row(&robust_sweep, "lqt")?, "jtrk", "median")?;
+    let robust_sta2 = stat(mode_row(&robust_sweep, "sta2")?, "jtrk", "median")?;
+    s += &table_row(&[
+        "Tracker jtrk within 1.15 x lqt, uncertain median".into(),
+        format!(
+            "{} / {} = {} (robust: {})",
+            sig(js, 4),
+            sig(lqt, 4),
+            fixed(js / lqt, 3),
+            fixed(robust_sta2 / lqt, 3)
+        ),
+        if js / lqt <= 1.15 { "**yes**".into() } else { "**no**".into() },
+    ]);
+    let sums = |preset: &str, default: &[Value]| -> Result<Vec<f64>> {
+        Ok(vec![
+            tap_sum(&rows(&inp.json(&format!("sensitivity_{preset}_g0.5.json"))?)?)?,
+            tap_sum(default)?,
+            tap_sum(&rows(&inp.json(&format!("sensitivity_{preset}_g2.json"))?)?)?,
+        ])
+    };
+    let (t_rls, t_robust) = (sums("rls", &rls)?, sums("robust", &robust)?);
+    let show = |t: &[f64]| t.iter().map(|x| fixed(*x, 2)).collect::<Vec<_>>().join(" / ");
+    let spread =
+        t_rls.iter().copied().fold(f64::MIN, f64::max) / t_rls.iter().copied().fold(f64::MAX, f64::min);
+    s += &table_row(&[
+        "Tracker no longer strongly dependent on the initial gain g (final tap sums within 10 % of each other)".into(),
+        format!(
+            "final taps sum {} for g = 0.5 / 1 / 2 (robust: {}) (`--config docs/configs/initial_gain_*.toml`)",
+            show(&t_rls),
+            show(&t_robust)
+        ),
+        if spread <= 1.1 { "**yes**".into() } else { "**no**".into() },
+    ]);
+    let learned = ["sta1", "sta2", "ota1", "ota2"];
+    let all_bounded =
+        learned.iter().map(|m| num(mode_row(&modes, m)?, "fraction_bounded")).collect::<Result<Vec<_>>>()?;
+    let worst = learned
+        .iter()
+        .map(|m| stat(mode_row(&modes, m)?, "rms_error_last5s_deg", "worst"))
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .fold(0.0, f64::max);
+    let fewest = all_bounded.iter().copied().fold(1.0, f64::min);
+    s += &table_row(&[
+        "Every mode bounded, uncertain".into(),
+        format!(
+            "{} of {} seeds, all four modes; worst last-5 s RMS {} deg",
+            (fewest * 100.0).round(),
+            sweep["seeds"],
+            fixed(worst, 2)
+        ),
+        met(fewest == 1.0),
+    ]);
+    Ok(s)
+}
+
 type Generator = fn(&Inputs) -> Result<String>;
 
-const BLOCKS: [(&str, Generator); 9] = [
+const BLOCKS: [(&str, Generator); 12] = [
     ("readme-reproduce", readme_reproduce),
     ("poles", poles),
     ("control-laws", control_laws),
@@ -503,6 +895,9 @@ const BLOCKS: [(&str, Generator); 9] = [
     ("compare-median", compare_median),
     ("faults", faults),
     ("plants", plants),
+    ("qlqt", qlqt),
+    ("qlqt-sweep", qlqt_sweep),
+    ("rls-targets", rls_targets),
 ];
 
 /// Rewrites every marked block of `text`; returns the new text and the names it found.
