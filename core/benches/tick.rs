@@ -54,7 +54,10 @@ fn wing_trajectory<
 
 /// The 8 x 8 instance: 7 states, 1 control, the wing's tracker on state 5 of a damped chain of
 /// integrators, identity weights and critic (as in firmware-timing's 8 x 8 run).
-type Chain<T> = ControllerConfig<T, 7, 1, 8, 3, 0, 3, 4>;
+type Chain<T> = adaptrack::controller_config_type!(T, 7, 1, 3, 0);
+
+/// The 8 x 8 instance's controller.
+type ChainController<T> = adaptrack::controller_type!(T, 7, 1, 3, 0);
 
 fn chain_config<T: RealField + Copy>() -> Chain<T> {
     let base = presets::wing_robust::<T>(Mode::TrackerAndOptimizer, Algorithm::Modified);
@@ -79,7 +82,7 @@ fn chain_config<T: RealField + Copy>() -> Chain<T> {
 }
 
 fn chain_trajectory<T: RealField + Copy>() -> Vec<(SVector<T, 7>, T)> {
-    let mut c = Controller::<T, 7, 1, 8, 3, 0, 3, 4>::try_new(chain_config::<T>()).expect("valid config");
+    let mut c = ChainController::<T>::try_new(chain_config::<T>()).expect("valid config");
     let mut x = SVector::<T, 7>::repeat(nalgebra::convert(0.1));
     let ts: T = nalgebra::convert(1e-3);
     let damping: T = nalgebra::convert(0.5);
@@ -153,11 +156,9 @@ fn rls_ticks(c: &mut Criterion) {
 }
 
 fn critic8x8_ticks(c: &mut Criterion) {
-    let controller =
-        Controller::<f32, 7, 1, 8, 3, 0, 3, 4>::try_new(chain_config::<f32>()).expect("valid config");
+    let controller = ChainController::<f32>::try_new(chain_config::<f32>()).expect("valid config");
     bench_ticks(c, "tick/critic8x8/f32", controller, &chain_trajectory::<f32>());
-    let controller =
-        Controller::<f64, 7, 1, 8, 3, 0, 3, 4>::try_new(chain_config::<f64>()).expect("valid config");
+    let controller = ChainController::<f64>::try_new(chain_config::<f64>()).expect("valid config");
     bench_ticks(c, "tick/critic8x8/f64", controller, &chain_trajectory::<f64>());
 }
 

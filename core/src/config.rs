@@ -248,9 +248,9 @@ impl<
     ///
     /// ```
     /// use adaptrack::presets::PlantSpec;
-    /// use adaptrack::{Algorithm, ConfigError, ControllerConfig, Mode};
+    /// use adaptrack::{Algorithm, ConfigError, Mode};
     /// let plant = PlantSpec::<f32, 2, 1, 3>::unit(0);
-    /// let mut config: ControllerConfig<f32, 2, 1, 3, 3, 0, 3, 4> =
+    /// let mut config: adaptrack::controller_config_type!(f32, 2, 1, 3, 0) =
     ///     plant.robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
     /// assert!(config.validate().is_ok());
     /// config.tracker.learning.critic.rate = 1.5;
@@ -510,10 +510,10 @@ impl<
     /// ```
     /// use adaptrack::fixed_point::Fix64;
     /// use adaptrack::presets::PlantSpec;
-    /// use adaptrack::{Algorithm, Controller, Mode};
+    /// use adaptrack::{Algorithm, Mode};
     /// let plant = PlantSpec::<f64, 2, 1, 3>::unit(0);
     /// let config = plant.robust(Mode::TrackerOnly, Algorithm::Modified).cast::<Fix64>();
-    /// assert!(Controller::<Fix64, 2, 1, 3, 3, 0, 3, 4>::try_new(config).is_ok());
+    /// assert!(<adaptrack::controller_type!(Fix64, 2, 1, 3, 0)>::try_new(config).is_ok());
     /// ```
     pub fn cast<U: Scalar>(&self) -> ControllerConfig<U, N, M, D, NE, NC, NS, DE> {
         ControllerConfig {
@@ -677,8 +677,7 @@ mod tests {
         let config = rls(Mode::TrackerAndOptimizer);
         assert!(TestRlsController::try_new(config).is_ok());
         // The same configuration without covariance storage (WX = WE = 1) is refused.
-        let plain: Result<crate::Controller<f64, 2, 1, 3, 2, 1, 3, 4>, _> =
-            crate::Controller::try_new(config);
+        let plain = <crate::controller_type!(f64, 2, 1, 2, 1)>::try_new(config);
         assert_eq!(plain.err(), Some(ConfigError::StorageMismatch("tracker.learning.critic.algorithm")));
         let mut bad = config;
         bad.optimizer.learning.critic.rls.forgetting = 1.5;

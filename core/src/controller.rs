@@ -89,7 +89,53 @@ const OPTIMIZER_FLAGS: LoopFlags = LoopFlags {
     covariance_reset: Status::OPTIMIZER_COVARIANCE_RESET,
 };
 
-/// The adaptive tracking controller (see the [module docs](self) for the tick).
+/// The controller's type for N states, M controls, NE error samples and NC past tracker commands,
+/// with the derived sizes computed: `controller_type!(f32, 5, 1, 3, 0)` is the paper's wing (a
+/// 6 x 6 state critic, a 4 x 4 tracker critic), `controller_type!(f32, 5, 1, 2, 1, rls)` a
+/// controller whose two critics learn by recursive least squares (covariances over their
+/// D (D + 1) / 2 weights). The arguments must be constants (literals or const items); code generic
+/// over the sizes writes [`Controller`]'s parameters instead.
+///
+/// ```
+/// use adaptrack::presets::PlantSpec;
+/// use adaptrack::{Algorithm, Mode};
+/// type TwoStates = adaptrack::controller_type!(f32, 2, 1, 3, 0);
+/// let config: adaptrack::controller_config_type!(f32, 2, 1, 3, 0) =
+///     PlantSpec::unit(0).robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+/// assert!(TwoStates::try_new(config).is_ok());
+/// ```
+#[macro_export]
+macro_rules! controller_type {
+    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr, rls) => {
+        $crate::Controller<
+            $t,
+            { $n },
+            { $m },
+            { $n + $m },
+            { $ne },
+            { $nc },
+            { $ne + $nc },
+            { $ne + $nc + 1 },
+            { ($n + $m) * ($n + $m + 1) / 2 },
+            { ($ne + $nc + 1) * ($ne + $nc + 2) / 2 },
+        >
+    };
+    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr) => {
+        $crate::Controller<$t, { $n }, { $m }, { $n + $m }, { $ne }, { $nc }, { $ne + $nc }, { $ne + $nc + 1 }>
+    };
+}
+
+/// The configuration's type of [`controller_type!`](crate::controller_type) for the same sizes:
+/// `controller_config_type!(f32, 5, 1, 3, 0)` configures `controller_type!(f32, 5, 1, 3, 0)`.
+#[macro_export]
+macro_rules! controller_config_type {
+    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr) => {
+        $crate::ControllerConfig<$t, { $n }, { $m }, { $n + $m }, { $ne }, { $nc }, { $ne + $nc }, { $ne + $nc + 1 }>
+    };
+}
+
+/// The adaptive tracking controller (see the [module docs](self) for the tick). Name its type with
+/// [`controller_type!`](crate::controller_type), which computes the derived sizes.
 ///
 /// Const generics: N states, M controls, D = N + M (state critic), NE error samples, NC past
 /// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic); WX and WE are

@@ -22,14 +22,14 @@
 //!
 //! ```
 //! use adaptrack::presets::PlantSpec;
-//! use adaptrack::{Algorithm, Controller, Mode};
+//! use adaptrack::{Algorithm, Mode};
 //! use nalgebra::SVector;
 //!
 //! // A plant of two states [position, velocity] and one command, the position tracked:
 //! // tracker plus optimizer, Algorithm 2, the robust preset with unit weights, in f32.
 //! let plant = PlantSpec::<f32, 2, 1, 3>::unit(0);
 //! let config = plant.robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
-//! let mut controller = Controller::<f32, 2, 1, 3, 3, 0, 3, 4>::try_new(config)?; // validated once
+//! let mut controller = <adaptrack::controller_type!(f32, 2, 1, 3, 0)>::try_new(config)?; // validated once
 //! // Each sample: measure X (the plant's units) and the reference for the tracked state.
 //! let report = controller.tick(&SVector::from([0.5, 0.0]), 1.0);
 //! let command = report.command[0]; // U_T for the actuator
@@ -37,8 +37,8 @@
 //! # Ok::<(), adaptrack::ConfigError>(())
 //! ```
 //!
-//! The crate knows no plant: sizes are const generics, weights and units come from the
-//! configuration (the paper's example plant has its model and presets in a crate of its own).
+//! The crate knows no plant: sizes are const generics ([`controller_type!`] names a controller's
+//! type from its independent sizes), weights and units come from the configuration (the paper's example plant has its model and presets in a crate of its own).
 //!
 //! Logging for the code that embeds the crate goes through the [`log`] shim (features `defmt` or
 //! `log`, at most one).

@@ -20,12 +20,12 @@
 //!
 //! ```
 //! use adaptrack::presets::PlantSpec;
-//! use adaptrack::{Algorithm, Controller, Mode};
+//! use adaptrack::{Algorithm, Mode};
 //! use nalgebra::SVector;
 //!
 //! // Two states [position, velocity], one command, the position tracked; unit weights.
 //! let config = PlantSpec::<f32, 2, 1, 3>::unit(0).robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
-//! let mut controller = Controller::<f32, 2, 1, 3, 3, 0, 3, 4>::try_new(config).unwrap();
+//! let mut controller = <adaptrack::controller_type!(f32, 2, 1, 3, 0)>::try_new(config).unwrap();
 //! let report = controller.tick(&SVector::from([0.5, 0.0]), 1.0);
 //! assert!(report.command[0].is_finite());
 //! ```

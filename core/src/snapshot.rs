@@ -24,10 +24,10 @@
 //!
 //! ```
 //! use adaptrack::presets::PlantSpec;
-//! use adaptrack::{Algorithm, Controller, Mode};
+//! use adaptrack::{Algorithm, Mode};
 //! use nalgebra::SVector;
 //!
-//! type Two = Controller<f32, 2, 1, 3, 3, 0, 3, 4>; // two states, one command
+//! type Two = adaptrack::controller_type!(f32, 2, 1, 3, 0); // two states, one command
 //! let plant = PlantSpec::<f32, 2, 1, 3>::unit(0);
 //! let config = plant.robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
 //! let mut controller = Two::try_new(config).unwrap();

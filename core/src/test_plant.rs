@@ -4,22 +4,24 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::config::{ControllerConfig, Mode};
-use crate::controller::Controller;
+use crate::config::Mode;
 use crate::critic::Algorithm;
 use crate::presets::{self, PlantSpec};
 use crate::scalar::Scalar;
 
 /// The test plant's configuration: 2 states, 1 command, a 3 x 3 state critic, 3 error samples, a
 /// 4 x 4 tracker critic.
-pub(crate) type TestConfig<T> = ControllerConfig<T, 2, 1, 3, 3, 0, 3, 4>;
+pub(crate) type TestConfig<T> = crate::controller_config_type!(T, 2, 1, 3, 0);
 
 /// The test plant's controller.
-pub(crate) type TestController<T> = Controller<T, 2, 1, 3, 3, 0, 3, 4>;
+pub(crate) type TestController<T> = crate::controller_type!(T, 2, 1, 3, 0);
 
 /// Recursive least squares with a tracker state `[e_k, e_{k-1}, C_{k-1}]`: 6 weights for the state
 /// critic, 10 for the tracker critic.
-pub(crate) type TestRlsController<T> = Controller<T, 2, 1, 3, 2, 1, 3, 4, 6, 10>;
+pub(crate) type TestRlsController<T> = crate::controller_type!(T, 2, 1, 2, 1, rls);
+
+/// The configuration of [`TestRlsController`].
+pub(crate) type TestRlsConfig<T> = crate::controller_config_type!(T, 2, 1, 2, 1);
 
 /// Tracking-error units per unit of position.
 pub(crate) const ERROR_SCALE: f64 = 10.0;
@@ -60,8 +62,8 @@ pub(crate) fn paper<T: Scalar>(mode: Mode, algorithm: Algorithm) -> TestConfig<T
 
 /// Both critics by recursive least squares on the test plant, tracker state
 /// `[e_k, e_{k-1}, C_{k-1}]`, with probing on the optimizer (so that its state is exercised).
-pub(crate) fn rls(mode: Mode) -> ControllerConfig<f64, 2, 1, 3, 2, 1, 3, 4> {
-    let mut config: ControllerConfig<f64, 2, 1, 3, 2, 1, 3, 4> = spec().robust(mode, Algorithm::Modified);
+pub(crate) fn rls(mode: Mode) -> TestRlsConfig<f64> {
+    let mut config: TestRlsConfig<f64> = spec().robust(mode, Algorithm::Modified);
     config.tracker.learning = presets::rls_learning(0.9995, 0.1, 0.999, 0.1);
     config.optimizer.learning = presets::rls_learning(0.9999, 10.0, 0.995, 0.005);
     config.optimizer.critic_action = crate::optimizer::CriticAction::AppliedCommand;

@@ -74,10 +74,10 @@ pub const RLS_STATE_COVARIANCE: f32 = 1.0;
 pub const RLS_STATE_GAIN_LIMIT: f32 = 1.0;
 
 /// The 8 x 8 run's controller: 7 states, 1 control, an 8 x 8 state critic, the wing's tracker.
-pub type ChainController = Controller<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
+pub type ChainController = adaptrack::controller_type!(f32, CHAIN_STATES, 1, 3, 0);
 
 /// The 8 x 8 run's configuration.
-pub type ChainConfig = ControllerConfig<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
+pub type ChainConfig = adaptrack::controller_config_type!(f32, CHAIN_STATES, 1, 3, 0);
 
 /// The seven measured runs, in the order the firmware runs them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -44,27 +44,27 @@
 
 use adaptrack::presets::{PlantSpec, rls_learning, robust_tracker_critic};
 use adaptrack::probing::ProbingConfig;
-use adaptrack::{Algorithm, Controller, ControllerConfig, LearningSettings, Mode, Scalar};
+use adaptrack::{Algorithm, ControllerConfig, LearningSettings, Mode, Scalar};
 use nalgebra::{SMatrix, SVector};
 
 use crate::{DEG_PER_RAD, ROLL, STATES};
 
 /// Configuration of the paper's wing: 5 states, 1 control bar, a 6 x 6 state critic, 3 error
 /// samples, no command memory, a 4 x 4 tracker critic.
-pub type WingConfig<T> = ControllerConfig<T, 5, 1, 6, 3, 0, 3, 4>;
+pub type WingConfig<T> = adaptrack::controller_config_type!(T, STATES, 1, 3, 0);
 
 /// The controller for the paper's flexible wing: 5 states, 1 control, a 6 x 6 state critic,
 /// 3 error samples and a 4 x 4 tracker critic.
-pub type WingController<T> = Controller<T, 5, 1, 6, 3, 0, 3, 4>;
+pub type WingController<T> = adaptrack::controller_type!(T, STATES, 1, 3, 0);
 
 /// Configuration of the wing for the `rls` preset: the tracker's state is
 /// `s_k = [e_k, e_{k-1}, C_{k-1}]` (two errors and the last command: the smallest window from which
 /// the roll channel's state, roll angle and rate, can be reconstructed), a 4 x 4 tracker critic.
-pub type WingRlsConfig<T> = ControllerConfig<T, 5, 1, 6, 2, 1, 3, 4>;
+pub type WingRlsConfig<T> = adaptrack::controller_config_type!(T, STATES, 1, 2, 1);
 
 /// The controller of the `rls` preset (both critics by recursive least squares: 21 weights for the
 /// state critic, 10 for the tracker critic).
-pub type WingRlsController<T> = Controller<T, 5, 1, 6, 2, 1, 3, 4, 21, 10>;
+pub type WingRlsController<T> = adaptrack::controller_type!(T, STATES, 1, 2, 1, rls);
 
 /// The wing's tracked state, error units and the paper's weights Q, R, S, M.
 pub fn wing_spec<T: Scalar>() -> PlantSpec<T, 5, 1, 3> {

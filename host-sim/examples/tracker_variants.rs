@@ -8,7 +8,7 @@
 //! variables `APPLIED`, `OPT_AMP`, `OPT_LIMIT`, `OPT_ACTOR`, `OPT_LAMBDA` change the optimizer.
 //! Prints the jtrk, NACI and last-5 s RMS (medians over the seeds), the bounded count and the
 //! final gains.
-use adaptrack::{Controller, ControllerConfig, Mode};
+use adaptrack::{ControllerConfig, Mode};
 use flexwing::presets;
 use host_sim::metrics::summarize;
 use host_sim::policy::Policy;
@@ -77,21 +77,21 @@ fn main() {
     let mut bounded = 0;
     for seed in &seeds {
         let mut p: Box<dyn Policy> = match (ne, nc) {
-            (2, 1) => {
-                Box::new(Controller::<f64, 5, 1, 6, 2, 1, 3, 4, 21, 10>::try_new(tweak(mode, &a)).unwrap())
-            }
-            (3, 2) => {
-                Box::new(Controller::<f64, 5, 1, 6, 3, 2, 5, 6, 21, 21>::try_new(tweak(mode, &a)).unwrap())
-            }
-            (3, 0) => {
-                Box::new(Controller::<f64, 5, 1, 6, 3, 0, 3, 4, 21, 10>::try_new(tweak(mode, &a)).unwrap())
-            }
-            (2, 2) => {
-                Box::new(Controller::<f64, 5, 1, 6, 2, 2, 4, 5, 21, 15>::try_new(tweak(mode, &a)).unwrap())
-            }
-            (3, 1) => {
-                Box::new(Controller::<f64, 5, 1, 6, 3, 1, 4, 5, 21, 15>::try_new(tweak(mode, &a)).unwrap())
-            }
+            (2, 1) => Box::new(
+                <adaptrack::controller_type!(f64, 5, 1, 2, 1, rls)>::try_new(tweak(mode, &a)).unwrap(),
+            ),
+            (3, 2) => Box::new(
+                <adaptrack::controller_type!(f64, 5, 1, 3, 2, rls)>::try_new(tweak(mode, &a)).unwrap(),
+            ),
+            (3, 0) => Box::new(
+                <adaptrack::controller_type!(f64, 5, 1, 3, 0, rls)>::try_new(tweak(mode, &a)).unwrap(),
+            ),
+            (2, 2) => Box::new(
+                <adaptrack::controller_type!(f64, 5, 1, 2, 2, rls)>::try_new(tweak(mode, &a)).unwrap(),
+            ),
+            (3, 1) => Box::new(
+                <adaptrack::controller_type!(f64, 5, 1, 3, 1, rls)>::try_new(tweak(mode, &a)).unwrap(),
+            ),
             _ => panic!(),
         };
         let spec = RunSpec { seed: *seed, preset: PresetName::Rls, ..RunSpec::new(ModeName::Sta2, scen) };
