@@ -396,20 +396,36 @@ pub fn quadratic_basis<T: Scalar, const D: usize, const W: usize>(z: &SVector<T,
     basis_unchecked(z)
 }
 
+/// Visits the index pairs `(i, j)`, `i <= j`, of a D x D symmetric matrix's upper triangle in
+/// row-major order: the order of the weights of [`weights`] and the basis of [`quadratic_basis`],
+/// D (D + 1) / 2 pairs.
+///
+/// ```
+/// let mut pairs = Vec::new();
+/// adaptrack::critic::for_each_upper::<3>(|i, j| pairs.push((i, j)));
+/// assert_eq!(pairs, [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]);
+/// ```
+#[inline(always)]
+pub fn for_each_upper<const D: usize>(mut visit: impl FnMut(usize, usize)) {
+    for i in 0..D {
+        for j in i..D {
+            visit(i, j);
+        }
+    }
+}
+
 /// [`quadratic_basis`] without the compile-time size check (entries beyond W are dropped, missing
 /// ones are zero): the RLS path is compiled for every controller, also those without RLS storage.
 fn basis_unchecked<T: Scalar, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
     let outer = z * z.transpose();
     let mut phi = SVector::<T, W>::zeros();
     let mut entries = phi.iter_mut();
-    for i in 0..D {
-        for j in i..D {
-            if let Some(slot) = entries.next() {
-                let v = at(&outer, i, j);
-                *slot = if i == j { v } else { v + v };
-            }
+    for_each_upper::<D>(|i, j| {
+        if let Some(slot) = entries.next() {
+            let v = at(&outer, i, j);
+            *slot = if i == j { v } else { v + v };
         }
-    }
+    });
     phi
 }
 
@@ -422,13 +438,11 @@ pub fn weights<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) 
 fn weights_unchecked<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
     let mut w = SVector::<T, W>::zeros();
     let mut entries = w.iter_mut();
-    for i in 0..D {
-        for j in i..D {
-            if let Some(slot) = entries.next() {
-                *slot = at(h, i, j);
-            }
+    for_each_upper::<D>(|i, j| {
+        if let Some(slot) = entries.next() {
+            *slot = at(h, i, j);
         }
-    }
+    });
     w
 }
 
@@ -441,17 +455,15 @@ pub fn from_weights<T: Scalar, const D: usize, const W: usize>(w: &SVector<T, W>
 fn from_weights_unchecked<T: Scalar, const D: usize, const W: usize>(w: &SVector<T, W>) -> SMatrix<T, D, D> {
     let mut h = SMatrix::<T, D, D>::zeros();
     let mut entries = w.iter();
-    for i in 0..D {
-        for j in i..D {
-            let v = entries.next().copied().unwrap_or_else(T::zero);
-            if let Some(slot) = h.get_mut((i, j)) {
-                *slot = v;
-            }
-            if let Some(slot) = h.get_mut((j, i)) {
-                *slot = v;
-            }
+    for_each_upper::<D>(|i, j| {
+        let v = entries.next().copied().unwrap_or_else(T::zero);
+        if let Some(slot) = h.get_mut((i, j)) {
+            *slot = v;
         }
-    }
+        if let Some(slot) = h.get_mut((j, i)) {
+            *slot = v;
+        }
+    });
     h
 }
 

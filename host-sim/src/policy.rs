@@ -67,13 +67,10 @@ fn to_f64<T: Scalar>(x: T) -> f64 {
     x.to_f64()
 }
 
+/// The weights of a critic matrix (its upper triangle, in the core's weight order).
 fn upper_triangle<T: Scalar, const D: usize>(h: &nalgebra::SMatrix<T, D, D>) -> Vec<f64> {
     let mut w = Vec::with_capacity(D * (D + 1) / 2);
-    for i in 0..D {
-        for j in i..D {
-            w.push(to_f64(h[(i, j)]));
-        }
-    }
+    adaptrack::critic::for_each_upper::<D>(|i, j| w.push(to_f64(h[(i, j)])));
     w
 }
 
