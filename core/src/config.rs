@@ -19,6 +19,7 @@ use crate::tracker::TrackerConfig;
 /// Which loops run (the paper's operating modes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum Mode {
     /// Standalone tracker (STA1 / STA2): `U_T = C_k`.
     TrackerOnly,
@@ -32,6 +33,11 @@ pub enum Mode {
 /// NE error samples, NC past tracker commands, NS = NE + NC tracker inputs and a DE = NS + 1
 /// tracker critic.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct ControllerConfig<
     T,
     const N: usize,
@@ -49,6 +55,7 @@ pub struct ControllerConfig<
     /// The optimizer loop (unused in [`Mode::TrackerOnly`], but still validated).
     pub optimizer: OptimizerConfig<T, N, M, D>,
     /// How the scalar tracker command C enters the M controls: `U_T = U + allocation C`.
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub tracker_allocation: SVector<T, M>,
     /// Saturation and rate limit of the command.
     pub actuator: ActuatorConfig<T, M>,

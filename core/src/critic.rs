@@ -33,6 +33,7 @@ use crate::linalg::{at, control_blocks, el, guarded_solve};
 /// Which temporal-difference form trains the critic.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum Algorithm {
     /// Algorithm 1, direct value iteration (eq. `val_bell1`, critic update eq. `critic1`).
     Direct,
@@ -47,6 +48,11 @@ pub enum Algorithm {
 
 /// Settings of the recursive-least-squares critic (unused by Algorithms 1 and 2).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct RlsSettings<T> {
     /// Forgetting factor lambda in (0, 1] (1: no forgetting).
     pub forgetting: T,
@@ -70,6 +76,7 @@ impl<T: Scalar> RlsSettings<T> {
 /// The regressor of Algorithm 2 (docs/DESIGN.md decision 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum Regressor {
     /// `basis(z_k) - basis(z'_{k+1})`: the gradient of the Bellman residual that Algorithm 2
     /// actually fits (the `robust()` preset).
@@ -82,6 +89,11 @@ pub enum Regressor {
 
 /// How a critic is trained: the algorithm and its step.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct CriticSettings<T> {
     /// Algorithm 1 or 2.
     pub algorithm: Algorithm,

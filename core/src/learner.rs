@@ -26,6 +26,7 @@ use crate::status::Status;
 /// How the actor moves toward the critic's greedy gain G.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum ActorStep {
     /// The paper's gradient step (eqs. `actor1`/`actor2`): `K <- K - rate ((K - G) s) s^T`. It
     /// moves K only along the current state s, at a speed that scales with `|s|^2`.
@@ -37,6 +38,11 @@ pub enum ActorStep {
 
 /// How one loop learns: its critic update, its actor rate and the guards on both.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct LearningSettings<T> {
     /// The critic update (algorithm, regressor, rate, normalisation, discount).
     pub critic: CriticSettings<T>,

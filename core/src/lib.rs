@@ -51,6 +51,8 @@ pub mod log;
 
 pub mod actor;
 pub mod config;
+#[cfg(feature = "serde")]
+pub mod config_serde;
 pub mod controller;
 pub mod critic;
 pub mod fixed_point;

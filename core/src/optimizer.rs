@@ -16,31 +16,43 @@ use crate::probing::{Probe, ProbingConfig};
 /// `O(X_k, U)`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum CriticAction {
     /// The optimizer's own command `U_k = Upsilon_a X_k`, as printed (`Z_X = [X_k; U_k]`). With a
     /// zero initial gain this is zero forever, so the critic's cross terms, and the gain, never
     /// move.
+    #[cfg_attr(feature = "serde", serde(alias = "own"))]
     OwnCommand,
     /// The whole command the plant received, `U_T = U_k + C_k` (after saturation). The tracker's
     /// share then acts as exploration and the critic learns the plant's Q-function off-policy;
     /// its greedy gain is the regulator for the applied command.
+    #[cfg_attr(feature = "serde", serde(alias = "applied"))]
     AppliedCommand,
 }
 
 /// Configuration of the optimizer loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize> {
     /// The state weight Q (N x N, symmetric positive definite).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub state_weight: SMatrix<T, N, N>,
     /// The control weight R (M x M, symmetric positive definite).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub control_weight: SMatrix<T, M, M>,
     /// How the critic and actor learn.
     pub learning: LearningSettings<T>,
     /// The action the critic sees (the optimizer's own command or the whole applied command).
     pub critic_action: CriticAction,
     /// The initial critic matrix `Upsilon_c^0` (D x D, symmetric positive definite).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub initial_critic: SMatrix<T, D, D>,
     /// The initial actor gain `Upsilon_a^0` (M x N).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub initial_gain: SMatrix<T, M, N>,
     /// Probing noise added to U while learning (None: off; both paper presets).
     pub probing: Option<ProbingConfig<T>>,

@@ -14,6 +14,11 @@ use crate::linalg::{c, pick};
 
 /// Configuration of a loop's probing noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct ProbingConfig<T> {
     /// Initial amplitude `a_0` (command units), >= 0.
     pub amplitude: T,

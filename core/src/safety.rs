@@ -14,10 +14,17 @@ use crate::status::Status;
 
 /// Plausible ranges of the inputs and what to do while they are bad.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct SafetyConfig<T, const N: usize, const M: usize> {
     /// Lowest plausible value of each measured state (use a very negative value for none).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub measurement_lower: SVector<T, N>,
     /// Highest plausible value of each measured state.
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub measurement_upper: SVector<T, N>,
     /// Lowest plausible reference (in the units of the tracked state).
     pub reference_lower: T,
@@ -26,6 +33,7 @@ pub struct SafetyConfig<T, const N: usize, const M: usize> {
     /// How many consecutive faulty ticks hold the last good command before switching to neutral.
     pub hold_ticks: u32,
     /// The command applied once the hold time has run out (must lie within the actuator limits).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub neutral_command: SVector<T, M>,
 }
 
@@ -46,16 +54,24 @@ impl<T: Scalar, const N: usize, const M: usize> SafetyConfig<T, N, M> {
 
 /// Per-channel actuator range.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct CommandRange<T, const M: usize> {
     /// Lowest command of each channel.
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub lower: SVector<T, M>,
     /// Highest command of each channel.
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub upper: SVector<T, M>,
 }
 
 /// What the learners do with a sample whose command the actuator protection changed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum LimitedLearning {
     /// Learn nothing from a transition that starts with a saturated or rate-limited command
     /// (the default): such samples do not follow the linear policies the critics evaluate, and
@@ -68,10 +84,16 @@ pub enum LimitedLearning {
 
 /// Actuator protection applied to every command.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct ActuatorConfig<T, const M: usize> {
     /// Saturation limits (None: no saturation; both presets).
     pub limits: Option<CommandRange<T, M>>,
     /// Largest change of each channel per tick (None: no rate limit; both presets).
+    #[cfg_attr(feature = "serde", serde(default, with = "crate::config_serde::optional_matrix"))]
     pub rate_limit: Option<SVector<T, M>>,
     /// Learning from samples the protection changed (only matters with limits).
     pub limited_learning: LimitedLearning,

@@ -16,6 +16,11 @@ use crate::probing::{Probe, ProbingConfig};
 
 /// Configuration of the tracker loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize> {
     /// Index i of the tracked entry of the measurement X.
     pub tracked_state: usize,
@@ -23,14 +28,17 @@ pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, c
     /// unit of the measured state (docs/DESIGN.md decision 1).
     pub error_scale: T,
     /// The error weight S (NE x NE, symmetric positive definite), per squared scaled error unit.
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub error_weight: SMatrix<T, NE, NE>,
     /// The tracker command weight M (> 0).
     pub command_weight: T,
     /// How the critic and actor learn.
     pub learning: LearningSettings<T>,
     /// The initial critic matrix `Omega_c^0` (DE x DE, symmetric positive definite).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub initial_critic: SMatrix<T, DE, DE>,
     /// The initial actor gain `Omega_a^0` (1 x NS).
+    #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub initial_gain: SMatrix<T, 1, NS>,
     /// Probing noise added to C while learning (None: off; both paper presets).
     pub probing: Option<ProbingConfig<T>>,

@@ -1,5 +1,5 @@
-//! TOML overrides of a preset: any weight, rate, initial condition, initial critic or actor, and
-//! limit. Unknown keys are an error that names the key.
+//! TOML overrides of a preset: any field of the controller's configuration, and the plant's
+//! initial state. Unknown keys are an error that names the key.
 //!
 //! ```toml
 //! [tracker]
@@ -20,300 +20,152 @@
 //! [safety]
 //! hold_ticks = 20
 //! ```
+//!
+//! The file is not a copy of the configuration's fields: it is merged into the preset's own
+//! serialised form (the core's `serde` feature, [`adaptrack::config_serde`]), table by table, and
+//! the result is read back as the core's types, which name any unknown key and read a matrix as a
+//! number (times I), a diagonal or its rows. Keys are the configuration's field names
+//! (`[tracker.learning.critic] rate = 0.05`, `[actuator.limits]`, `[optimizer.probing]`), plus the
+//! short forms of the file's first version: in a `learning` table, `critic_rate`, `regressor`,
+//! `normalized`, `discount` and `rls_forgetting`, `rls_initial_covariance`,
+//! `rls_max_covariance_trace` for the fields of its `critic` table (`rate`, ..., `rls.forgetting`,
+//! ...); in `[actuator]`, `lower` and `upper` for `limits.lower` and `limits.upper`. A `probing`
+//! table whose `amplitude` is not positive switches that loop's noise off. The mode and the
+//! critics' algorithm are chosen by `--mode`, not here.
 
-use anyhow::{Context, Result, bail};
-use nalgebra::{RealField, SMatrix};
+use anyhow::{Context, Result, anyhow, bail};
 use serde::Deserialize;
+use toml::{Table, Value};
 
-use adaptrack::optimizer::CriticAction;
-use adaptrack::probing::ProbingConfig;
-use adaptrack::safety::{CommandRange, LimitedLearning};
-use adaptrack::{ActorStep, ControllerConfig, LearningSettings, Regressor};
+use adaptrack::{Algorithm, ControllerConfig, Mode};
 
 use crate::plant::State;
 
-/// A matrix given as a scalar (times the identity), a list (the diagonal, or a row/column vector
-/// for gains) or a list of rows.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(untagged)]
-pub enum MatrixSpec {
-    /// `s I`.
-    Scalar(f64),
-    /// A diagonal (square matrices) or the entries of a vector.
-    List(Vec<f64>),
-    /// Rows.
-    Rows(Vec<Vec<f64>>),
-}
+/// The short keys of a loop's `learning` table and the paths (below that table) they stand for.
+const LEARNING_SHORT_KEYS: [(&str, &[&str]); 7] = [
+    ("critic_rate", &["critic", "rate"]),
+    ("regressor", &["critic", "regressor"]),
+    ("normalized", &["critic", "normalized"]),
+    ("discount", &["critic", "discount"]),
+    ("rls_forgetting", &["critic", "rls", "forgetting"]),
+    ("rls_initial_covariance", &["critic", "rls", "initial_covariance"]),
+    ("rls_max_covariance_trace", &["critic", "rls", "max_covariance_trace"]),
+];
 
-impl MatrixSpec {
-    fn square<T: RealField + Copy, const D: usize>(&self, key: &str) -> Result<SMatrix<T, D, D>> {
-        let m = match self {
-            MatrixSpec::Scalar(s) => SMatrix::<f64, D, D>::identity() * *s,
-            MatrixSpec::List(d) => {
-                if d.len() != D {
-                    bail!("{key}: expected {D} diagonal entries, got {}", d.len());
-                }
-                SMatrix::<f64, D, D>::from_diagonal(&nalgebra::SVector::<f64, D>::from_column_slice(d))
-            }
-            MatrixSpec::Rows(rows) => {
-                if rows.len() != D || rows.iter().any(|r| r.len() != D) {
-                    bail!("{key}: expected a {D} x {D} matrix");
-                }
-                SMatrix::<f64, D, D>::from_fn(|i, j| rows[i][j])
-            }
-        };
-        Ok(m.map(nalgebra::convert))
-    }
+/// The short keys of the `actuator` table.
+const ACTUATOR_SHORT_KEYS: [(&str, &[&str]); 2] =
+    [("lower", &["limits", "lower"]), ("upper", &["limits", "upper"])];
 
-    fn row<T: RealField + Copy, const C: usize>(&self, key: &str) -> Result<SMatrix<T, 1, C>> {
-        let v: Vec<f64> = match self {
-            MatrixSpec::Scalar(s) => vec![*s; C],
-            MatrixSpec::List(v) => v.clone(),
-            MatrixSpec::Rows(rows) if rows.len() == 1 => rows[0].clone(),
-            MatrixSpec::Rows(_) => bail!("{key}: expected a list of {C} gains"),
-        };
-        if v.len() != C {
-            bail!("{key}: expected {C} entries, got {}", v.len());
-        }
-        Ok(SMatrix::<T, 1, C>::from_fn(|_, j| nalgebra::convert(v[j])))
-    }
-}
+/// The keys `--mode` chooses.
+const CHOSEN_BY_MODE: [&[&str]; 3] = [
+    &["mode"],
+    &["tracker", "learning", "critic", "algorithm"],
+    &["optimizer", "learning", "critic", "algorithm"],
+];
 
-/// The regressor names accepted in TOML.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum RegressorName {
-    /// `basis(z) - basis(z')`.
-    DifferenceOfBases,
-    /// `basis(z - z')`.
-    BasisOfDifference,
-}
+/// The loops, each with its own `learning` and `probing` tables.
+const LOOPS: [&str; 2] = ["tracker", "optimizer"];
 
-/// The critic-action names accepted in TOML.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum CriticActionName {
-    /// The optimizer's own command.
-    Own,
-    /// The whole applied command U_T.
-    Applied,
-}
-
-/// Overrides of one loop's learning settings.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+/// The `[plant]` table.
+#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct LearningOverrides {
-    /// Algorithm 2 regressor.
-    pub regressor: Option<RegressorName>,
-    /// Critic rate.
-    pub critic_rate: Option<f64>,
-    /// Normalise the critic step.
-    pub normalized: Option<bool>,
-    /// Discount gamma.
-    pub discount: Option<f64>,
-    /// Actor rate.
-    pub actor_rate: Option<f64>,
-    /// Guard on the critic's control entry.
-    pub control_guard: Option<f64>,
-    /// Refuse critic updates that fail the guard.
-    pub reject_guard_failure: Option<bool>,
-    /// Largest critic entry.
-    pub critic_limit: Option<f64>,
-    /// Largest gain entry.
-    pub gain_limit: Option<f64>,
-    /// `gradient` (the paper's actor step) or `toward-greedy`.
-    pub actor_step: Option<ActorStepName>,
-    /// RLS forgetting factor.
-    pub rls_forgetting: Option<f64>,
-    /// RLS initial covariance p0.
-    pub rls_initial_covariance: Option<f64>,
-    /// RLS covariance trace bound.
-    pub rls_max_covariance_trace: Option<f64>,
-}
-
-/// The actor-step names accepted in TOML.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum ActorStepName {
-    /// The paper's gradient step.
-    Gradient,
-    /// A first-order lag toward the greedy gain.
-    TowardGreedy,
-}
-
-/// Probing noise of one loop.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ProbingOverrides {
-    /// Initial amplitude (command units); 0 switches the noise off.
-    pub amplitude: f64,
-    /// Per-tick decay factor.
-    pub decay: f64,
-    /// Ticks with noise.
-    pub duration_ticks: u32,
-    /// Seed (non-zero).
-    pub seed: u32,
-}
-
-impl ProbingOverrides {
-    fn to_config<T: RealField + Copy>(self) -> Option<ProbingConfig<T>> {
-        (self.amplitude > 0.0).then(|| ProbingConfig {
-            amplitude: nalgebra::convert(self.amplitude),
-            decay: nalgebra::convert(self.decay),
-            duration_ticks: self.duration_ticks,
-            seed: self.seed,
-        })
-    }
-}
-
-impl LearningOverrides {
-    fn apply<T: RealField + Copy>(&self, s: &mut LearningSettings<T>) {
-        if let Some(r) = self.regressor {
-            s.critic.regressor = match r {
-                RegressorName::DifferenceOfBases => Regressor::DifferenceOfBases,
-                RegressorName::BasisOfDifference => Regressor::BasisOfDifference,
-            };
-        }
-        let set = |dst: &mut T, v: Option<f64>| {
-            if let Some(v) = v {
-                *dst = nalgebra::convert(v);
-            }
-        };
-        set(&mut s.critic.rate, self.critic_rate);
-        set(&mut s.critic.discount, self.discount);
-        set(&mut s.actor_rate, self.actor_rate);
-        set(&mut s.control_guard, self.control_guard);
-        set(&mut s.critic_limit, self.critic_limit);
-        set(&mut s.gain_limit, self.gain_limit);
-        if let Some(n) = self.normalized {
-            s.critic.normalized = n;
-        }
-        if let Some(r) = self.reject_guard_failure {
-            s.reject_guard_failure = r;
-        }
-        if let Some(a) = self.actor_step {
-            s.actor_step = match a {
-                ActorStepName::Gradient => ActorStep::Gradient,
-                ActorStepName::TowardGreedy => ActorStep::TowardGreedy,
-            };
-        }
-        set(&mut s.critic.rls.forgetting, self.rls_forgetting);
-        set(&mut s.critic.rls.initial_covariance, self.rls_initial_covariance);
-        set(&mut s.critic.rls.max_covariance_trace, self.rls_max_covariance_trace);
-    }
-}
-
-/// Overrides of the tracker loop.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct TrackerOverrides {
-    /// S (3 x 3; 2 x 2 for the rls preset).
-    pub error_weight: Option<MatrixSpec>,
-    /// M.
-    pub command_weight: Option<f64>,
-    /// Error scale (degrees per radian by default).
-    pub error_scale: Option<f64>,
-    /// Initial critic (4 x 4, also for the rls preset).
-    pub initial_critic: Option<MatrixSpec>,
-    /// Initial gain (3, also for the rls preset: taps on e_k, e_{k-1}, C_{k-1}).
-    pub initial_gain: Option<MatrixSpec>,
-    /// Learning settings.
-    pub learning: Option<LearningOverrides>,
-    /// Probing noise.
-    pub probing: Option<ProbingOverrides>,
-}
-
-/// Overrides of the optimizer loop.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct OptimizerOverrides {
-    /// Q (5 x 5).
-    pub state_weight: Option<MatrixSpec>,
-    /// R.
-    pub control_weight: Option<f64>,
-    /// What the state critic sees as its action.
-    pub critic_action: Option<CriticActionName>,
-    /// Initial critic (6 x 6).
-    pub initial_critic: Option<MatrixSpec>,
-    /// Initial gain (5).
-    pub initial_gain: Option<MatrixSpec>,
-    /// Learning settings.
-    pub learning: Option<LearningOverrides>,
-    /// Probing noise.
-    pub probing: Option<ProbingOverrides>,
-}
-
-/// Overrides of the plant.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PlantOverrides {
+struct PlantOverrides {
     /// X_0 (5 entries, SI, rad).
-    pub initial_state: Option<Vec<f64>>,
+    initial_state: Option<Vec<f64>>,
 }
 
-/// Overrides of the actuator protection.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ActuatorOverrides {
-    /// Lowest command (with `upper`, enables saturation).
-    pub lower: Option<f64>,
-    /// Highest command.
-    pub upper: Option<f64>,
-    /// Largest change per tick.
-    pub rate_limit: Option<f64>,
-    /// `freeze` (learn nothing from limited samples, the default) or `learn-applied`.
-    pub limited_learning: Option<LimitedLearningName>,
-}
-
-/// The names of [`LimitedLearning`] accepted in TOML.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum LimitedLearningName {
-    /// Freeze learning on limited samples.
-    Freeze,
-    /// Learn from the applied command.
-    LearnApplied,
-}
-
-/// Overrides of the input checks and the safe command.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SafetyOverrides {
-    /// Lowest plausible state values (5).
-    pub measurement_lower: Option<Vec<f64>>,
-    /// Highest plausible state values (5).
-    pub measurement_upper: Option<Vec<f64>>,
-    /// Lowest plausible reference, rad.
-    pub reference_lower: Option<f64>,
-    /// Highest plausible reference, rad.
-    pub reference_upper: Option<f64>,
-    /// Ticks to hold the last good command.
-    pub hold_ticks: Option<u32>,
-    /// The neutral command.
-    pub neutral_command: Option<f64>,
-}
-
-/// The whole override file.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+/// The whole override file: the controller's part, its short keys resolved, and the plant's.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Overrides {
-    /// The tracker loop.
-    pub tracker: Option<TrackerOverrides>,
-    /// The optimizer loop.
-    pub optimizer: Option<OptimizerOverrides>,
-    /// The plant.
-    pub plant: Option<PlantOverrides>,
-    /// The actuator.
-    pub actuator: Option<ActuatorOverrides>,
-    /// The safety settings.
-    pub safety: Option<SafetyOverrides>,
+    /// Merged into the preset's serialised configuration.
+    controller: Table,
+    /// X_0, if overridden.
+    initial_state: Option<State>,
 }
 
-fn vector5(v: &[f64], key: &str) -> Result<nalgebra::SVector<f64, 5>> {
+/// A TOML error on one line.
+fn one_line(e: impl std::fmt::Display) -> String {
+    e.to_string().trim().replace('\n', " ")
+}
+
+fn vector5(v: &[f64], key: &str) -> Result<State> {
     if v.len() != 5 {
         bail!("{key}: expected 5 entries, got {}", v.len());
     }
-    Ok(nalgebra::SVector::<f64, 5>::from_column_slice(v))
+    Ok(State::from_column_slice(v))
+}
+
+/// The table at `path` below `table`, created if absent.
+fn table_at<'a>(table: &'a mut Table, path: &[&str], prefix: &str) -> Result<&'a mut Table> {
+    let mut here = table;
+    for key in path {
+        let entry = here.entry(key.to_string()).or_insert_with(|| Value::Table(Table::new()));
+        here = match entry {
+            Value::Table(t) => t,
+            _ => bail!("{prefix}.{key}: expected a table"),
+        };
+    }
+    Ok(here)
+}
+
+/// Moves each short key of `table` (called `prefix`) to the path it stands for.
+fn resolve_short_keys(table: &mut Table, short_keys: &[(&str, &[&str])], prefix: &str) -> Result<()> {
+    for (short, path) in short_keys {
+        let Some(value) = table.remove(*short) else { continue };
+        let Some((last, parents)) = path.split_last() else { continue };
+        let parent = table_at(table, parents, prefix)?;
+        if parent.contains_key(*last) {
+            bail!("{prefix}.{short}: given twice (also as {prefix}.{})", path.join("."));
+        }
+        parent.insert(last.to_string(), value);
+    }
+    Ok(())
+}
+
+/// The value at `path` below `table`, if any.
+fn lookup<'a>(table: &'a Table, path: &[&str]) -> Option<&'a Value> {
+    let (first, rest) = path.split_first()?;
+    rest.iter().try_fold(table.get(*first)?, |v, key| v.as_table()?.get(*key))
+}
+
+/// Overrides `base` with `file`: tables merge key by key, any other value replaces.
+fn merge(base: &mut Table, file: &Table) {
+    for (key, value) in file {
+        match (base.get_mut(key), value) {
+            (Some(Value::Table(b)), Value::Table(f)) => merge(b, f),
+            _ => {
+                base.insert(key.clone(), value.clone());
+            }
+        }
+    }
+}
+
+/// True if the file switches a loop's probing off (an amplitude that is not positive).
+fn probing_off(file: &Table, loop_name: &str) -> bool {
+    let amplitude = lookup(file, &[loop_name, "probing", "amplitude"]);
+    let value = amplitude.and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+    value.is_some_and(|a| a.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+}
+
+/// `preset` serialised, with the file's `controller` table merged in.
+fn merged(preset: &impl serde::Serialize, controller: &Table) -> Result<Value> {
+    let Value::Table(mut value) = Value::try_from(preset).context("cannot serialise the preset")? else {
+        bail!("the preset does not serialise to a table");
+    };
+    merge(&mut value, controller);
+    for loop_name in LOOPS {
+        if probing_off(controller, loop_name)
+            && let Some(Value::Table(t)) = value.get_mut(loop_name)
+        {
+            t.remove("probing");
+        }
+    }
+    Ok(Value::Table(value))
+}
+
+/// A merged configuration read back (an error names the key, on one line).
+fn read<C: serde::de::DeserializeOwned>(value: Value) -> Result<C, toml::de::Error> {
+    C::deserialize(value)
 }
 
 impl Overrides {
@@ -324,114 +176,72 @@ impl Overrides {
         Self::from_toml(&text).with_context(|| format!("in {}", path.display()))
     }
 
-    /// Parses TOML text.
+    /// Parses TOML text. An unknown key is refused here; a matrix of the wrong size, or a value
+    /// out of its type's range, when the overrides are applied to a preset.
     pub fn from_toml(text: &str) -> Result<Self> {
-        toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim().replace('\n', " ")))
+        let mut controller: Table = toml::from_str(text).map_err(|e| anyhow!("{}", one_line(e)))?;
+        let initial_state = match controller.remove("plant") {
+            Some(plant) => {
+                let plant: PlantOverrides =
+                    plant.try_into().map_err(|e| anyhow!("plant: {}", one_line(e)))?;
+                plant.initial_state.map(|v| vector5(&v, "plant.initial_state")).transpose()?
+            }
+            None => None,
+        };
+        for loop_name in LOOPS {
+            if let Some(Value::Table(t)) = controller.get_mut(loop_name)
+                && let Some(Value::Table(learning)) = t.get_mut("learning")
+            {
+                resolve_short_keys(learning, &LEARNING_SHORT_KEYS, &format!("{loop_name}.learning"))?;
+            }
+        }
+        if let Some(Value::Table(actuator)) = controller.get_mut("actuator") {
+            resolve_short_keys(actuator, &ACTUATOR_SHORT_KEYS, "actuator")?;
+        }
+        for path in CHOSEN_BY_MODE {
+            if lookup(&controller, path).is_some() {
+                bail!("{}: chosen by --mode, not by the file", path.join("."));
+            }
+        }
+        // Every key must name a field: checked against the robust preset (its sizes may not be
+        // the ones the overrides are applied to, so only an unknown key fails here).
+        let wing = flexwing::presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let checked: Result<ControllerConfig<f64, 5, 1, 6, 3, 0, 3, 4>, _> =
+            read(merged(&wing, &controller)?);
+        if let Err(e) = checked
+            && e.to_string().starts_with("unknown field")
+        {
+            bail!("{}", one_line(e));
+        }
+        Ok(Self { controller, initial_state })
     }
 
     /// The initial state, if overridden.
     pub fn initial_state(&self) -> Result<Option<State>> {
-        match self.plant.as_ref().and_then(|p| p.initial_state.as_ref()) {
-            Some(v) => Ok(Some(vector5(v, "plant.initial_state")?)),
-            None => Ok(None),
-        }
+        Ok(self.initial_state)
     }
 
-    /// Applies the overrides to a configuration (validation happens when the controller is built).
-    pub fn apply<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
+    /// Applies the overrides to a configuration (validation happens when the controller is
+    /// built). The merge runs in `f64`; values go back to `T` as [`ControllerConfig::cast`]
+    /// converts them (the preset's exactly).
+    pub fn apply<
+        T: adaptrack::Scalar,
+        const N: usize,
+        const M: usize,
+        const D: usize,
+        const NE: usize,
+        const NC: usize,
+        const NS: usize,
+        const DE: usize,
+    >(
         &self,
-        cfg: &mut ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE>,
+        cfg: &mut ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
     ) -> Result<()> {
-        let c = |x: f64| -> T { nalgebra::convert(x) };
-        if let Some(t) = &self.tracker {
-            if let Some(m) = &t.error_weight {
-                cfg.tracker.error_weight = m.square::<T, NE>("tracker.error_weight")?;
-            }
-            if let Some(v) = t.command_weight {
-                cfg.tracker.command_weight = c(v);
-            }
-            if let Some(v) = t.error_scale {
-                cfg.tracker.error_scale = c(v);
-            }
-            if let Some(m) = &t.initial_critic {
-                cfg.tracker.initial_critic = m.square::<T, DE>("tracker.initial_critic")?;
-            }
-            if let Some(m) = &t.initial_gain {
-                cfg.tracker.initial_gain = m.row::<T, NS>("tracker.initial_gain")?;
-            }
-            if let Some(l) = &t.learning {
-                l.apply(&mut cfg.tracker.learning);
-            }
-            if let Some(p) = t.probing {
-                cfg.tracker.probing = p.to_config();
-            }
-        }
-        if let Some(o) = &self.optimizer {
-            if let Some(m) = &o.state_weight {
-                cfg.optimizer.state_weight = m.square::<T, 5>("optimizer.state_weight")?;
-            }
-            if let Some(v) = o.control_weight {
-                cfg.optimizer.control_weight = SMatrix::from_element(c(v));
-            }
-            if let Some(a) = o.critic_action {
-                cfg.optimizer.critic_action = match a {
-                    CriticActionName::Own => CriticAction::OwnCommand,
-                    CriticActionName::Applied => CriticAction::AppliedCommand,
-                };
-            }
-            if let Some(m) = &o.initial_critic {
-                cfg.optimizer.initial_critic = m.square::<T, 6>("optimizer.initial_critic")?;
-            }
-            if let Some(m) = &o.initial_gain {
-                cfg.optimizer.initial_gain = m.row::<T, 5>("optimizer.initial_gain")?;
-            }
-            if let Some(l) = &o.learning {
-                l.apply(&mut cfg.optimizer.learning);
-            }
-            if let Some(p) = o.probing {
-                cfg.optimizer.probing = p.to_config();
-            }
-        }
-        if let Some(a) = &self.actuator {
-            match (a.lower, a.upper) {
-                (Some(lo), Some(hi)) => {
-                    cfg.actuator.limits = Some(CommandRange {
-                        lower: nalgebra::SVector::<T, 1>::new(c(lo)),
-                        upper: nalgebra::SVector::<T, 1>::new(c(hi)),
-                    })
-                }
-                (None, None) => {}
-                _ => bail!("actuator: give both `lower` and `upper` to enable saturation"),
-            }
-            if let Some(r) = a.rate_limit {
-                cfg.actuator.rate_limit = Some(nalgebra::SVector::<T, 1>::new(c(r)));
-            }
-            if let Some(l) = a.limited_learning {
-                cfg.actuator.limited_learning = match l {
-                    LimitedLearningName::Freeze => LimitedLearning::Freeze,
-                    LimitedLearningName::LearnApplied => LimitedLearning::LearnApplied,
-                };
-            }
-        }
-        if let Some(s) = &self.safety {
-            if let Some(v) = &s.measurement_lower {
-                cfg.safety.measurement_lower = vector5(v, "safety.measurement_lower")?.map(nalgebra::convert);
-            }
-            if let Some(v) = &s.measurement_upper {
-                cfg.safety.measurement_upper = vector5(v, "safety.measurement_upper")?.map(nalgebra::convert);
-            }
-            if let Some(v) = s.reference_lower {
-                cfg.safety.reference_lower = c(v);
-            }
-            if let Some(v) = s.reference_upper {
-                cfg.safety.reference_upper = c(v);
-            }
-            if let Some(v) = s.hold_ticks {
-                cfg.safety.hold_ticks = v;
-            }
-            if let Some(v) = s.neutral_command {
-                cfg.safety.neutral_command = nalgebra::SVector::<T, 1>::new(c(v));
-            }
+        if !self.controller.is_empty() {
+            let wide: ControllerConfig<f64, N, M, D, NE, NC, NS, DE> =
+                read(merged(&cfg.cast::<f64>(), &self.controller)?)
+                    .map_err(|e| anyhow!("{}", one_line(e)))?;
+            *cfg = wide.cast();
         }
         Ok(())
     }
@@ -440,8 +250,10 @@ impl Overrides {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use adaptrack::{Algorithm, Mode};
+    use adaptrack::optimizer::CriticAction;
+    use adaptrack::{ActorStep, Regressor};
     use flexwing::presets;
+    use nalgebra::SMatrix;
 
     #[test]
     fn overrides_apply() {
@@ -474,5 +286,168 @@ mod tests {
         let mut cfg = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
         let err = o.apply(&mut cfg).unwrap_err().to_string();
         assert!(err.contains("tracker.initial_gain"), "{err}");
+    }
+
+    /// Every key of the file's first version, each to a value the presets do not have.
+    const EVERY_SHORT_KEY: &str = "
+        [tracker]
+        error_weight = [[2, 0.5, 0], [0.5, 3, 0], [0, 0, 4]]
+        command_weight = 0.5
+        error_scale = 2.0
+        initial_critic = 3.0
+        initial_gain = [[0.5, 0.25, 0.125]]
+        [tracker.learning]
+        regressor = 'basis-of-difference'
+        critic_rate = 0.25
+        normalized = false
+        discount = 0.75
+        actor_rate = 0.125
+        control_guard = 0.5
+        reject_guard_failure = false
+        critic_limit = 1e3
+        gain_limit = 1e2
+        actor_step = 'toward-greedy'
+        rls_forgetting = 0.5
+        rls_initial_covariance = 2.0
+        rls_max_covariance_trace = 8.0
+        [tracker.probing]
+        amplitude = 0.5
+        decay = 0.25
+        duration_ticks = 7
+        seed = 3
+        [optimizer]
+        state_weight = [1, 2, 3, 4, 5]
+        control_weight = 6
+        critic_action = 'own'
+        initial_critic = 7
+        initial_gain = 0.5
+        [optimizer.learning]
+        critic_rate = 0.375
+        [plant]
+        initial_state = [1, 2, 3, 4, 5]
+        [actuator]
+        lower = -3
+        upper = 4
+        rate_limit = 0.5
+        limited_learning = 'learn-applied'
+        [safety]
+        measurement_lower = [-1, -2, -3, -4, -5]
+        measurement_upper = [1, 2, 3, 4, 5]
+        reference_lower = -0.5
+        reference_upper = 0.5
+        hold_ticks = 9
+        neutral_command = 0.25
+    ";
+
+    #[test]
+    fn every_key_of_the_first_version_lands_in_its_field() {
+        let o = Overrides::from_toml(EVERY_SHORT_KEY).unwrap();
+        let mut c = presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        o.apply(&mut c).unwrap();
+        let t = &c.tracker;
+        let s3 = SMatrix::<f64, 3, 3>::new(2.0, 0.5, 0.0, 0.5, 3.0, 0.0, 0.0, 0.0, 4.0);
+        assert_eq!(t.error_weight, s3);
+        assert_eq!((t.command_weight, t.error_scale), (0.5, 2.0));
+        assert_eq!(t.initial_critic, SMatrix::<f64, 4, 4>::identity() * 3.0);
+        assert_eq!(t.initial_gain, SMatrix::<f64, 1, 3>::new(0.5, 0.25, 0.125));
+        let l = &t.learning;
+        assert_eq!(l.critic.regressor, Regressor::BasisOfDifference);
+        assert_eq!((l.critic.rate, l.critic.normalized, l.critic.discount), (0.25, false, 0.75));
+        assert_eq!((l.actor_rate, l.control_guard, l.reject_guard_failure), (0.125, 0.5, false));
+        assert_eq!((l.critic_limit, l.gain_limit, l.actor_step), (1e3, 1e2, ActorStep::TowardGreedy));
+        let rls = &l.critic.rls;
+        assert_eq!((rls.forgetting, rls.initial_covariance, rls.max_covariance_trace), (0.5, 2.0, 8.0));
+        let p = t.probing.unwrap();
+        assert_eq!((p.amplitude, p.decay, p.duration_ticks, p.seed), (0.5, 0.25, 7, 3));
+        let op = &c.optimizer;
+        assert_eq!(op.state_weight, SMatrix::<f64, 5, 5>::from_diagonal(&[1.0, 2.0, 3.0, 4.0, 5.0].into()));
+        assert_eq!(op.control_weight[(0, 0)], 6.0);
+        assert_eq!(op.critic_action, CriticAction::OwnCommand);
+        assert_eq!(op.initial_critic, SMatrix::<f64, 6, 6>::identity() * 7.0);
+        assert_eq!(op.initial_gain, SMatrix::<f64, 1, 5>::repeat(0.5));
+        assert_eq!(op.learning.critic.rate, 0.375);
+        assert_eq!(o.initial_state().unwrap(), Some(State::new(1.0, 2.0, 3.0, 4.0, 5.0)));
+        let range = c.actuator.limits.unwrap();
+        assert_eq!((range.lower[0], range.upper[0]), (-3.0, 4.0));
+        assert_eq!(c.actuator.rate_limit.unwrap()[0], 0.5);
+        assert_eq!(c.actuator.limited_learning, adaptrack::safety::LimitedLearning::LearnApplied);
+        let s = &c.safety;
+        assert_eq!(s.measurement_lower, State::new(-1.0, -2.0, -3.0, -4.0, -5.0));
+        assert_eq!(s.measurement_upper, State::new(1.0, 2.0, 3.0, 4.0, 5.0));
+        assert_eq!((s.reference_lower, s.reference_upper, s.hold_ticks), (-0.5, 0.5, 9));
+        assert_eq!(s.neutral_command[0], 0.25);
+        // The fields the file did not name keep the preset's values.
+        let preset = presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        assert_eq!(op.learning.actor_rate, preset.optimizer.learning.actor_rate);
+        assert_eq!((c.mode, t.tracked_state), (preset.mode, preset.tracker.tracked_state));
+    }
+
+    #[test]
+    fn an_override_of_nothing_leaves_every_preset_bit_for_bit() {
+        // A value equal to the preset's, so that the merge and the casts run.
+        let o = Overrides::from_toml("[safety]\nhold_ticks = 20\n").unwrap();
+        for mode in [Mode::TrackerOnly, Mode::TrackerAndOptimizer] {
+            for algorithm in [Algorithm::Direct, Algorithm::Modified] {
+                let mut c = presets::wing_paper::<f32>(mode, algorithm);
+                o.apply(&mut c).unwrap();
+                assert_eq!(c, presets::wing_paper::<f32>(mode, algorithm));
+                let mut c = presets::wing_robust::<f64>(mode, algorithm);
+                o.apply(&mut c).unwrap();
+                assert_eq!(c, presets::wing_robust::<f64>(mode, algorithm));
+            }
+            let mut c = presets::wing_rls::<f32>(mode);
+            o.apply(&mut c).unwrap();
+            assert_eq!(c, presets::wing_rls::<f32>(mode));
+        }
+    }
+
+    #[test]
+    fn full_field_names_work_and_a_key_given_twice_is_refused() {
+        let o = Overrides::from_toml(
+            "[tracker.learning.critic]\nrate = 0.25\n[tracker.learning.critic.rls]\nforgetting = 0.5\n\
+             [actuator.limits]\nlower = [-1]\nupper = [1]\n",
+        )
+        .unwrap();
+        let mut c = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+        o.apply(&mut c).unwrap();
+        assert_eq!((c.tracker.learning.critic.rate, c.tracker.learning.critic.rls.forgetting), (0.25, 0.5));
+        assert_eq!(c.actuator.limits.map(|r| (r.lower[0], r.upper[0])), Some((-1.0, 1.0)));
+        let twice = "[tracker.learning]\ncritic_rate = 0.25\n[tracker.learning.critic]\nrate = 0.5\n";
+        let err = Overrides::from_toml(twice).unwrap_err().to_string();
+        assert!(err.contains("tracker.learning.critic_rate: given twice"), "{err}");
+    }
+
+    #[test]
+    fn the_mode_and_the_algorithm_are_not_the_files() {
+        for text in ["mode = 'tracker-only'", "[optimizer.learning.critic]\nalgorithm = 'direct'"] {
+            let err = Overrides::from_toml(text).unwrap_err().to_string();
+            assert!(err.contains("chosen by --mode"), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_probing_amplitude_of_zero_switches_the_noise_off() {
+        let mut c = presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let on = "[tracker.probing]\namplitude = 0.5\ndecay = 0.5\nduration_ticks = 2\nseed = 1\n";
+        Overrides::from_toml(on).unwrap().apply(&mut c).unwrap();
+        assert!(c.tracker.probing.is_some());
+        Overrides::from_toml("[tracker.probing]\namplitude = 0\n").unwrap().apply(&mut c).unwrap();
+        assert_eq!(c.tracker.probing, None);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let mut c = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+        for (text, key) in [
+            ("[tracker]\nerror_weight = [[1, 0], [0, 1]]", "tracker.error_weight"),
+            ("[optimizer]\ncritic_action = 'mine'", "optimizer.critic_action"),
+            ("[safety]\nhold_ticks = -1", "safety.hold_ticks"),
+            ("[tracker.probing]\namplitude = 1.0", "tracker.probing"),
+        ] {
+            let err = Overrides::from_toml(text).unwrap().apply(&mut c).unwrap_err().to_string();
+            assert!(err.contains(key) && !err.contains('\n'), "{text}: {err}");
+        }
+        let err = Overrides::from_toml("[plant]\ninitial_state = [1, 2]").unwrap_err().to_string();
+        assert!(err.contains("plant.initial_state"), "{err}");
     }
 }
