@@ -22,6 +22,12 @@
 //! | 36..L-4 | the scalars, in the order of [`Controller::SNAPSHOT_SCALARS`] |
 //! | L-4..L | CRC-32 (IEEE, as in zlib) of bytes 0..L-4 |
 //!
+//! The code states this layout once, as a walk over the fields after the version that hands each
+//! value to a visitor: the snapshot's visitor writes it, the restore's reads the image's value in
+//! its place and checks it, and the configuration hash walks the configuration's fields with a
+//! visitor that hashes them. The learner's snapshot ([`crate::qlqt::snapshot`]) is walked the same
+//! way.
+//!
 //! ```
 //! use adaptrack::presets::PlantSpec;
 //! use adaptrack::{Algorithm, Controller, Mode};
@@ -46,6 +52,7 @@
 //! ```
 
 use core::fmt;
+use core::marker::PhantomData;
 
 use crate::Scalar;
 use nalgebra::SMatrix;
@@ -53,17 +60,20 @@ use nalgebra::SMatrix;
 use crate::config::{ControllerConfig, Mode};
 use crate::controller::{Controller, RunState};
 use crate::critic::{Algorithm, Regressor};
-use crate::learner::{ActorStep, LearningSettings};
-use crate::linalg::{all_finite, all_within};
-use crate::optimizer::CriticAction;
-use crate::probing::{Probe, ProbingConfig};
+use crate::learner::{ActorCritic, ActorStep, LearningSettings};
+use crate::optimizer::{CriticAction, Optimizer};
+use crate::probing::ProbingConfig;
 use crate::safety::LimitedLearning;
+use crate::tracker::Tracker;
 
 /// The snapshot format version this crate writes and reads.
 pub const SNAPSHOT_VERSION: u16 = 1;
 
 const MAGIC: [u8; 4] = *b"ADTK";
-const HEADER_LEN: usize = 36;
+/// Magic number and format version, the start of every image (the learner's too).
+const PREFIX_LEN: usize = 6;
+/// The prefix and the header fields of [`Controller::walk_image`], in bytes.
+const HEADER_LEN: usize = PREFIX_LEN + 1 + 4 + 1 + 4 + 4 + 16;
 const CRC_LEN: usize = 4;
 
 /// The widest [`SnapshotScalar`] a configuration hash takes (a wider one fails to compile).
@@ -166,34 +176,51 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     !crc
 }
 
-/// Checks an image of `expected` bytes with an `H`-byte header that starts with `magic` and a
-/// little-endian `version`, and ends with the CRC-32 of everything before it: length, magic,
-/// version, checksum, in that order. Returns the header and the bytes between it and the CRC.
-pub(crate) fn open_image<const H: usize>(
+/// Checks an image of `expected` bytes that starts with `magic` and a little-endian `version`
+/// and ends with the CRC-32 of everything before it: length, magic, version, checksum, in that
+/// order. Returns the bytes between the version and the CRC, for a [`Reader`].
+pub(crate) fn open_image(
     image: &[u8],
     expected: usize,
     magic: [u8; 4],
     version: u16,
-) -> Result<([u8; H], &[u8]), SnapshotError> {
-    let wrong = SnapshotError::WrongLength { expected, got: image.len() };
-    if image.len() != expected {
-        return Err(wrong);
+) -> Result<&[u8], SnapshotError> {
+    if image.len() != expected || expected < PREFIX_LEN + CRC_LEN {
+        return Err(SnapshotError::WrongLength { expected, got: image.len() });
     }
-    let Some((header, rest)) = image.split_at_checked(H) else { return Err(wrong) };
-    let Ok(header) = <[u8; H]>::try_from(header) else { return Err(wrong) };
-    if header.get(..4) != Some(&magic[..]) {
+    if image.get(..4) != Some(&magic[..]) {
         return Err(SnapshotError::BadMagic);
     }
-    let read = header.get(4..6).and_then(|b| b.try_into().ok()).map_or(0, u16::from_le_bytes);
+    let read = image.get(4..PREFIX_LEN).and_then(|b| b.try_into().ok()).map_or(0, u16::from_le_bytes);
     if read != version {
         return Err(SnapshotError::UnknownVersion(read));
     }
-    let body = expected.saturating_sub(CRC_LEN);
+    let body = expected - CRC_LEN;
     let stored_crc = image.get(body..).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
     if stored_crc != Some(crc32(image.get(..body).unwrap_or(&[]))) {
         return Err(SnapshotError::CrcMismatch);
     }
-    Ok((header, rest.get(..rest.len().saturating_sub(CRC_LEN)).unwrap_or(&[])))
+    Ok(image.get(PREFIX_LEN..body).unwrap_or(&[]))
+}
+
+/// Checks that `out` is `expected` bytes long and writes `magic` and `version` at its start.
+/// Returns the bytes between the version and the CRC, for a [`Writer`]; [`seal_image`] then
+/// writes the CRC.
+pub(crate) fn start_image(
+    out: &mut [u8],
+    expected: usize,
+    magic: [u8; 4],
+    version: u16,
+) -> Result<&mut [u8], SnapshotError> {
+    let got = out.len();
+    let wrong = SnapshotError::WrongLength { expected, got };
+    if got != expected || got < PREFIX_LEN + CRC_LEN {
+        return Err(wrong);
+    }
+    let (prefix, rest) = out.split_at_mut(PREFIX_LEN);
+    prefix.get_mut(..4).ok_or(wrong)?.copy_from_slice(&magic);
+    prefix.get_mut(4..).ok_or(wrong)?.copy_from_slice(&version.to_le_bytes());
+    rest.get_mut(..got - PREFIX_LEN - CRC_LEN).ok_or(wrong)
 }
 
 /// Writes the CRC-32 of `out` but its last four bytes into those four bytes.
@@ -205,129 +232,213 @@ pub(crate) fn seal_image(out: &mut [u8]) {
     }
 }
 
-/// FNV-1a (32-bit) over the configuration's fields, in declaration order.
-pub(crate) struct ConfigHasher<T> {
-    pub(crate) hash: u32,
-    _scalar: core::marker::PhantomData<T>,
+/// What a restore requires of a value of an image.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Check<T> {
+    /// Finite.
+    Finite,
+    /// Finite and at most this in magnitude.
+    Within(T),
+    /// From the first to the second, both included (so not NaN).
+    Between(T, T),
 }
 
-impl<T: SnapshotScalar> ConfigHasher<T> {
-    pub(crate) fn new() -> Self {
-        Self { hash: 0x811C_9DC5, _scalar: core::marker::PhantomData }
-    }
-    pub(crate) fn bytes(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.hash ^= u32::from(*b);
-            self.hash = self.hash.wrapping_mul(0x0100_0193);
+impl<T: Scalar> Check<T> {
+    fn passes(self, v: T) -> bool {
+        match self {
+            Check::Finite => v.is_finite(),
+            Check::Within(limit) => v.is_finite() & (v.abs() <= limit),
+            Check::Between(low, high) => (v >= low) & (v <= high),
         }
     }
-    pub(crate) fn byte(&mut self, b: u8) {
-        self.bytes(&[b]);
+}
+
+/// One walk over the fields of an image in their order, after the magic number and the version
+/// (or over a configuration's fields, for its hash): each value goes through the visitor, which
+/// writes it ([`Writer`]), reads the image's value in its place and checks it ([`Reader`]), or
+/// hashes it ([`ConfigHasher`]), and gives back the value to keep. A layout is written once, as
+/// its walk; snapshot, restore and hash cannot disagree on it.
+pub(crate) trait ImageVisitor<T: SnapshotScalar + Scalar> {
+    /// Bytes the image must hold as they are (scalar tag, sizes, configuration hash; in a
+    /// configuration, an enum's or an option's tag): a restore refuses other bytes as written
+    /// under another configuration.
+    fn fixed(&mut self, bytes: &[u8]);
+    /// A byte of flags: a restore refuses bits outside `allowed`.
+    fn flags(&mut self, v: u8, allowed: u8) -> u8;
+    /// A count or a generator's state: a restore refuses 0 where `nonzero`.
+    fn word(&mut self, v: u32, nonzero: bool) -> u32;
+    /// A scalar: a restore refuses one that fails `check`.
+    fn scalar(&mut self, v: T, check: Check<T>) -> T;
+    /// A matrix, entry by entry, column by column.
+    fn matrix<const R: usize, const C: usize>(
+        &mut self,
+        m: &SMatrix<T, R, C>,
+        check: Check<T>,
+    ) -> SMatrix<T, R, C> {
+        m.map(|x| self.scalar(x, check))
     }
-    pub(crate) fn u32(&mut self, v: u32) {
-        self.bytes(&v.to_le_bytes());
+    /// A finite scalar.
+    fn value(&mut self, v: T) -> T {
+        self.scalar(v, Check::Finite)
     }
-    pub(crate) fn scalar(&mut self, v: T) {
-        // A wider scalar would not fit the buffer and hash nothing: refused at compile time.
+    /// A matrix of finite entries.
+    fn values<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>) -> SMatrix<T, R, C> {
+        self.matrix(m, Check::Finite)
+    }
+}
+
+/// Writes each value walked as its image holds it, to a [`ByteSink`].
+pub(crate) struct Writer<S, T> {
+    pub(crate) sink: S,
+    _scalar: PhantomData<T>,
+}
+
+impl<S, T> Writer<S, T> {
+    pub(crate) fn new(sink: S) -> Self {
+        Self { sink, _scalar: PhantomData }
+    }
+}
+
+/// Where a [`Writer`] puts the bytes.
+pub(crate) trait ByteSink {
+    /// Takes the next bytes.
+    fn put(&mut self, bytes: &[u8]);
+}
+
+impl<T: SnapshotScalar + Scalar, S: ByteSink> ImageVisitor<T> for Writer<S, T> {
+    fn fixed(&mut self, bytes: &[u8]) {
+        self.sink.put(bytes);
+    }
+    fn flags(&mut self, v: u8, _allowed: u8) -> u8 {
+        self.sink.put(&[v]);
+        v
+    }
+    fn word(&mut self, v: u32, _nonzero: bool) -> u32 {
+        self.sink.put(&v.to_le_bytes());
+        v
+    }
+    fn scalar(&mut self, v: T, _check: Check<T>) -> T {
+        // A wider scalar would not fit the buffer and write nothing: refused at compile time.
         const { assert!(T::BYTES <= MAX_SCALAR_BYTES, "SnapshotScalar::BYTES above MAX_SCALAR_BYTES") };
         let mut buf = [0u8; MAX_SCALAR_BYTES];
         v.write_le(&mut buf);
-        self.bytes(buf.get(..T::BYTES).unwrap_or(&[]));
-    }
-    pub(crate) fn matrix<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>)
-    where
-        T: nalgebra::Scalar,
-    {
-        for v in m.iter() {
-            self.scalar(*v);
-        }
-    }
-    fn learning(&mut self, s: &LearningSettings<T>) {
-        self.byte(match s.critic.algorithm {
-            Algorithm::Direct => 1,
-            Algorithm::Modified => 2,
-            Algorithm::RecursiveLeastSquares => 3,
-        });
-        self.byte(match s.critic.regressor {
-            Regressor::DifferenceOfBases => 1,
-            Regressor::BasisOfDifference => 2,
-        });
-        self.scalar(s.critic.rate);
-        self.byte(u8::from(s.critic.normalized));
-        self.scalar(s.critic.discount);
-        self.scalar(s.actor_rate);
-        self.scalar(s.control_guard);
-        self.byte(u8::from(s.reject_guard_failure));
-        self.scalar(s.critic_limit);
-        self.scalar(s.gain_limit);
-        self.scalar(s.critic.rls.forgetting);
-        self.scalar(s.critic.rls.initial_covariance);
-        self.scalar(s.critic.rls.max_covariance_trace);
-        self.byte(match s.actor_step {
-            ActorStep::Gradient => 1,
-            ActorStep::TowardGreedy => 2,
-        });
-    }
-    fn probing(&mut self, p: &Option<ProbingConfig<T>>) {
-        match p {
-            Some(p) => {
-                self.byte(1);
-                self.scalar(p.amplitude);
-                self.scalar(p.decay);
-                self.u32(p.duration_ticks);
-                self.u32(p.seed);
-            }
-            None => self.byte(0),
-        }
+        self.sink.put(buf.get(..T::BYTES).unwrap_or(&[]));
+        v
     }
 }
 
-/// Writes scalars one after another into a byte slice.
-pub(crate) struct Writer<'a, T> {
+/// The bytes of an image, filled one after another (nothing past its end).
+pub(crate) struct ImageBytes<'a> {
     out: &'a mut [u8],
     at: usize,
-    _scalar: core::marker::PhantomData<T>,
 }
 
-impl<'a, T: SnapshotScalar + nalgebra::Scalar> Writer<'a, T> {
+impl<'a> ImageBytes<'a> {
     pub(crate) fn new(out: &'a mut [u8]) -> Self {
-        Self { out, at: 0, _scalar: core::marker::PhantomData }
+        Self { out, at: 0 }
     }
-    pub(crate) fn scalar(&mut self, v: T) {
-        if let Some(dst) = self.out.get_mut(self.at..) {
-            v.write_le(dst);
+}
+
+impl ByteSink for ImageBytes<'_> {
+    fn put(&mut self, bytes: &[u8]) {
+        if let Some(dst) = self.out.get_mut(self.at..self.at + bytes.len()) {
+            dst.copy_from_slice(bytes);
         }
-        self.at += T::BYTES;
+        self.at += bytes.len();
     }
-    pub(crate) fn matrix<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>) {
-        for v in m.iter() {
-            self.scalar(*v);
+}
+
+/// FNV-1a (32-bit) over the bytes.
+pub(crate) struct Fnv1a(pub(crate) u32);
+
+impl ByteSink for Fnv1a {
+    fn put(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 ^= u32::from(*b);
+            self.0 = self.0.wrapping_mul(0x0100_0193);
         }
     }
 }
 
-/// Reads scalars one after another from a byte slice.
+/// Hashes the values walked (a configuration's), each as an image would hold it.
+pub(crate) type ConfigHasher<T> = Writer<Fnv1a, T>;
+
+impl<T> ConfigHasher<T> {
+    /// FNV-1a's offset basis: the hash of nothing.
+    pub(crate) fn hasher() -> Self {
+        Self::new(Fnv1a(0x811C_9DC5))
+    }
+    /// The hash of the values walked so far.
+    pub(crate) fn hash(&self) -> u32 {
+        self.sink.0
+    }
+}
+
+/// Reads the values walked one after another from a byte slice, noting every value that fails
+/// its check; [`Reader::verdict`] reports the result once the walk is over.
 pub(crate) struct Reader<'a, T> {
     bytes: &'a [u8],
     at: usize,
-    _scalar: core::marker::PhantomData<T>,
+    mismatch: bool,
+    invalid: bool,
+    _scalar: PhantomData<T>,
 }
 
-impl<'a, T: SnapshotScalar + Scalar> Reader<'a, T> {
+impl<'a, T> Reader<'a, T> {
     pub(crate) fn new(bytes: &'a [u8]) -> Self {
-        Self { bytes, at: 0, _scalar: core::marker::PhantomData }
+        Self { bytes, at: 0, mismatch: false, invalid: false, _scalar: PhantomData }
     }
-    pub(crate) fn scalar(&mut self) -> T {
-        let v = self.bytes.get(self.at..).and_then(T::read_le).unwrap_or_else(T::zero);
-        self.at += T::BYTES;
+    fn take<const K: usize>(&mut self) -> Option<[u8; K]> {
+        let got = self.bytes.get(self.at..self.at + K).and_then(|b| b.try_into().ok());
+        self.at += K;
+        self.invalid |= got.is_none();
+        got
+    }
+    /// Notes that the image was written under another configuration.
+    pub(crate) fn mismatch(&mut self) {
+        self.mismatch = true;
+    }
+    /// Notes that the image's contents are not what this crate writes.
+    pub(crate) fn invalid(&mut self) {
+        self.invalid = true;
+    }
+    /// The walk's result: a configuration mismatch before invalid contents.
+    pub(crate) fn verdict(&self) -> Result<(), SnapshotError> {
+        if self.mismatch {
+            Err(SnapshotError::ConfigurationMismatch)
+        } else if self.invalid {
+            Err(SnapshotError::InvalidContents)
+        } else {
+            Ok(())
+        }
+    }
+}
+
+impl<T: SnapshotScalar + Scalar> ImageVisitor<T> for Reader<'_, T> {
+    fn fixed(&mut self, bytes: &[u8]) {
+        let got = self.bytes.get(self.at..self.at + bytes.len());
+        self.at += bytes.len();
+        self.mismatch |= got != Some(bytes);
+    }
+    fn flags(&mut self, _v: u8, allowed: u8) -> u8 {
+        let [v] = self.take::<1>().unwrap_or([0]);
+        self.invalid |= v & !allowed != 0;
         v
     }
-    pub(crate) fn matrix<const R: usize, const C: usize>(&mut self) -> SMatrix<T, R, C> {
-        let mut m = SMatrix::<T, R, C>::zeros();
-        for v in m.iter_mut() {
-            *v = self.scalar();
-        }
-        m
+    fn word(&mut self, _v: u32, nonzero: bool) -> u32 {
+        let v = self.take::<4>().map_or(0, u32::from_le_bytes);
+        self.invalid |= nonzero & (v == 0);
+        v
+    }
+    fn scalar(&mut self, _v: T, check: Check<T>) -> T {
+        let v = self.bytes.get(self.at..).and_then(T::read_le);
+        self.at += T::BYTES;
+        let v = v.unwrap_or_else(|| {
+            self.invalid = true;
+            T::zero()
+        });
+        self.invalid |= !check.passes(v);
+        v
     }
 }
 
@@ -357,52 +468,49 @@ impl<
     /// The FNV-1a hash of the configuration (sizes, scalar type and every field) that a snapshot
     /// records and a restore requires to match.
     pub fn config_hash(&self) -> u32 {
-        hash_config(&self.config)
+        let mut h = ConfigHasher::<T>::hasher();
+        walk_config(&self.config, &mut h);
+        h.hash()
+    }
+
+    /// The layout of the [module docs](self) after the version: every value of the image in its
+    /// order, through `v`, applied to copies of the parts of the controller that a snapshot
+    /// holds, which it returns (a restore commits them once every check has passed).
+    fn walk_image(
+        &self,
+        v: &mut impl ImageVisitor<T>,
+    ) -> (Tracker<T, NE, NC, NS, DE, WE>, Optimizer<T, N, M, D, WX>, RunState<T, N, M>) {
+        let (mut tracker, mut optimizer, mut run) = (self.tracker, self.optimizer, self.run);
+        v.fixed(&[T::TAG]);
+        v.fixed(&sizes::<N, M, NE, NC>());
+        let flags = v.flags(u8::from(run.memory_valid) | (u8::from(run.transition_valid) << 1), 0b11);
+        (run.memory_valid, run.transition_valid) = (flags & 1 != 0, flags & 2 != 0);
+        run.fault_ticks = v.word(run.fault_ticks, false);
+        v.fixed(&self.config_hash().to_le_bytes());
+        for probe in [&mut tracker.probe, &mut optimizer.probe] {
+            probe.rng = v.word(probe.rng, true);
+            probe.ticks = v.word(probe.ticks, false);
+        }
+        walk_weights(&mut tracker.pair, &self.config.tracker.learning, v);
+        tracker.set_errors(v.values(tracker.errors()));
+        tracker.set_past_commands(v.values(tracker.past_commands()));
+        walk_memory(&mut tracker.pair, v);
+        tracker.probe.amplitude = v.value(tracker.probe.amplitude);
+        walk_weights(&mut optimizer.pair, &self.config.optimizer.learning, v);
+        walk_memory(&mut optimizer.pair, v);
+        optimizer.probe.amplitude = v.value(optimizer.probe.amplitude);
+        run.last_command = v.values(&run.last_command);
+        run.held_optimizer_command = v.values(&run.held_optimizer_command);
+        run.held_tracker_command = v.value(run.held_tracker_command);
+        run.last_measurement = v.values(&run.last_measurement);
+        run.last_reference = v.value(run.last_reference);
+        (tracker, optimizer, run)
     }
 
     /// Writes the learned state into `out`, which must be exactly [`Self::SNAPSHOT_LEN`] bytes.
     pub fn snapshot(&self, out: &mut [u8]) -> Result<(), SnapshotError> {
-        if out.len() != Self::SNAPSHOT_LEN {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: out.len() });
-        }
-        let mut header = [0u8; HEADER_LEN];
-        header[..4].copy_from_slice(&MAGIC);
-        header[4..6].copy_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
-        header[6] = T::TAG;
-        header[7..11].copy_from_slice(&sizes::<N, M, NE, NC>());
-        header[11] = u8::from(self.run.memory_valid) | (u8::from(self.run.transition_valid) << 1);
-        header[12..16].copy_from_slice(&self.run.fault_ticks.to_le_bytes());
-        header[16..20].copy_from_slice(&self.config_hash().to_le_bytes());
-        header[20..24].copy_from_slice(&self.tracker.probe.rng.to_le_bytes());
-        header[24..28].copy_from_slice(&self.tracker.probe.ticks.to_le_bytes());
-        header[28..32].copy_from_slice(&self.optimizer.probe.rng.to_le_bytes());
-        header[32..36].copy_from_slice(&self.optimizer.probe.ticks.to_le_bytes());
-        let Some((head, rest)) = out.split_at_mut_checked(HEADER_LEN) else {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: 0 });
-        };
-        head.copy_from_slice(&header);
-        let mut w = Writer { out: rest, at: 0, _scalar: core::marker::PhantomData::<T> };
-        let t = &self.tracker.pair;
-        w.matrix(t.critic().matrix());
-        w.matrix(t.actor().gain());
-        w.matrix(t.covariance());
-        w.matrix(self.tracker.errors());
-        w.matrix(self.tracker.past_commands());
-        w.matrix(t.last_state_action());
-        w.scalar(t.last_cost());
-        w.scalar(self.tracker.probe.amplitude);
-        let o = &self.optimizer.pair;
-        w.matrix(o.critic().matrix());
-        w.matrix(o.actor().gain());
-        w.matrix(o.covariance());
-        w.matrix(o.last_state_action());
-        w.scalar(o.last_cost());
-        w.scalar(self.optimizer.probe.amplitude);
-        w.matrix(&self.run.last_command);
-        w.matrix(&self.run.held_optimizer_command);
-        w.scalar(self.run.held_tracker_command);
-        w.matrix(&self.run.last_measurement);
-        w.scalar(self.run.last_reference);
+        let body = start_image(out, Self::SNAPSHOT_LEN, MAGIC, SNAPSHOT_VERSION)?;
+        self.walk_image(&mut Writer::new(ImageBytes::new(body)));
         seal_image(out);
         Ok(())
     }
@@ -411,93 +519,40 @@ impl<
     /// version, sizes, scalar type and configuration hash, checksum, and the health of every
     /// weight. On any failure the controller is left untouched.
     pub fn restore(&mut self, image: &[u8]) -> Result<(), SnapshotError> {
-        let (header, rest) = open_image::<HEADER_LEN>(image, Self::SNAPSHOT_LEN, MAGIC, SNAPSHOT_VERSION)?;
-        let hash = u32::from_le_bytes([header[16], header[17], header[18], header[19]]);
-        if header[6] != T::TAG || header[7..11] != sizes::<N, M, NE, NC>() || hash != self.config_hash() {
-            return Err(SnapshotError::ConfigurationMismatch);
-        }
-        let flags = header[11];
-        if flags & !0b11 != 0 {
-            return Err(SnapshotError::InvalidContents);
-        }
-        let fault_ticks = u32::from_le_bytes([header[12], header[13], header[14], header[15]]);
-        let word =
-            |i: usize| header.get(i..i + 4).and_then(|b| b.try_into().ok()).map_or(0, u32::from_le_bytes);
-        let (tracker_rng, tracker_probe_ticks) = (word(20), word(24));
-        let (optimizer_rng, optimizer_probe_ticks) = (word(28), word(32));
-
-        let mut r = Reader { bytes: rest, at: 0, _scalar: core::marker::PhantomData::<T> };
-        let tracker_critic: SMatrix<T, DE, DE> = r.matrix();
-        let tracker_gain: SMatrix<T, 1, NS> = r.matrix();
-        let tracker_covariance: SMatrix<T, WE, WE> = r.matrix();
-        let errors = r.matrix();
-        let past_commands = r.matrix();
-        let tracker_z = r.matrix();
-        let tracker_cost = r.scalar();
-        let tracker_amplitude = r.scalar();
-        let state_critic: SMatrix<T, D, D> = r.matrix();
-        let state_gain: SMatrix<T, M, N> = r.matrix();
-        let state_covariance: SMatrix<T, WX, WX> = r.matrix();
-        let state_z = r.matrix();
-        let state_cost = r.scalar();
-        let state_amplitude = r.scalar();
-        let run = RunState {
-            last_command: r.matrix(),
-            held_optimizer_command: r.matrix(),
-            held_tracker_command: r.scalar(),
-            last_measurement: r.matrix(),
-            last_reference: r.scalar(),
-            memory_valid: flags & 1 != 0,
-            transition_valid: flags & 2 != 0,
-            fault_ticks,
-        };
-
-        let tl = &self.config.tracker.learning;
-        let ol = &self.config.optimizer.learning;
-        let healthy = all_finite(&tracker_critic)
-            & all_within(&tracker_critic, tl.critic_limit)
-            & all_finite(&tracker_gain)
-            & all_within(&tracker_gain, tl.gain_limit)
-            & all_finite(&state_critic)
-            & all_within(&state_critic, ol.critic_limit)
-            & all_finite(&state_gain)
-            & all_within(&state_gain, ol.gain_limit)
-            & all_finite(&tracker_covariance)
-            & all_finite(&state_covariance)
-            & tracker_amplitude.is_finite()
-            & state_amplitude.is_finite()
-            & (tracker_rng != 0)
-            & (optimizer_rng != 0)
-            & all_finite(&errors)
-            & all_finite(&past_commands)
-            & all_finite(&tracker_z)
-            & tracker_cost.is_finite()
-            & all_finite(&state_z)
-            & state_cost.is_finite()
-            & all_finite(&run.last_command)
-            & all_finite(&run.held_optimizer_command)
-            & run.held_tracker_command.is_finite()
-            & all_finite(&run.last_measurement)
-            & run.last_reference.is_finite();
-        if !healthy {
-            return Err(SnapshotError::InvalidContents);
-        }
-
-        self.tracker.pair.set_weights(tracker_critic, tracker_gain);
-        self.tracker.pair.set_covariance(tracker_covariance);
-        self.tracker.pair.set_memory(tracker_z, tracker_cost);
-        self.tracker.set_errors(errors);
-        self.tracker.set_past_commands(past_commands);
-        self.tracker.probe =
-            Probe { rng: tracker_rng, amplitude: tracker_amplitude, ticks: tracker_probe_ticks };
-        self.optimizer.pair.set_weights(state_critic, state_gain);
-        self.optimizer.pair.set_covariance(state_covariance);
-        self.optimizer.pair.set_memory(state_z, state_cost);
-        self.optimizer.probe =
-            Probe { rng: optimizer_rng, amplitude: state_amplitude, ticks: optimizer_probe_ticks };
-        self.run = run;
+        let mut reader = Reader::new(open_image(image, Self::SNAPSHOT_LEN, MAGIC, SNAPSHOT_VERSION)?);
+        let (tracker, optimizer, run) = self.walk_image(&mut reader);
+        reader.verdict()?;
+        (self.tracker, self.optimizer, self.run) = (tracker, optimizer, run);
         Ok(())
     }
+}
+
+/// A loop's critic (within its limit), actor gain (within its limit) and covariance.
+fn walk_weights<
+    T: Scalar + SnapshotScalar,
+    const S: usize,
+    const M: usize,
+    const D: usize,
+    const W: usize,
+>(
+    pair: &mut ActorCritic<T, S, M, D, W>,
+    learning: &LearningSettings<T>,
+    v: &mut impl ImageVisitor<T>,
+) {
+    let critic = v.matrix(pair.critic().matrix(), Check::Within(learning.critic_limit));
+    let gain = v.matrix(pair.actor().gain(), Check::Within(learning.gain_limit));
+    pair.set_weights(critic, gain);
+    pair.set_covariance(v.values(pair.covariance()));
+}
+
+/// A loop's remembered state-action vector and cost.
+fn walk_memory<T: Scalar + SnapshotScalar, const S: usize, const M: usize, const D: usize, const W: usize>(
+    pair: &mut ActorCritic<T, S, M, D, W>,
+    v: &mut impl ImageVisitor<T>,
+) {
+    let z = v.values(pair.last_state_action());
+    let cost = v.value(pair.last_cost());
+    pair.set_memory(z, cost);
 }
 
 fn sizes<const N: usize, const M: usize, const NE: usize, const NC: usize>() -> [u8; 4] {
@@ -505,7 +560,23 @@ fn sizes<const N: usize, const M: usize, const NE: usize, const NC: usize>() -> 
     [b(N), b(M), b(NE), b(NC)]
 }
 
-fn hash_config<
+/// An option's tag, then its contents.
+fn walk_option<T: Scalar + SnapshotScalar, X, V: ImageVisitor<T>>(
+    x: &Option<X>,
+    v: &mut V,
+    walk: impl FnOnce(&X, &mut V),
+) {
+    match x {
+        Some(x) => {
+            v.fixed(&[1]);
+            walk(x, v);
+        }
+        None => v.fixed(&[0]),
+    }
+}
+
+/// The fields of a configuration, in declaration order, after the scalar tag and the sizes.
+fn walk_config<
     T: Scalar + SnapshotScalar,
     const N: usize,
     const M: usize,
@@ -516,63 +587,88 @@ fn hash_config<
     const DE: usize,
 >(
     c: &ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
-) -> u32 {
-    let mut h = ConfigHasher::<T>::new();
-    h.byte(T::TAG);
-    h.bytes(&sizes::<N, M, NE, NC>());
-    h.byte(match c.mode {
+    v: &mut impl ImageVisitor<T>,
+) {
+    v.fixed(&[T::TAG]);
+    v.fixed(&sizes::<N, M, NE, NC>());
+    v.fixed(&[match c.mode {
         Mode::TrackerOnly => 1,
         Mode::TrackerAndOptimizer => 2,
         Mode::OptimizerOnly => 3,
-    });
+    }]);
     let t = &c.tracker;
-    h.u32(u32::try_from(t.tracked_state).unwrap_or(u32::MAX));
-    h.scalar(t.error_scale);
-    h.matrix(&t.error_weight);
-    h.scalar(t.command_weight);
-    h.learning(&t.learning);
-    h.matrix(&t.initial_critic);
-    h.matrix(&t.initial_gain);
-    h.probing(&t.probing);
+    v.word(u32::try_from(t.tracked_state).unwrap_or(u32::MAX), false);
+    v.value(t.error_scale);
+    v.values(&t.error_weight);
+    v.value(t.command_weight);
+    walk_learning(&t.learning, v);
+    v.values(&t.initial_critic);
+    v.values(&t.initial_gain);
+    walk_option(&t.probing, v, walk_probing);
     let o = &c.optimizer;
-    h.matrix(&o.state_weight);
-    h.matrix(&o.control_weight);
-    h.learning(&o.learning);
-    h.byte(match o.critic_action {
+    v.values(&o.state_weight);
+    v.values(&o.control_weight);
+    walk_learning(&o.learning, v);
+    v.fixed(&[match o.critic_action {
         CriticAction::OwnCommand => 1,
         CriticAction::AppliedCommand => 2,
+    }]);
+    v.values(&o.initial_critic);
+    v.values(&o.initial_gain);
+    walk_option(&o.probing, v, walk_probing);
+    v.values(&c.tracker_allocation);
+    walk_option(&c.actuator.limits, v, |range, v| {
+        v.values(&range.lower);
+        v.values(&range.upper);
     });
-    h.matrix(&o.initial_critic);
-    h.matrix(&o.initial_gain);
-    h.probing(&o.probing);
-    h.matrix(&c.tracker_allocation);
-    match &c.actuator.limits {
-        Some(range) => {
-            h.byte(1);
-            h.matrix(&range.lower);
-            h.matrix(&range.upper);
-        }
-        None => h.byte(0),
-    }
-    match &c.actuator.rate_limit {
-        Some(rate) => {
-            h.byte(1);
-            h.matrix(rate);
-        }
-        None => h.byte(0),
-    }
-    h.byte(match c.actuator.limited_learning {
+    walk_option(&c.actuator.rate_limit, v, |rate, v| {
+        v.values(rate);
+    });
+    v.fixed(&[match c.actuator.limited_learning {
         LimitedLearning::Freeze => 1,
         LimitedLearning::LearnApplied => 2,
-    });
+    }]);
     let s = &c.safety;
-    h.matrix(&s.measurement_lower);
-    h.matrix(&s.measurement_upper);
-    h.scalar(s.reference_lower);
-    h.scalar(s.reference_upper);
-    h.u32(s.hold_ticks);
-    h.matrix(&s.neutral_command);
-    h.hash
+    v.values(&s.measurement_lower);
+    v.values(&s.measurement_upper);
+    v.value(s.reference_lower);
+    v.value(s.reference_upper);
+    v.word(s.hold_ticks, false);
+    v.values(&s.neutral_command);
+}
+
+fn walk_learning<T: Scalar + SnapshotScalar>(s: &LearningSettings<T>, v: &mut impl ImageVisitor<T>) {
+    v.fixed(&[match s.critic.algorithm {
+        Algorithm::Direct => 1,
+        Algorithm::Modified => 2,
+        Algorithm::RecursiveLeastSquares => 3,
+    }]);
+    v.fixed(&[match s.critic.regressor {
+        Regressor::DifferenceOfBases => 1,
+        Regressor::BasisOfDifference => 2,
+    }]);
+    v.value(s.critic.rate);
+    v.fixed(&[u8::from(s.critic.normalized)]);
+    v.value(s.critic.discount);
+    v.value(s.actor_rate);
+    v.value(s.control_guard);
+    v.fixed(&[u8::from(s.reject_guard_failure)]);
+    v.value(s.critic_limit);
+    v.value(s.gain_limit);
+    v.value(s.critic.rls.forgetting);
+    v.value(s.critic.rls.initial_covariance);
+    v.value(s.critic.rls.max_covariance_trace);
+    v.fixed(&[match s.actor_step {
+        ActorStep::Gradient => 1,
+        ActorStep::TowardGreedy => 2,
+    }]);
+}
+
+fn walk_probing<T: Scalar + SnapshotScalar>(p: &ProbingConfig<T>, v: &mut impl ImageVisitor<T>) {
+    v.value(p.amplitude);
+    v.value(p.decay);
+    v.word(p.duration_ticks, false);
+    v.word(p.seed, false);
 }
 
 #[cfg(test)]
@@ -702,10 +798,10 @@ mod tests {
 
     #[test]
     fn the_configuration_hash_covers_every_byte_of_a_scalar() {
-        fn hash<T: SnapshotScalar>(v: T) -> u32 {
-            let mut h = ConfigHasher::<T>::new();
-            h.scalar(v);
-            h.hash
+        fn hash<T: SnapshotScalar + Scalar>(v: T) -> u32 {
+            let mut h = ConfigHasher::<T>::hasher();
+            h.value(v);
+            h.hash()
         }
         // The lowest and the highest byte of each width.
         assert_ne!(hash(1.0f64), hash(1.0f64 + f64::EPSILON));
@@ -715,6 +811,65 @@ mod tests {
         let fix = crate::fixed_point::Fix64::from_f64;
         assert_ne!(hash(fix(1.0)), hash(fix(1.0) + crate::fixed_point::Fix64::DELTA));
         assert_ne!(hash(fix(1.0)), hash(fix(-1.0)));
+    }
+
+    /// The image and the configuration hash of a trained controller, as the format's first
+    /// implementation wrote them (its checksums, taken before the layout became one walk): the
+    /// format has not moved by a bit.
+    #[test]
+    fn the_image_and_the_hash_are_those_of_format_version_1() {
+        let a = trained();
+        let mut image = [0u8; TestController::<f64>::SNAPSHOT_LEN];
+        a.snapshot(&mut image).unwrap();
+        let mut r = TestRlsController::<f32>::try_new(rls(Mode::TrackerAndOptimizer).cast()).unwrap();
+        run(100, |x, k| f64::from(r.tick(&x.map(|v| v as f32), k as f32).command[0]));
+        let mut rls_image = [0u8; TestRlsController::<f32>::SNAPSHOT_LEN];
+        r.snapshot(&mut rls_image).unwrap();
+        let body_crc = |image: &[u8]| crc32(&image[..image.len() - CRC_LEN]);
+        assert_eq!((body_crc(&image), a.config_hash()), (0xe3f2_2e15, 0x3347_82cb));
+        assert_eq!((body_crc(&rls_image), r.config_hash()), (0x531c_8672, 0x83fa_2890));
+    }
+
+    /// The walk fills the image exactly: the header and the scalar count of the layout table
+    /// and of [`Controller::SNAPSHOT_SCALARS`] are those of the walk.
+    #[test]
+    fn the_walk_covers_the_image_exactly() {
+        fn walked<const L: usize, C>(walk: impl FnOnce(&mut Writer<ImageBytes<'_>, f32>) -> C) -> usize {
+            let mut body = [0u8; L];
+            let mut w = Writer::new(ImageBytes::new(&mut body));
+            walk(&mut w);
+            w.sink.at
+        }
+        let c =
+            TestController::<f32>::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        const LEN: usize = TestController::<f32>::SNAPSHOT_LEN;
+        assert_eq!(walked::<LEN, _>(|w| c.walk_image(w)), LEN - PREFIX_LEN - CRC_LEN);
+        let r = TestRlsController::<f32>::try_new(rls(Mode::TrackerAndOptimizer).cast()).unwrap();
+        const RLS_LEN: usize = TestRlsController::<f32>::SNAPSHOT_LEN;
+        assert_eq!(walked::<RLS_LEN, _>(|w| r.walk_image(w)), RLS_LEN - PREFIX_LEN - CRC_LEN);
+        assert_eq!(HEADER_LEN, 36);
+    }
+
+    #[test]
+    fn a_reader_refuses_what_fails_its_check_and_a_mismatch_comes_first() {
+        let bytes = [2.0f32.to_le_bytes(), f32::NAN.to_le_bytes(), 0u32.to_le_bytes()].concat();
+        let mut r = Reader::<f32>::new(&bytes);
+        assert_eq!(r.scalar(0.0, Check::Within(2.0)), 2.0);
+        assert_eq!(r.verdict(), Ok(()));
+        assert!(r.scalar(0.0, Check::Between(-1.0, 1.0)).is_nan());
+        assert_eq!(r.verdict(), Err(SnapshotError::InvalidContents));
+        r.fixed(&[1, 0, 0, 0]);
+        assert_eq!(r.verdict(), Err(SnapshotError::ConfigurationMismatch));
+        // Past the end: nothing read, the contents are invalid.
+        let mut short = Reader::<f32>::new(&bytes[..2]);
+        assert_eq!(short.word(7, false), 0);
+        assert_eq!(short.verdict(), Err(SnapshotError::InvalidContents));
+        let checks = [(Check::Within(1.0), 1.5f32, false), (Check::Within(1.0), -1.0, true)];
+        let between =
+            [(Check::Between(0.0, 1.0), 0.0, true), (Check::Between(0.0, 1.0), f32::INFINITY, false)];
+        for (check, v, passes) in checks.into_iter().chain(between) {
+            assert_eq!(check.passes(v), passes, "{check:?} {v}");
+        }
     }
 
     #[test]

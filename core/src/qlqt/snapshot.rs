@@ -28,17 +28,30 @@
 //! ```
 
 use crate::Scalar;
-use nalgebra::SMatrix;
 
 use super::QLearner;
-use crate::linalg::{all_finite, all_within};
-use crate::snapshot::{ConfigHasher, Reader, SnapshotError, SnapshotScalar, Writer, open_image, seal_image};
+use super::supervisor::Supervisor;
+use crate::snapshot::{
+    Check, ConfigHasher, ImageBytes, ImageVisitor, Reader, SnapshotError, SnapshotScalar, Writer, open_image,
+    seal_image, start_image,
+};
 
 const MAGIC: [u8; 4] = *b"ADQL";
 /// The learner's snapshot format version.
 pub const LEARNER_SNAPSHOT_VERSION: u16 = 2;
-const HEADER_LEN: usize = 20;
+/// Magic, version, tag, sizes, flags, a reserved byte, the hash and the generator, in bytes.
+const HEADER_LEN: usize = 6 + 1 + 3 + 1 + 1 + 4 + 4;
 const CRC_LEN: usize = 4;
+
+/// The parts of a learner a snapshot holds, as copies (see [`QLearner::walk_image`]).
+struct Learned<T, const NS: usize> {
+    supervisor: Supervisor<T, NS>,
+    rng: u32,
+    amplitude: T,
+    forgetting: T,
+    /// The image was learned behind a fallback controller.
+    behind_fallback: bool,
+}
 
 impl<
     T: Scalar + SnapshotScalar,
@@ -61,12 +74,12 @@ impl<
     /// what is learned) that a snapshot records and a restore requires to match.
     pub fn config_hash(&self) -> u32 {
         let c = &self.config;
-        let mut h = ConfigHasher::<T>::new();
-        h.byte(T::TAG);
-        h.bytes(&Self::sizes());
-        h.scalar(c.sample_time);
-        h.u32(c.tracked_state as u32);
-        h.matrix(&c.state_scale);
+        let mut h = ConfigHasher::<T>::hasher();
+        h.fixed(&[T::TAG]);
+        h.fixed(&Self::sizes());
+        h.value(c.sample_time);
+        h.word(c.tracked_state as u32, false);
+        h.values(&c.state_scale);
         for v in [
             c.reference_scale,
             c.reference_frequency,
@@ -78,38 +91,40 @@ impl<
             c.horizon,
             c.horizon_start,
         ] {
-            h.scalar(v);
+            h.value(v);
         }
-        h.hash
+        h.hash()
+    }
+
+    /// The layout of the [module docs](self) after the version: every value of the image in its
+    /// order, through `v`, applied to copies of the learned parts, which it returns.
+    fn walk_image(&self, v: &mut impl ImageVisitor<T>) -> Learned<T, NS> {
+        let mut s = self.supervisor;
+        v.fixed(&[T::TAG]);
+        v.fixed(&Self::sizes());
+        let flags = u8::from(s.engaged)
+            | (u8::from(s.good_engaged) << 1)
+            | (u8::from(s.on_trial) << 2)
+            | (u8::from(self.behind_fallback) << 3);
+        let flags = v.flags(flags, 0b1111);
+        (s.engaged, s.good_engaged, s.on_trial) = (flags & 1 != 0, flags & 2 != 0, flags & 4 != 0);
+        v.flags(0, 0);
+        v.fixed(&self.config_hash().to_le_bytes());
+        let rng = v.word(self.probe.rng, true);
+        let gain = Check::Within(self.config.supervisor.gain_limit);
+        s.in_force = v.matrix(&s.in_force, gain);
+        s.good = v.matrix(&s.good, gain);
+        s.good_cost = v.scalar(s.good_cost, Check::Between(T::zero(), T::max_finite()));
+        let amplitude = v.scalar(self.amplitude, Check::Between(T::zero(), self.config.probing.amplitude));
+        let slowest = self.config.sample_time / self.config.horizon_start;
+        let forgetting = v.scalar(self.forgetting, Check::Between(self.derived.forgetting, slowest));
+        Learned { supervisor: s, rng, amplitude, forgetting, behind_fallback: flags & 8 != 0 }
     }
 
     /// Writes the learned state into `out`, which must be exactly [`Self::SNAPSHOT_LEN`] bytes.
     pub fn snapshot(&self, out: &mut [u8]) -> Result<(), SnapshotError> {
-        if out.len() != Self::SNAPSHOT_LEN {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: out.len() });
-        }
-        let s = &self.supervisor;
-        let mut header = [0u8; HEADER_LEN];
-        header[..4].copy_from_slice(&MAGIC);
-        header[4..6].copy_from_slice(&LEARNER_SNAPSHOT_VERSION.to_le_bytes());
-        header[6] = T::TAG;
-        header[7..10].copy_from_slice(&Self::sizes());
-        header[10] = u8::from(s.engaged)
-            | (u8::from(s.good_engaged) << 1)
-            | (u8::from(s.on_trial) << 2)
-            | (u8::from(self.behind_fallback) << 3);
-        header[12..16].copy_from_slice(&self.config_hash().to_le_bytes());
-        header[16..20].copy_from_slice(&self.probe.rng.to_le_bytes());
-        let Some((head, rest)) = out.split_at_mut_checked(HEADER_LEN) else {
-            return Err(SnapshotError::WrongLength { expected: Self::SNAPSHOT_LEN, got: 0 });
-        };
-        head.copy_from_slice(&header);
-        let mut w = Writer::<T>::new(rest);
-        w.matrix(&s.in_force);
-        w.matrix(&s.good);
-        w.scalar(s.good_cost);
-        w.scalar(self.amplitude);
-        w.scalar(self.forgetting);
+        let body = start_image(out, Self::SNAPSHOT_LEN, MAGIC, LEARNER_SNAPSHOT_VERSION)?;
+        self.walk_image(&mut Writer::new(ImageBytes::new(body)));
         seal_image(out);
         Ok(())
     }
@@ -118,56 +133,48 @@ impl<
     /// scalar type, configuration hash, checksum and the health of every value; on any failure
     /// the learner is untouched. On success it also [restarts](Self::restart).
     pub fn restore(&mut self, image: &[u8]) -> Result<(), SnapshotError> {
-        let (header, rest) =
-            open_image::<HEADER_LEN>(image, Self::SNAPSHOT_LEN, MAGIC, LEARNER_SNAPSHOT_VERSION)?;
-        let hash = u32::from_le_bytes([header[12], header[13], header[14], header[15]]);
-        if header[6] != T::TAG || header[7..10] != Self::sizes() || hash != self.config_hash() {
-            return Err(SnapshotError::ConfigurationMismatch);
-        }
-        let flags = header[10];
-        if flags & !0b1111 != 0 || header[11] != 0 {
-            return Err(SnapshotError::InvalidContents);
-        }
-        if (flags & 8 != 0) != self.behind_fallback {
+        let mut reader = Reader::new(open_image(image, Self::SNAPSHOT_LEN, MAGIC, LEARNER_SNAPSHOT_VERSION)?);
+        let learned = self.walk_image(&mut reader);
+        if learned.behind_fallback != self.behind_fallback {
             // Learned behind a fallback controller and restored without one, or the reverse.
-            return Err(SnapshotError::ConfigurationMismatch);
+            reader.mismatch();
         }
-        let rng = u32::from_le_bytes([header[16], header[17], header[18], header[19]]);
-        let mut r = Reader::<T>::new(rest);
-        let in_force: SMatrix<T, 1, NS> = r.matrix();
-        let good: SMatrix<T, 1, NS> = r.matrix();
-        let good_cost = r.scalar();
-        let amplitude = r.scalar();
-        let forgetting: T = r.scalar();
-        let limit = self.config.supervisor.gain_limit;
-        let healthy = all_finite(&in_force)
-            & all_finite(&good)
-            & all_within(&in_force, limit)
-            & all_within(&good, limit)
-            & (good_cost >= T::zero())
-            & good_cost.is_finite()
-            & (amplitude >= T::zero())
-            & (amplitude <= self.config.probing.amplitude)
-            & (rng != 0)
-            & (forgetting >= self.derived.forgetting)
-            & (forgetting <= self.config.sample_time / self.config.horizon_start);
+        let s = &learned.supervisor;
         // Not on trial: the gain in force is the good one.
-        let consistent = (flags & 4 != 0) | ((in_force == good) & ((flags & 1 != 0) == (flags & 2 != 0)));
-        let healthy = healthy & consistent;
-        if !healthy {
-            return Err(SnapshotError::InvalidContents);
+        if !(s.on_trial | ((s.in_force == s.good) & (s.engaged == s.good_engaged))) {
+            reader.invalid();
         }
-        let s = &mut self.supervisor;
-        s.in_force = in_force;
-        s.good = good;
-        s.good_cost = good_cost;
-        s.engaged = flags & 1 != 0;
-        s.good_engaged = flags & 2 != 0;
-        s.on_trial = flags & 4 != 0;
-        self.probe.rng = rng;
-        self.amplitude = amplitude;
-        self.forgetting = forgetting;
+        reader.verdict()?;
+        self.supervisor = learned.supervisor;
+        self.probe.rng = learned.rng;
+        self.amplitude = learned.amplitude;
+        self.forgetting = learned.forgetting;
         self.restart();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::qlqt::LearnerConfig;
+    use nalgebra::SVector;
+
+    /// The image and the configuration hash of a trained learner, as format version 2's first
+    /// implementation wrote them (its checksums, taken before the layout became one walk).
+    #[test]
+    fn the_image_and_the_hash_are_those_of_format_version_2() {
+        type Lag = crate::learner_type!(f64, 1, 1, 0);
+        let config = LearnerConfig::<f64, 1, 1, 0>::builder(0.01, 0).build().unwrap();
+        let mut learner = Lag::try_new(config).unwrap();
+        let mut x = 0.0;
+        for k in 0..3000 {
+            let r = learner.tick(&SVector::<f64, 1>::new(x), if (k / 700) % 2 == 0 { 0.5 } else { -0.5 });
+            x = 0.98 * x + 0.03 * r.command;
+        }
+        assert!(learner.engaged());
+        let mut image = [0u8; Lag::SNAPSHOT_LEN];
+        learner.snapshot(&mut image).unwrap();
+        let body_crc = crate::snapshot::crc32(&image[..image.len() - super::CRC_LEN]);
+        assert_eq!((body_crc, learner.config_hash()), (0x769f_f343, 0x55dc_ca6c));
     }
 }
