@@ -371,7 +371,7 @@ impl<
 /// beyond the target's range becomes its largest finite value of that sign (so `f64::MAX`, "no
 /// bound", stays finite in `f32`).
 #[inline]
-fn cast_scalar<T: Scalar, U: Scalar>(x: T) -> U {
+pub(crate) fn cast_scalar<T: Scalar, U: Scalar>(x: T) -> U {
     let v = x.to_f64();
     let big = U::max_finite().to_f64();
     let v = if v > big && v.is_finite() {
@@ -385,7 +385,7 @@ fn cast_scalar<T: Scalar, U: Scalar>(x: T) -> U {
 }
 
 /// `m` converted entry by entry to another scalar type through `f64`.
-fn cast_matrix<T: Scalar, U: Scalar, const R: usize, const C: usize>(
+pub(crate) fn cast_matrix<T: Scalar, U: Scalar, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
 ) -> SMatrix<U, R, C> {
     m.map(cast_scalar)
@@ -420,51 +420,6 @@ impl<T: Scalar> LearningSettings<T> {
             reject_guard_failure: self.reject_guard_failure,
             critic_limit: cast_scalar(self.critic_limit),
             gain_limit: cast_scalar(self.gain_limit),
-        }
-    }
-}
-
-impl<T: Scalar> ProbingConfig<T> {
-    /// The same settings in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> ProbingConfig<U> {
-        ProbingConfig {
-            amplitude: cast_scalar(self.amplitude),
-            decay: cast_scalar(self.decay),
-            duration_ticks: self.duration_ticks,
-            seed: self.seed,
-        }
-    }
-}
-
-impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
-    TrackerConfig<T, NE, NC, NS, DE>
-{
-    /// The same configuration in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> TrackerConfig<U, NE, NC, NS, DE> {
-        TrackerConfig {
-            tracked_state: self.tracked_state,
-            error_scale: cast_scalar(self.error_scale),
-            error_weight: cast_matrix(&self.error_weight),
-            command_weight: cast_scalar(self.command_weight),
-            learning: self.learning.cast(),
-            initial_critic: cast_matrix(&self.initial_critic),
-            initial_gain: cast_matrix(&self.initial_gain),
-            probing: self.probing.as_ref().map(ProbingConfig::cast),
-        }
-    }
-}
-
-impl<T: Scalar, const N: usize, const M: usize, const D: usize> OptimizerConfig<T, N, M, D> {
-    /// The same configuration in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> OptimizerConfig<U, N, M, D> {
-        OptimizerConfig {
-            state_weight: cast_matrix(&self.state_weight),
-            control_weight: cast_matrix(&self.control_weight),
-            learning: self.learning.cast(),
-            critic_action: self.critic_action,
-            initial_critic: cast_matrix(&self.initial_critic),
-            initial_gain: cast_matrix(&self.initial_gain),
-            probing: self.probing.as_ref().map(ProbingConfig::cast),
         }
     }
 }

@@ -8,6 +8,7 @@
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
+use crate::config::cast_matrix;
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::c;
 use crate::probing::{Probe, ProbingConfig};
@@ -105,6 +106,19 @@ impl<T: Scalar, const N: usize, const M: usize, const D: usize> OptimizerConfig<
     pub fn stage_cost(&self, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
         let half: T = c(0.5);
         half * (x.dot(&(self.state_weight * x)) + u.dot(&(self.control_weight * u)))
+    }
+
+    /// The same configuration in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> OptimizerConfig<U, N, M, D> {
+        OptimizerConfig {
+            state_weight: cast_matrix(&self.state_weight),
+            control_weight: cast_matrix(&self.control_weight),
+            learning: self.learning.cast(),
+            critic_action: self.critic_action,
+            initial_critic: cast_matrix(&self.initial_critic),
+            initial_gain: cast_matrix(&self.initial_gain),
+            probing: self.probing.as_ref().map(ProbingConfig::cast),
+        }
     }
 }
 

@@ -10,6 +10,7 @@
 use crate::Scalar;
 use nalgebra::SVector;
 
+use crate::config::cast_scalar;
 use crate::linalg::{c, pick};
 
 /// Configuration of a loop's probing noise.
@@ -28,6 +29,18 @@ pub struct ProbingConfig<T> {
     pub duration_ticks: u32,
     /// Seed of the generator (non-zero).
     pub seed: u32,
+}
+
+impl<T: Scalar> ProbingConfig<T> {
+    /// The same settings in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> ProbingConfig<U> {
+        ProbingConfig {
+            amplitude: cast_scalar(self.amplitude),
+            decay: cast_scalar(self.decay),
+            duration_ticks: self.duration_ticks,
+            seed: self.seed,
+        }
+    }
 }
 
 /// The generator's state.

@@ -10,6 +10,7 @@
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
+use crate::config::{cast_matrix, cast_scalar};
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::{c, el, pick};
 use crate::probing::{Probe, ProbingConfig};
@@ -138,6 +139,20 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
     pub fn stage_cost(&self, errors: &SVector<T, NE>, command: T) -> T {
         let half: T = c(0.5);
         half * (errors.dot(&(self.error_weight * errors)) + command * self.command_weight * command)
+    }
+
+    /// The same configuration in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> TrackerConfig<U, NE, NC, NS, DE> {
+        TrackerConfig {
+            tracked_state: self.tracked_state,
+            error_scale: cast_scalar(self.error_scale),
+            error_weight: cast_matrix(&self.error_weight),
+            command_weight: cast_scalar(self.command_weight),
+            learning: self.learning.cast(),
+            initial_critic: cast_matrix(&self.initial_critic),
+            initial_gain: cast_matrix(&self.initial_gain),
+            probing: self.probing.as_ref().map(ProbingConfig::cast),
+        }
     }
 }
 
