@@ -10,10 +10,16 @@
 use crate::Scalar;
 use nalgebra::SVector;
 
+use crate::config::cast_scalar;
 use crate::linalg::{c, pick};
 
 /// Configuration of a loop's probing noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
 pub struct ProbingConfig<T> {
     /// Initial amplitude `a_0` (command units), >= 0.
     pub amplitude: T,
@@ -23,6 +29,18 @@ pub struct ProbingConfig<T> {
     pub duration_ticks: u32,
     /// Seed of the generator (non-zero).
     pub seed: u32,
+}
+
+impl<T: Scalar> ProbingConfig<T> {
+    /// The same settings in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> ProbingConfig<U> {
+        ProbingConfig {
+            amplitude: cast_scalar(self.amplitude),
+            decay: cast_scalar(self.decay),
+            duration_ticks: self.duration_ticks,
+            seed: self.seed,
+        }
+    }
 }
 
 /// The generator's state.
