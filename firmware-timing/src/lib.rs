@@ -3,14 +3,14 @@
 //! The runs whose every tick the timing firmware measures (see `README.md`): board-independent,
 //! `no_std`, safe, and unit-tested on the host as well as built for `thumbv7em-none-eabihf`.
 //!
-//! There are seven runs, one per controller shape: STA1, STA2, OTA1 and OTA2 on the paper's
+//! There are eight runs, one per controller shape: STA1, STA2, OTA1 and OTA2 on the paper's
 //! flexible wing (robust preset: 4 x 4 tracker critic, and 6 x 6 state critic for OTA), an 8 x 8
 //! state critic (7 states, 1 control) on a damped chain of integrators, and the `rls` preset on the
 //! wing (recursive-least-squares critics, a tracker state of two errors and the last command),
-//! tracker only and tracker plus optimizer. Each run is three segments of
-//! [`SEGMENT_TICKS`] ticks, each segment a fresh controller of the run's type (so the same compiled
-//! `tick`), configured so that the segment passes through one condition that could make a tick
-//! cheaper or dearer:
+//! tracker only and tracker plus optimizer, and the Q-learning LQT learner on the wing. Each run
+//! is three segments of [`SEGMENT_TICKS`] ticks, each segment a fresh controller of the run's
+//! type (so the same compiled `tick`), configured so that the segment passes through one
+//! condition that could make a tick cheaper or dearer:
 //! - [`Segment::Steady`]: the robust preset with limits too wide ever to act: the transient, then
 //!   steady learning with both loops learning;
 //! - [`Segment::Saturation`]: tight actuator limits ([`TIGHT_LIMIT`]) that clip the command in the
@@ -79,7 +79,7 @@ pub type ChainController = Controller<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
 /// The 8 x 8 run's configuration.
 pub type ChainConfig = ControllerConfig<f32, CHAIN_STATES, 1, 8, 3, 0, 3, 4>;
 
-/// The seven measured runs, in the order the firmware runs them.
+/// The eight measured runs, in the order the firmware runs them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Run {
     /// Standalone tracker, Algorithm 1 (4 x 4 tracker critic only).

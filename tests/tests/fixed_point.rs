@@ -311,7 +311,7 @@ fn an_rls_state_critic_overflows_i32f32_while_the_rls_tracker_fits() {
             assert_eq!(sat, 0, "the RLS tracker fits I32F32");
             assert!((sfx.rms_error_deg - s64.rms_error_deg).abs() < 1e-3 * s64.rms_error_deg);
         } else {
-            assert!(sat > 1000, "the RLS state critic overflows I32F32 on most ticks");
+            assert!(sat > 1000, "the RLS state critic overflows I32F32 on about one tick in five");
         }
     }
 }

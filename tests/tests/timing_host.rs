@@ -83,7 +83,7 @@ fn check<T: RealField + Copy>(name: &str, narrow: impl Fn(f64) -> T + Copy, wide
         "{name}: tick {worst_k} took {worst} ns in each of {REPEATS} repetitions, over the {BOUND_NS} ns bound \
          (1/20 of the 1 ms period); median {} ns. (A median of tens of microseconds means an unoptimised \
          test profile: the bound assumes the workspace's dev profile, opt-level 1, where a tick takes \
-         about 0.6 us; at opt-level 0 it takes about 37 us.)",
+         about 0.4 us; at opt-level 0 it took about 37 us.)",
         percentile(&sorted, 0.5)
     );
 }

@@ -45,7 +45,7 @@ use std::time::Instant;
 /// goal is fixed (issue 17): [`OTA2_GOAL`] for OTA2, [`M4F_1MS`] for every run; a run over its goal
 /// fails however the budget is set. One row per run: `(run, budget, goal)`. Measured at opt-level 3
 /// on the core with the `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for
-/// the RLS covariances), the gradient step's factor divided last, all seven runs in one firmware:
+/// the RLS covariances), the gradient step's factor divided last, all eight runs in one firmware:
 ///
 /// | run | cheapest | worst measured | spread | budget | goal |
 /// | --- | ---: | ---: | ---: | ---: | ---: |
