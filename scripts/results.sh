@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Regenerates every table and figure quoted in README.md and docs/REPRODUCTION.md: JSON and text
-# into out/results/, figures into docs/figures/, and the tables between the markers
+# into out/results/, figures into docs/figures/, and the tables and sentences between the markers
 # `<!-- results:NAME begin -->` / `<!-- results:NAME end -->` of README.md and docs/REPRODUCTION.md
 # (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on two cores.
 #
-# `--check` regenerates only the seeded runs behind the marked tables (reproduce, compare and poles
-# on the wing, the four faults, the four plant files: a few seconds), rewrites copies of the two
-# files and fails with a diff when the committed ones differ. The 1000-seed sweep's blocks (`sweep`,
-# `compare-median`) are left out of the check (the sweep alone takes 10-15 s in release, 45 s of
-# CPU in debug); add `--sweep` to check them too. `--debug` uses the debug build (what `cargo test`
+# `--check` regenerates only the seeded runs behind the marked blocks (reproduce, compare, tune and
+# poles on the wing, the four faults, the four plant files, the Q-learning runs, the example
+# jtrk_transient: a few seconds), rewrites copies of the two files and fails with a diff when the
+# committed ones differ. The blocks that need the 1000-seed sweeps (`sweep`, `compare-median`,
+# `qlqt-sweep`, `rls-targets`, `readme-summary`) are left out of the check (the sweeps take 10-15 s
+# in release, 45 s of CPU in debug); add `--sweep` to check them too. `--debug` uses the debug build (what `cargo test`
 # builds, so CI reuses it) instead of building host-sim in release; the results are the same to the
 # bit.
 # Usage: bash scripts/results.sh [--check [--sweep] [--debug]]
@@ -32,13 +33,14 @@ fi
 # the inner workspaces' directory).
 unset CARGO_TARGET_DIR
 if [ "$profile" = release ]; then
-  cargo build -q -p host-sim --release --bins
+  cargo build -q -p host-sim --release --bins --example jtrk_transient
 else
   # The binaries `cargo test --workspace` builds (same features: no rebuild after the test build).
   cargo test -q --workspace --no-run
 fi
 hs=target/$profile/host-sim
 tables=target/$profile/results-tables
+jtrk_transient=target/$profile/examples/jtrk_transient
 plants=(wing dc-motor-speed mass-spring-damper aircraft-pitch)
 docs=(README.md docs/REPRODUCTION.md)
 # The paper's printed optimizer gains (its table "Final control laws").
@@ -59,6 +61,14 @@ table_runs() {
     "$hs" compare --scenario "$scenario" --json "$r/compare_robust_$scenario.json" >/dev/null
   done
   "$hs" compare --preset rls --json "$r/compare_rls_nominal.json" >/dev/null
+  "$hs" compare --preset paper --json "$r/compare_paper_nominal.json" >/dev/null
+  "$hs" tune >"$r/tune.txt"
+  "$jtrk_transient" --json "$r/jtrk_transient.json" >/dev/null
+  # The optimizer frozen at (ten times) the DARE gain; learning from saturated samples.
+  for config in optimizer_dare_gain optimizer_dare_gain_x10; do
+    "$hs" run --mode ota2 --config "docs/configs/$config.toml" --out "$r/$config" >/dev/null
+  done
+  "$hs" run --mode sta1 --fault saturation --config docs/configs/learn_applied.toml --out "$r/learn_applied" >/dev/null
   "$hs" poles "--gains=$paper_ota1" >"$r/poles_paper_ota1.txt"
   "$hs" poles "--gains=$paper_ota2" >"$r/poles_paper_ota2.txt"
   for p in "${plants[@]}"; do
@@ -102,7 +112,7 @@ if [ "$check" = 1 ]; then
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
   table_runs "$tmp"
-  skip=(--skip sweep --skip compare-median --skip qlqt-sweep --skip rls-targets)
+  skip=(--skip sweep --skip compare-median --skip qlqt-sweep --skip rls-targets --skip readme-summary)
   note=" (not checked: the sweep's blocks; --sweep checks them)"
   if [ "$sweep" = 1 ]; then
     "$hs" "${sweep_1000[@]}" --json "$tmp/sweep_robust_1000.json" >/dev/null
@@ -157,7 +167,7 @@ for fault in dropout stuck spike saturation; do
   run "fault_$fault" run --mode ota2 --fault "$fault" --out "out/fault-$fault"
 done
 run value_function value-function --out "$f/value_function.png"
-cargo run -q -p host-sim --release --example jtrk_transient | tee "$r/jtrk_transient.txt"
+cargo run -q -p host-sim --release --example jtrk_transient -- --json "$r/jtrk_transient.json" | tee "$r/jtrk_transient.txt"
 
 cp out/nominal/roll.png "$f/nominal_roll.png"
 cp out/nominal/error.png "$f/nominal_error.png"

@@ -12,10 +12,10 @@ fn shipped(name: &str) -> PlantRun {
     PlantRun::new(PlantSpec::from_file(&path).unwrap(), None).unwrap()
 }
 
-/// What a learner run must show: bounded, its final policy frozen within `frozen` of the LQT's
+/// What a learner run must show: bounded, its final policy frozen costing `frozen` times the LQT's
 /// cost, converged (gain within 5 % of the LQT's) by `converged_s`, and, on steps, a last
 /// segment's steady-state error within `steady` of the reference scale.
-fn check_learner(run: &PlantRun, frozen: f64, converged_s: f64, steady: f64) {
+fn check_learner(run: &PlantRun, frozen: std::ops::RangeInclusive<f64>, converged_s: f64, steady: f64) {
     let (_, s) = run_mode(run, ModeName::Qlqt, 0).unwrap();
     let q = s.qlqt.as_ref().unwrap();
     let ratio = q.frozen_jtrk_ratio.unwrap();
@@ -29,7 +29,11 @@ fn check_learner(run: &PlantRun, frozen: f64, converged_s: f64, steady: f64) {
         q.adopted
     );
     assert!(s.bounded, "{}: unbounded at {:?}", run.spec.name, s.first_unbounded_s);
-    assert!(ratio <= frozen, "{}: frozen final policy {ratio} x the LQT", run.spec.name);
+    assert!(
+        frozen.contains(&ratio),
+        "{}: frozen final policy {ratio} x the LQT, not in {frozen:?}",
+        run.spec.name
+    );
     let converged = q.converged_s.unwrap_or(f64::INFINITY);
     assert!(converged <= converged_s, "{}: converged at {converged} s", run.spec.name);
     assert!(last <= steady, "{}: steady-state error {last} of the reference scale", run.spec.name);
@@ -38,9 +42,10 @@ fn check_learner(run: &PlantRun, frozen: f64, converged_s: f64, steady: f64) {
 #[test]
 fn the_learner_on_its_defaults_converges_on_every_shipped_plant() {
     for name in ["dc-motor-speed", "mass-spring-damper", "aircraft-pitch", "wing"] {
-        // Measured: frozen / LQT - 1 within +-1.2e-6, converged by 8 to 12 s, last steady-state
-        // errors 0 to 1.9e-3 of the reference scale (the probing floor's noise).
-        check_learner(&shipped(name), 1.0 + 1e-5, 24.0, 0.004);
+        // Measured: frozen / LQT - 1 from -1.1e-12 to 1.13e-6 (below 0 by rounding only),
+        // converged by 8 to 12 s, last steady-state errors 0 to 1.9e-3 of the reference scale (the
+        // probing floor's noise); held to about twice that.
+        check_learner(&shipped(name), 1.0 - 1e-10..=1.0 + 2.3e-6, 24.0, 0.004);
     }
 }
 
@@ -124,30 +129,74 @@ fn the_learner_on_its_defaults_converges_on_plants_it_was_not_tuned_for() {
     for (seed, sine) in (0..12).map(|s| (s, false)).chain((0..8).map(|s| (s, true))) {
         let text = random_plant(seed, sine);
         let spec = PlantSpec::parse(&text, "random").unwrap_or_else(|e| panic!("{e}\n{text}"));
-        // Measured: frozen / LQT - 1 from -1.3e-2 to 1e-11, converged by 6 to 16 s, last
-        // steady-state errors 5e-6 to 7.7e-4 of the reference scale.
-        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 + 1e-5, 24.0, 0.002);
+        // Measured: frozen / LQT - 1 from -1.33e-2 (a frozen law can beat the discounted optimum
+        // on the undiscounted jtrk) to 4.3e-10, converged by 6 to 16 s, last steady-state errors
+        // 5e-6 to 7.7e-4 of the reference scale; held to about twice that.
+        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 2.7e-2..=1.0 + 1e-9, 24.0, 0.0016);
     }
+}
+
+#[test]
+fn a_scale_off_by_ten_costs_conditioning_and_a_command_scale_off_by_1000_adopts_nothing_in_f32() {
+    use host_sim::scenario::Precision;
+    // docs/TUNING.md, "What each knob does", on the DC motor in f32 (its defaults: state scales about
+    // [2.4, 24], command scale 24). Measured: state scales ten times too large or too small and a
+    // command scale ten times too large converge by 10 s with frozen / LQT - 1 below 3.2e-7 (held
+    // to 20 s and 1e-6); a command scale 1000 times too large adopts no gain.
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/plants/dc-motor-speed.toml");
+    let file = std::fs::read_to_string(&path).unwrap();
+    let run = |learner: &str| {
+        let text = format!("{file}\n[learner]\n{learner}\n");
+        let spec = PlantSpec::parse(&text, "dc-motor-speed").unwrap_or_else(|e| panic!("{e}\n{text}"));
+        let run = PlantRun { precision: Precision::F32, ..PlantRun::new(spec, None).unwrap() };
+        let (_, s) = run_mode(&run, ModeName::Qlqt, 0).unwrap();
+        assert!(s.bounded, "{learner}");
+        let q = s.qlqt.unwrap();
+        println!(
+            "{learner}: converged {:?} s, frozen / lqt {:?}, adopted {}",
+            q.converged_s, q.frozen_jtrk_ratio, q.adopted
+        );
+        q
+    };
+    for learner in ["state_scales = [24.0, 240.0]", "state_scales = [0.24, 2.4]", "command_scale = 240.0"] {
+        let q = run(learner);
+        assert!(q.converged_s.is_some_and(|c| c <= 20.0), "{learner}: converged {:?}", q.converged_s);
+        assert!((q.frozen_jtrk_ratio.unwrap() - 1.0).abs() <= 1e-6, "{learner}: {:?}", q.frozen_jtrk_ratio);
+    }
+    assert_eq!(run("command_scale = 24000.0").adopted, 0);
 }
 
 #[test]
 fn in_f32_the_learner_converges_where_it_can_resolve_and_adopts_nothing_where_it_cannot() {
     use host_sim::scenario::Precision;
     // Measured: the DC motor and the mass-spring-damper converge in f32 (frozen / LQT - 1 =
-    // 1e-6 and 1e-4, converged by 10 and 16 s); the aircraft's pitch and the wing are too poorly
+    // -4.1e-7 and 5.9e-5, converged by 10 and 16 s; held per plant to about twice that: bounds on
+    // `(|frozen / LQT - 1|, converged_s)`); the aircraft's pitch and the wing are too poorly
     // excited for f32 to resolve (the excitation floor refuses every window): the learner keeps
     // its zero gain and stays bounded.
-    for (name, converges) in
-        [("dc-motor-speed", true), ("mass-spring-damper", true), ("aircraft-pitch", false), ("wing", false)]
-    {
+    let plants: [(&str, Option<(f64, f64)>); 4] = [
+        ("dc-motor-speed", Some((1e-6, 20.0))),
+        ("mass-spring-damper", Some((1.2e-4, 32.0))),
+        ("aircraft-pitch", None),
+        ("wing", None),
+    ];
+    for (name, converges) in plants {
         let run = PlantRun { precision: Precision::F32, ..shipped(name) };
         let (_, s) = run_mode(&run, ModeName::Qlqt, 0).unwrap();
         let q = s.qlqt.as_ref().unwrap();
+        println!(
+            "{name} (f32): frozen / lqt {:?}, converged {:?} s, adopted {}",
+            q.frozen_jtrk_ratio, q.converged_s, q.adopted
+        );
         assert!(s.bounded, "{name}");
         assert_eq!(s.precision, "f32");
-        if converges {
-            assert!(q.frozen_jtrk_ratio.unwrap() < 1.0005, "{name}: {:?}", q.frozen_jtrk_ratio);
-            assert!(q.converged_s.unwrap() <= 24.0, "{name}: {:?}", q.converged_s);
+        if let Some((excess, converged_s)) = converges {
+            assert!(
+                (q.frozen_jtrk_ratio.unwrap() - 1.0).abs() <= excess,
+                "{name}: {:?}",
+                q.frozen_jtrk_ratio
+            );
+            assert!(q.converged_s.unwrap() <= converged_s, "{name}: {:?}", q.converged_s);
         } else {
             assert_eq!(q.adopted, 0, "{name}");
         }

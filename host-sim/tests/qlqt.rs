@@ -25,6 +25,30 @@ fn the_learner_alone_reaches_the_lqt_gain_within_ten_seconds() {
 }
 
 #[test]
+fn the_timing_firmwares_copy_of_the_lqt_gain_is_host_sims() {
+    // firmware-timing starts its `qlqt` run at the model-based LQT gain (`QLQT_INITIAL_GAIN`,
+    // copied to 4 decimals from `host-sim run --mode qlqt`): the copy must stay that gain.
+    let s = spec(ModeName::Qlqt);
+    let trace = simulate(&s, Record::METRICS).unwrap();
+    let lqt = report(&s, &trace).unwrap().lqt_gain.expect("the nominal wing has an LQT gain");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware-timing/src/lib.rs");
+    let source = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let copy: Vec<f64> = source
+        .split_once("pub const QLQT_INITIAL_GAIN: [f64; 7] = [")
+        .and_then(|(_, rest)| rest.split_once("];"))
+        .unwrap_or_else(|| panic!("{path}: no `QLQT_INITIAL_GAIN` array"))
+        .0
+        .split(',')
+        .map(|x| x.trim().parse().unwrap_or_else(|e| panic!("{path}: {x:?}: {e}")))
+        .collect();
+    assert_eq!(copy.len(), lqt.len());
+    for (i, (c, h)) in copy.iter().zip(&lqt).enumerate() {
+        // Four decimals: within half a unit of the last, 5e-5, and twice that.
+        assert!((c - h).abs() <= 1e-4, "QLQT_INITIAL_GAIN[{i}] = {c}, host-sim's lqt_gain {h}");
+    }
+}
+
+#[test]
 fn the_combined_mode_hands_over_once_converged_and_stays_bounded() {
     let s = spec(ModeName::QlqtOta);
     let trace = simulate(&s, Record::METRICS).unwrap();
@@ -70,8 +94,9 @@ fn a_second_run_restored_from_the_first_starts_at_the_learned_gain() {
 #[test]
 fn where_its_model_does_not_fit_the_learner_proposes_no_gain() {
     // The uncertain scenario: A and B perturbed every tick, two damped sinusoids (not a reference
-    // of order 2): every window's misfit is 1e-5 to 1e-2, above the 1e-6 allowed, so the learner
-    // keeps its (zero) gain and stays bounded instead of adopting what it cannot explain.
+    // of order 2): every window's misfit is above the 1e-6 allowed (1e-5 to 1e-2 when measured
+    // once), so the learner keeps its (zero) gain and stays bounded instead of adopting what it
+    // cannot explain.
     for seed in 0..3 {
         let s = RunSpec { seed, ..RunSpec::new(ModeName::Qlqt, ScenarioName::Uncertain) };
         let trace = simulate(&s, Record::METRICS).unwrap();

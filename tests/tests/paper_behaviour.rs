@@ -32,27 +32,46 @@ fn paper_preset_learns_nothing() {
         }
         // The critics' error blocks do move: the updates run, they just cannot reach the gains.
         assert_ne!(trace.tracker_critic.last().unwrap()[0], 1.0);
-        // And with no command the roll is not tracked at all.
+        // And with no command the roll is not tracked at all: measured RMS 59.1 deg, last 5 s
+        // 28.8 deg (docs/REPRODUCTION.md, generated), held within a factor of 2 either way.
         let s = summarize(&trace, mode, ScenarioName::Nominal, PresetName::Paper, Default::default(), 0);
-        assert!(s.rms_error_last5s_deg > 10.0, "{mode:?}: {}", s.rms_error_last5s_deg);
+        assert!((29.5..118.0).contains(&s.rms_error_deg), "{mode:?}: RMS {}", s.rms_error_deg);
+        assert!((14.4..57.7).contains(&s.rms_error_last5s_deg), "{mode:?}: {}", s.rms_error_last5s_deg);
     }
 }
 
 #[test]
-fn unnormalised_algorithm1_with_errors_in_degrees_diverges_within_tens_of_ms() {
+fn unnormalised_algorithm1_with_errors_in_degrees_diverges_within_milliseconds() {
     let run = |preset| {
         let trace = simulate(&spec(ModeName::Sta1, ScenarioName::Nominal, preset, 0), Record::ALL).unwrap();
-        let max_within = |ticks: usize| {
-            trace.tracker_critic[..ticks].iter().flat_map(|w| w.iter()).fold(0.0f64, |m, v| m.max(v.abs()))
-        };
-        (max_within(50), max_within(trace.t.len()))
+        let largest = |w: &Vec<f64>| w.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let first_over_1e3 = trace.tracker_critic.iter().position(|w| largest(w) > 1e3);
+        (first_over_1e3, trace.tracker_critic.iter().map(largest).fold(0.0, f64::max))
     };
-    let (paper_50ms, paper_all) = run(PresetName::Paper);
-    // From an identity critic, entries beyond 1e3 within 50 ms and beyond 1e9 over the run.
-    assert!(paper_50ms > 1e3, "paper: max |Omega_c| in 50 ms = {paper_50ms}");
+    // From an identity critic, entries beyond 1e3 after 7 ms (measured: from tick 7 on, at
+    // Ts = 1 ms; held to twice that) and beyond 1e9 over the run.
+    let (paper_first, paper_all) = run(PresetName::Paper);
+    let first = paper_first.expect("paper: |Omega_c| never passes 1e3");
+    println!("paper: |Omega_c| passes 1e3 at tick {first} (Ts = 1 ms)");
+    assert!(first <= 14, "paper: |Omega_c| passes 1e3 at tick {first}");
     assert!(paper_all > 1e9, "paper: max |Omega_c| = {paper_all}");
-    let (robust_50ms, robust_all) = run(PresetName::Robust);
-    assert!(robust_50ms < 10.0 && robust_all < 10.0, "robust: {robust_50ms} {robust_all}");
+    let (robust_first, robust_all) = run(PresetName::Robust);
+    assert!(robust_first.is_none() && robust_all < 10.0, "robust: {robust_first:?} {robust_all}");
+}
+
+#[test]
+fn the_robust_optimizer_never_leaves_its_zero_actor() {
+    // The state critic's cross terms with the command (upper-triangle weights 5, 10, 14, 17, 19
+    // of the 6 x 6 critic) stay exactly 0, so the greedy gain and the actor do too.
+    for mode in [ModeName::Ota1, ModeName::Ota2] {
+        let trace = simulate(&spec(mode, ScenarioName::Nominal, PresetName::Robust, 0), Record::ALL).unwrap();
+        for w in &trace.state_critic {
+            assert_eq!([w[5], w[10], w[14], w[17], w[19]], [0.0; 5], "{mode:?}: state cross terms moved");
+        }
+        assert!(trace.optimizer_gain.iter().all(|g| *g == [0.0; 5]), "{mode:?}: optimizer gain moved");
+        // The state block does learn.
+        assert_ne!(trace.state_critic.first(), trace.state_critic.last(), "{mode:?}: the state critic froze");
+    }
 }
 
 /// The bound on the last-5 s RMS error (deg), about twice the worst measured per scenario and

@@ -229,6 +229,10 @@ fn control_laws(inp: &Inputs) -> Result<String> {
 /// (`host-sim reproduce` runs the same seeded simulations as `compare`).
 fn tracking(inp: &Inputs) -> Result<String> {
     let (nominal, uncertain) = (inp.compare("nominal")?, inp.compare("uncertain")?);
+    // The text below the table: Algorithm 2 tracks better, Algorithm 1 has the lower NACI.
+    algorithm2_tracks_better(&nominal, &uncertain)?;
+    let naci = |mode: &str| num(mode_row(&nominal, mode)?, "naci");
+    ensure!(naci("sta1")? < naci("sta2")?, "NACI is no longer lower for Algorithm 1");
     let mut s = String::from(
         "| mode | RMS e (deg) | last 5 s | NACI | jtrk | uncertain RMS | uncertain last 5 s | uncertain NACI |\n\
          | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
@@ -263,6 +267,12 @@ fn sweep(inp: &Inputs) -> Result<String> {
     let sw = inp.sweep()?;
     ensure!(sw["scenario"] == "uncertain" && sw["preset"] == "robust", "unexpected sweep {}", short(&sw));
     let modes = sweep_modes(&sw)?;
+    // The text below the table: every seed bounded, Algorithm 2 tracks better there.
+    ensure!(all_learned_bounded(&modes)?, "a learned mode left the bounds");
+    for metric in ["rms_error_deg", "rms_error_last5s_deg"] {
+        let median = |m: &str| stat(mode_row(&modes, m)?, metric, "median");
+        ensure!(median("sta2")? < median("sta1")?, "uncertain {metric}: Algorithm 2 no longer tracks better");
+    }
     let mut s = String::from(
         "| mode | bounded | RMS med / p90 / worst | last 5 s med / p90 / worst | NACI median | jtrk median |\n\
          | --- | ---: | --- | --- | ---: | ---: |\n",
@@ -379,6 +389,11 @@ fn plants(inp: &Inputs) -> Result<String> {
             "{name}: a run is not bounded"
         );
         ensure!(num(&run, "jtrk")? == num(q, "jtrk")?, "{name}: `run` and `compare` disagree on qlqt's jtrk");
+        // The target below the table: the frozen final policy within 1.10 x the plant's LQT.
+        ensure!(
+            num(q, "frozen_jtrk_ratio")? <= 1.10,
+            "{name}: the frozen final policy misses 1.10 x the LQT"
+        );
 
         let kind = file.get("reference").and_then(|r| r.get("kind")).and_then(|k| k.as_str()).unwrap_or("?");
         let ts_ms = fixed(num(&run, "ts")? * 1e3, 0);
@@ -883,19 +898,402 @@ fn rls_targets(inp: &Inputs) -> Result<String> {
     Ok(s)
 }
 
+/// The nominal `compare` row of a mode's last-5 s RMS error, and whether STA2 tracks better than
+/// STA1 in each error column of `tracking` (the claim of docs/REPRODUCTION.md and README.md).
+fn algorithm2_tracks_better(nominal: &[Value], uncertain: &[Value]) -> Result<()> {
+    for (rows, scenario) in [(nominal, "nominal"), (uncertain, "uncertain")] {
+        for key in ["rms_error_deg", "rms_error_last5s_deg"] {
+            let (one, two) = (num(mode_row(rows, "sta1")?, key)?, num(mode_row(rows, "sta2")?, key)?);
+            ensure!(two < one, "{scenario} {key}: STA2 {two} is not below STA1 {one}");
+        }
+    }
+    Ok(())
+}
+
+/// `host-sim tune`'s two result lines: `(gains, runs)` of the PID and of the 3-tap tracker.
+fn tuned(inp: &Inputs) -> Result<[([f64; 3], u64); 2]> {
+    let text = inp.text("tune.txt")?;
+    let parse = |prefix: &str| -> Result<([f64; 3], u64)> {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(prefix))
+            .ok_or_else(|| anyhow!("no `{prefix}` line in host-sim tune's output"))?;
+        let inside = |open: &str, close: char| -> Option<&str> {
+            let from = line.find(open)? + open.len();
+            Some(&line[from..from + line[from..].find(close)?])
+        };
+        let gains: Vec<f64> = inside("= [", ']')
+            .ok_or_else(|| anyhow!("no gains in `{line}`"))?
+            .split(", ")
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("unreadable gains in `{line}`"))?;
+        let runs = inside("(", ' ')
+            .and_then(|r| r.parse().ok())
+            .ok_or_else(|| anyhow!("no run count in `{line}`"))?;
+        let gains: [f64; 3] = gains.try_into().map_err(|_| anyhow!("not three gains in `{line}`"))?;
+        Ok((gains, runs))
+    };
+    Ok([parse("pid ")?, parse("fixed3 ")?])
+}
+
+/// `[a, b, c]`, each entry by `entry`, a zero as `0`.
+fn vector_by(g: &[f64], entry: impl Fn(f64) -> String) -> String {
+    let entry = |x: f64| if x == 0.0 { "0".to_string() } else { entry(x) };
+    format!("[{}]", g.iter().map(|&x| entry(x)).collect::<Vec<_>>().join(", "))
+}
+
+/// `[a, b, c]` with `decimals` decimals each, a zero as `0`.
+fn vector(g: &[f64], decimals: usize) -> String {
+    vector_by(g, |x| fixed(x, decimals))
+}
+
+/// docs/REPRODUCTION.md, "Against what an engineer would use instead": `host-sim tune` (the
+/// baselines' gains and the runs their search took) and the compare tables' claims about them.
+fn tune(inp: &Inputs) -> Result<String> {
+    let [(pid, pid_runs), (taps, taps_runs)] = tuned(inp)?;
+    let ts = flexwing::TS_PAPER;
+    let pd = [pid[0] + pid[2] / ts, -pid[2] / ts, 0.0];
+    ensure!(
+        pid[1] == 0.0 && taps.iter().zip(&pd).all(|(a, b)| (a - b).abs() <= 1e-3 * b.abs().max(1.0)),
+        "the 3-tap law {taps:?} is not the PD law {pd:?} of the PID {pid:?}"
+    );
+    let uncertain = inp.compare("uncertain")?;
+    let ratio = |mode: &str| num(mode_row(&uncertain, mode)?, "jtrk_ratio_to_lqt");
+    ensure!(ratio("fixed3")? > ratio("pid")?, "the frozen 3-tap law no longer loses to the PID, uncertain");
+    Ok(format!(
+        "- The PID and the 3-tap tracker are tuned once by the documented search of\n  \
+         `host-sim/src/baselines/tuning.rs` (`host-sim tune`: {pid_runs} and {taps_runs} runs): PID\n  \
+         {}, 3-tap {}, i.e. the same PD law. Frozen, the 3-tap law is\n  \
+         tuned for Ts = 1 ms and loses in the uncertain scenario (Ts = 5 ms), where the PID (defined in\n  \
+         continuous-time units) holds (the table's uncertain column).\n",
+        vector_by(&pid, |x| sig(x, 4)),
+        vector_by(&taps, |x| sig(x, 4)),
+    ))
+}
+
+/// docs/REPRODUCTION.md, "Read literally, nothing learns": `host-sim compare --preset paper`
+/// (nominal), after checking that no learned mode moved a gain and that the four track alike.
+fn paper_preset(inp: &Inputs) -> Result<String> {
+    let rows = rows(&inp.json("compare_paper_nominal.json")?)?;
+    let sta1 = mode_row(&rows, "sta1")?;
+    for mode in ["sta1", "sta2", "ota1", "ota2"] {
+        let r = mode_row(&rows, mode)?;
+        ensure!(
+            gains(r, "tracker_gains")? == "0" && gains(r, "optimizer_gains")? == "0",
+            "paper preset: {mode}'s gains moved"
+        );
+        // (Algorithm 1's critic diverges and its updates are refused, so the runs differ in that.)
+        for key in ["rms_error_deg", "rms_error_last5s_deg", "naci", "jtrk"] {
+            ensure!(r[key] == sta1[key], "paper preset: {mode}'s {key} differs from sta1's");
+        }
+    }
+    Ok(format!(
+        "- **Read literally, nothing learns.** With identity critics and zero actors (the paper's\n  \
+         initialisation), every basis term containing C or U is zero, so the critics' cross terms, the\n  \
+         greedy gains and the actors stay exactly zero: `paper` preset, all four modes, final gains 0, RMS\n  \
+         error {} deg, last-5 s {} deg (the aircraft is not steered; `host-sim compare --preset paper`,\n  \
+         ![](figures/paper_preset_roll.png)). Test:\n  \
+         `tests/tests/paper_behaviour.rs::paper_preset_learns_nothing`.\n",
+        fixed(num(sta1, "rms_error_deg")?, 1),
+        fixed(num(sta1, "rms_error_last5s_deg")?, 1),
+    ))
+}
+
+/// docs/REPRODUCTION.md, below "Final control laws": the tap sums and settling times of the robust
+/// trackers (`compare`, nominal), and the verdict on the paper's "less than 0.1 s".
+fn control_laws_note(inp: &Inputs) -> Result<String> {
+    let nominal = inp.compare("nominal")?;
+    let (mut sums, mut settles) = (Vec::new(), Vec::new());
+    for mode in ["sta1", "sta2"] {
+        let r = mode_row(&nominal, mode)?;
+        let taps = gain_vector(r, "tracker_gains")?;
+        let (lo, hi) = taps.iter().fold((f64::MAX, f64::MIN), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+        ensure!(lo > 0.0 && hi / lo < 1.05, "{mode}'s taps {taps:?} are not nearly equal");
+        sums.push(taps.iter().sum::<f64>());
+        settles.push(num(r, "tracker_settle_s")?);
+    }
+    let fast = settles.iter().filter(|&&s| s <= 0.1).count();
+    let verdict = match fast {
+        2 => "reproduced",
+        1 => "partly reproduced",
+        _ => "not reproduced",
+    };
+    Ok(format!(
+        "**Not reproduced.** Our tracker gains are nearly equal taps (a proportional action of {} and\n\
+         {} per degree in total); the optimizer never moves in `robust` (see above). The tracker gains\n\
+         converge fast (5% band after {} s for STA1 and {} s for STA2; the paper: \"less than 0.1 s\"),\n\
+         so the convergence claim is **{verdict}**.\n",
+        fixed(sums[0], 2),
+        fixed(sums[1], 2),
+        fixed(settles[0], 3),
+        fixed(settles[1], 3),
+    ))
+}
+
+/// The learned modes' JSON rows of a sweep all bounded.
+fn all_learned_bounded(modes: &[Value]) -> Result<bool> {
+    Ok(["sta1", "sta2", "ota1", "ota2"]
+        .iter()
+        .map(|m| num(mode_row(modes, m)?, "fraction_bounded"))
+        .collect::<Result<Vec<_>>>()?
+        .iter()
+        .all(|&b| b == 1.0))
+}
+
+/// The regulator check's DARE gain (`host-sim regulator --preset rls`: the paper's R = 907, the
+/// rls preset's discount).
+fn dare_gain(inp: &Inputs) -> Result<Vec<f64>> {
+    gain_vector(&inp.json("regulator_rls.json")?, "dare_gain")
+}
+
+/// The optimizer frozen at `scale` times the DARE gain (`host-sim run --mode ota2 --config
+/// docs/configs/NAME.toml`): checks the file's gain against the regulator check's and that the
+/// run kept it; returns the run's summary.
+fn frozen_optimizer_run(inp: &Inputs, name: &str, scale: f64) -> Result<Value> {
+    let path = format!("docs/configs/{name}.toml");
+    let file: toml::Value =
+        toml::from_str(&fs::read_to_string(&path).with_context(|| format!("reading {path}"))?)?;
+    let written: Vec<f64> = file
+        .get("optimizer")
+        .and_then(|o| o.get("initial_gain"))
+        .and_then(|g| g.as_array())
+        .ok_or_else(|| anyhow!("{path}: no optimizer.initial_gain"))?
+        .iter()
+        .map(|x| x.as_float().ok_or_else(|| anyhow!("{path}: a gain that is not a float")))
+        .collect::<Result<_>>()?;
+    let dare = dare_gain(inp)?;
+    ensure!(
+        written.len() == dare.len()
+            && written.iter().zip(&dare).all(|(w, d)| (w - scale * d).abs() <= 1e-12 * (scale * d).abs()),
+        "{path}: its gain {written:?} is not {scale} x the DARE gain {dare:?} (host-sim regulator --preset rls)"
+    );
+    let run = summary(inp, name)?;
+    ensure!(run["mode"] == "ota2" && run["bounded"] == true, "{name}: unexpected run");
+    // (To JSON's precision: serde_json's float parsing may differ from TOML's in the last bit.)
+    let kept = gain_vector(&run, "optimizer_gains")?;
+    ensure!(
+        kept.iter().zip(&written).all(|(k, w)| (k - w).abs() <= 1e-12 * w.abs()),
+        "{name}: the optimizer gain moved from {written:?} to {kept:?}"
+    );
+    Ok(run)
+}
+
+/// docs/REPRODUCTION.md, "Why the tracker and OTA targets are not met": the DARE gain, the
+/// regulator's error at 10 s, and what that gain, frozen into the robust STA2, changes.
+fn optimizer_optimum(inp: &Inputs) -> Result<String> {
+    let sta2 = mode_row(&inp.compare("nominal")?, "sta2")?.clone();
+    let (once, ten) = (
+        frozen_optimizer_run(inp, "optimizer_dare_gain", 1.0)?,
+        frozen_optimizer_run(inp, "optimizer_dare_gain_x10", 10.0)?,
+    );
+    let change = |run: &Value, key: &str| -> Result<String> {
+        Ok(format!("{:+.2}%", 100.0 * (num(run, key)? / num(&sta2, key)? - 1.0)))
+    };
+    let regulator = inp.json("regulator_rls.json")?;
+    let at_10 = regulator["relative_error"]
+        .as_array()
+        .and_then(|e| e.iter().find(|e| e[0].as_f64() == Some(10.0)))
+        .and_then(|e| e[1].as_f64())
+        .ok_or_else(|| anyhow!("regulator: no error at 10 s"))?;
+    Ok(format!(
+        "- **The optimizer's own optimum is tiny.** With the paper's R = 907 the discounted DARE gain is\n  \
+         {}: the learned regulator finds it ({}% at 10 s), but\n  \
+         adding even the exact model-based gain to the robust STA2 changes NACI by {} and the last-5 s\n  \
+         RMS by {} (the optimizer frozen at that gain: `host-sim run --mode ota2 --config\n  \
+         docs/configs/optimizer_dare_gain.toml`; ten times that gain, `optimizer_dare_gain_x10.toml`:\n  \
+         NACI {}). OTA can beat STA only by that much, and in the uncertain scenario the probing noise\n  \
+         it needs costs about as much as it gains.\n",
+        vector(&dare_gain(inp)?, 4),
+        fixed(100.0 * at_10, 1),
+        change(&once, "naci")?,
+        change(&once, "rms_error_last5s_deg")?,
+        change(&ten, "naci")?,
+    ))
+}
+
+/// `--example jtrk_transient`'s run of the policy `name`.
+fn transient<'a>(runs: &'a [Value], name: &str) -> Result<&'a Value> {
+    runs.iter().find(|r| r["name"] == name).ok_or_else(|| anyhow!("jtrk_transient: no run `{name}`"))
+}
+
+/// docs/REPRODUCTION.md, "Why the tracker and OTA targets are not met": how much of jtrk the
+/// initial transient holds (`cargo run -p host-sim --example jtrk_transient -- --json FILE`).
+fn jtrk_transient(inp: &Inputs) -> Result<String> {
+    let runs = rows(&inp.json("jtrk_transient.json")?)?;
+    let (lqt, sta2) = (transient(&runs, "lqt")?, transient(&runs, "sta2")?);
+    let lqt_jtrk = num(lqt, "jtrk")?;
+    let frozen =
+        |name: &str| -> Result<String> { Ok(fixed(num(transient(&runs, name)?, "jtrk")? / lqt_jtrk, 2)) };
+    let share = |r: &Value| -> Result<String> { Ok(fixed(100.0 * num(r, "share_first_0_3_s")?, 1)) };
+    Ok(format!(
+        "- **jtrk is a transient metric here.** {}% of the LQT's jtrk, and {}% of STA2's, accrue in the\n  \
+         first 0.3 s, while the {}-degree initial error is removed (`cargo run -p host-sim --release\n  \
+         --example jtrk_transient`). A learner that starts from g = [1, 0, 0] per degree has {} x lqt\n  \
+         frozen; even robust's final gain, frozen from t = 0, gives {} x. Reaching 1.05 x needs the\n  \
+         near-optimal PD law (the tuned 3-tap above) almost from the first tick, i.e. a\n  \
+         well-identified Q-function from the first samples of one transient, which, 1 ms apart, are\n  \
+         nearly collinear.\n",
+        share(lqt)?,
+        share(sta2)?,
+        fixed(num(lqt, "initial_error_deg")?, 1),
+        frozen("frozen g")?,
+        frozen("frozen final")?,
+    ))
+}
+
+/// docs/REPRODUCTION.md, "Faults": the tracker gain learned from saturated samples
+/// (`host-sim run --mode sta1 --fault saturation --config docs/configs/learn_applied.toml`).
+fn learn_applied(inp: &Inputs) -> Result<String> {
+    let run = summary(inp, "learn_applied")?;
+    ensure!(run["mode"] == "sta1" && run["fault"]["kind"] == "saturation", "learn_applied: unexpected run");
+    let taps = gain_vector(&run, "tracker_gains")?;
+    let mean = taps.iter().sum::<f64>() / taps.len() as f64;
+    Ok(format!(
+        "Learning from saturated samples (`LimitedLearning::LearnApplied`, `host-sim run --mode sta1\n\
+         --fault saturation --config docs/configs/learn_applied.toml`) drove STA1's tracker gain to\n\
+         about {:.1e} per degree on each tap under the same limit; the default `LimitedLearning::Freeze`\n\
+         learns nothing from them.\n",
+        mean
+    ))
+}
+
+/// docs/REPRODUCTION.md, "A learner that converges": the model-based gain the learner converges to
+/// (`lqt_gain` of `host-sim run --mode qlqt`'s summary).
+fn qlqt_lqt_gain(inp: &Inputs) -> Result<String> {
+    Ok(format!(
+        "`lqt_gain` is the model-based discounted DARE gain over the same augmented state (host-sim, for\n\
+         comparison only; `host-sim/tests/qlqt.rs` checks firmware-timing's copy of it):\n\
+         `{}`.\n",
+        vector(&gain_vector(&summary(inp, "qlqt_10")?, "lqt_gain")?, 4)
+    ))
+}
+
+/// README.md, "Results": the summary of what is and is not reproduced, from the same runs as
+/// docs/REPRODUCTION.md's tables (`compare`, `sweep`, `regulator`, the frozen DARE gain, the
+/// Q-learning runs), checking each qualitative claim it makes.
+fn readme_summary(inp: &Inputs) -> Result<String> {
+    let (nominal, uncertain) = (inp.compare("nominal")?, inp.compare("uncertain")?);
+    algorithm2_tracks_better(&nominal, &uncertain)?;
+    let pairs = learned_pairs(&[&nominal, &uncertain])?;
+    ensure!(pairs.len() == 2, "OTA no longer equals STA in robust");
+    let row = |mode: &str| mode_row(&nominal, mode);
+    let settle: Vec<f64> =
+        ["sta1", "sta2"].iter().map(|m| num(row(m)?, "tracker_settle_s")).collect::<Result<_>>()?;
+    let sweep = inp.sweep()?;
+    let modes = sweep_modes(&sweep)?;
+    ensure!(all_learned_bounded(&modes)?, "a learned mode left the bounds in the 1000-seed sweep");
+    let pi_ls = row("pi-ls")?;
+    ensure!(pi_ls["bounded"] == false, "pi-ls stays bounded");
+    let dare = dare_gain(inp)?;
+    let largest = dare.iter().fold(0.0f64, |m, g| m.max(g.abs()));
+    let frozen = frozen_optimizer_run(inp, "optimizer_dare_gain", 1.0)?;
+    let naci_change = 100.0 * (num(&frozen, "naci")? / num(row("sta2")?, "naci")? - 1.0);
+    let median = |rows: &[Value], mode: &str| stat(mode_row(rows, mode)?, "jtrk", "median");
+    let lqt_median = median(&modes, "lqt")?;
+    let rls = rows(&inp.json("compare_rls_nominal.json")?)?;
+    let (ota, sta) = (mode_row(&rls, "ota2")?, mode_row(&rls, "sta2")?);
+    let by = |key: &str| -> Result<f64> { Ok(100.0 * (1.0 - num(ota, key)? / num(sta, key)?)) };
+    let (by_jtrk, by_naci) = (by("jtrk")?, by("naci")?);
+    ensure!(by_jtrk > 0.0 && by_naci > 0.0, "rls: OTA no longer beats STA on the nominal run");
+    let rls_nominal = num(sta, "jtrk")? / num(mode_row(&rls, "lqt")?, "jtrk")?;
+    let rls_sweep = inp.json("sweep_rls_100.json")?;
+    let rls_uncertain = median(&sweep_modes(&rls_sweep)?, "sta2")? / lqt_median;
+    ensure!(
+        rls_nominal > 1.05 && rls_uncertain > 1.15,
+        "the rls preset now meets the 1.05 x / 1.15 x targets"
+    );
+    let within = inp.json("regulator_rls.json")?["within_10pct_from_s"]
+        .as_f64()
+        .ok_or_else(|| anyhow!("the learned regulator never comes within 10 %"))?;
+    let (q10, f32_run, c10, sta10) = (
+        summary(inp, "qlqt_10")?,
+        summary(inp, "qlqt_f32")?,
+        summary(inp, "qlqt_ota_10")?,
+        summary(inp, "sta2_10")?,
+    );
+    ensure!(num(&f32_run, "adopted")? == 0.0, "in f32 the learner now adopts a gain on the wing");
+    ensure!(
+        q10["converged_s"].is_number() && c10["converged_s"].is_number(),
+        "a qlqt mode does not converge"
+    );
+    let combined = 100.0 * (num(&c10, "jtrk")? / num(&sta10, "jtrk")? - 1.0);
+    let qlqt_sweep = sweep_modes(&inp.json("sweep_qlqt_1000.json")?)?;
+    let combined_median = 100.0 * (median(&qlqt_sweep, "qlqt-ota")? / median(&modes, "sta2")? - 1.0);
+    let more_or_less = |x: f64| {
+        if x >= 0.0 { format!("{} % more", fixed(x, 2)) } else { format!("{} % less", fixed(-x, 2)) }
+    };
+    Ok(format!(
+        "- **Reproduced:** the trackers converge within {} to {} s and track (last-5 s RMS {} deg for\n  \
+         Algorithm 2, {} deg for Algorithm 1); Algorithm 2 tracks better than Algorithm 1; every one of\n  \
+         {} seeds of the uncertain scenario (A, B perturbed up to +-50% every tick, random learning\n  \
+         rates) stays bounded (`host-sim sweep --seeds 1000`); the paper's pole table follows from its\n  \
+         printed gains; the \"standard policy iteration\" it compares against diverges (after {} s).\n\
+         - **Not reproduced:** that OTA beats STA. The optimizer as specified never moves from a zero actor\n  \
+         (OTA = STA exactly), and even the exact model-based optimum of its cost (R = 907 makes its\n  \
+         largest gain entry {}), frozen into STA2, changes NACI by {} %.\n\
+         - **Against the model-based LQT** (`host-sim compare`), STA2's tracker cost is {} x the LQT's on\n  \
+         the nominal scenario and {} x in the uncertain median; a tuned frozen PID gets {} and {}.\n\
+         - **Beyond the paper** (`--preset rls`): recursive-least-squares critics, a tracker state with its\n  \
+         last command, probing noise and bounded lagging actors. The learned regulator reaches the\n  \
+         discounted DARE gain (within 10% from {} s on), OTA beats STA on the nominal run by {} %\n  \
+         (jtrk) and {} % (NACI), the tracker cost improves to {} x / {} x the LQT's; the issue's\n  \
+         targets of 1.05 x / 1.15 x are not met, and why is shown with numbers.\n\
+         - **A learner that converges** (`--mode qlqt`, `adaptrack::qlqt`): Q-learning of the discounted\n  \
+         LQT on `[x; w; u]` (the 8 x 8 critic), policies evaluated by square-root least squares and\n  \
+         adopted or reverted by a supervisor, the discount annealed from a short horizon so that the\n  \
+         first gains are gentle. On the nominal wing in f64 it reaches the model-based LQT gain within\n  \
+         5 % from {} s and its frozen policy costs {} x the LQT's; behind the paper's tracker\n  \
+         (`--mode qlqt-ota`) it takes over once converged. Not yet: f32 on the wing (it refuses to adopt\n  \
+         what it cannot resolve), the uncertain scenario (its quadratic model does not fit there, so it\n  \
+         proposes no gain: bounded, but it does not learn), the residual error of its probing, and the\n  \
+         combined mode costs {} than STA2 over the nominal 10 s ({} in the uncertain\n  \
+         median).\n",
+        fixed(settle[1], 2),
+        fixed(settle[0], 2),
+        fixed(num(row("sta2")?, "rms_error_last5s_deg")?, 2),
+        fixed(num(row("sta1")?, "rms_error_last5s_deg")?, 2),
+        sweep["seeds"],
+        fixed(num(pi_ls, "first_unbounded_s")?, 2),
+        fixed(largest, 4),
+        fixed(naci_change, 2),
+        fixed(num(row("sta2")?, "jtrk_ratio_to_lqt")?, 3),
+        fixed(median(&modes, "sta2")? / lqt_median, 3),
+        fixed(num(row("pid")?, "jtrk_ratio_to_lqt")?, 3),
+        fixed(median(&modes, "pid")? / lqt_median, 3),
+        fixed(within, 1),
+        fixed(by_jtrk, 2),
+        fixed(by_naci, 2),
+        fixed(rls_nominal, 3),
+        fixed(rls_uncertain, 3),
+        fixed(num(&q10, "converged_s")?, 1),
+        fixed(num(&q10, "frozen_jtrk_ratio")?, 4),
+        more_or_less(combined),
+        more_or_less(combined_median),
+    ))
+}
+
 type Generator = fn(&Inputs) -> Result<String>;
 
-const BLOCKS: [(&str, Generator); 12] = [
+const BLOCKS: [(&str, Generator); 20] = [
     ("readme-reproduce", readme_reproduce),
+    ("readme-summary", readme_summary),
+    ("paper-preset", paper_preset),
     ("poles", poles),
     ("control-laws", control_laws),
+    ("control-laws-note", control_laws_note),
     ("tracking", tracking),
     ("sweep", sweep),
     ("compare", compare),
     ("compare-median", compare_median),
+    ("tune", tune),
+    ("jtrk-transient", jtrk_transient),
+    ("optimizer-optimum", optimizer_optimum),
     ("faults", faults),
+    ("learn-applied", learn_applied),
     ("plants", plants),
     ("qlqt", qlqt),
+    ("qlqt-lqt-gain", qlqt_lqt_gain),
     ("qlqt-sweep", qlqt_sweep),
     ("rls-targets", rls_targets),
 ];
