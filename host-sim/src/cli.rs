@@ -12,8 +12,8 @@ use crate::metrics::{Summary, summarize};
 use crate::output::{ensure_dir, write_json, write_timeseries};
 use crate::plant::ContinuousWing;
 use crate::poles::{closed_loop_poles, describe, discrete_to_continuous};
+use crate::run::{Record, RunSpec, Trace, simulate};
 use crate::scenario::{ModeName, Precision, PresetName, ReferenceName, ScenarioName};
-use crate::sim::{Record, RunSpec, Trace, simulate};
 use crate::{experiments, linalg, plots, table};
 
 /// Reproduces the experiments of Abouheaf, Gueaieb and Spinello (2019) on the flexible-wing
@@ -264,8 +264,8 @@ pub struct LearnerArgs {
     pub initial_gain: Option<Vec<f64>>,
     /// At time T seconds, scale the plant's continuous B (`b=F@T`: an actuator losing
     /// effectiveness) or A (`a=F@T`: the dynamics changing in flight) by F.
-    #[arg(long, value_parser = crate::sim::PlantChange::parse, value_name = "a=F@T|b=F@T")]
-    pub change: Option<crate::sim::PlantChange>,
+    #[arg(long, value_parser = crate::run::PlantChange::parse, value_name = "a=F@T|b=F@T")]
+    pub change: Option<crate::run::PlantChange>,
     /// Start the learner from this snapshot (written by `run --save`).
     #[arg(long, value_name = "FILE")]
     pub restore: Option<PathBuf>,
@@ -352,8 +352,8 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
         if !spec.mode.is_qlqt() {
             anyhow::bail!("--save applies to --mode qlqt and qlqt-ota only");
         }
-        let mut policy = crate::sim::build_policy(&spec)?;
-        let trace = crate::sim::simulate_with(&spec, policy.as_mut(), Record::ALL)?;
+        let mut policy = crate::run::build_policy(&spec)?;
+        let trace = crate::run::simulate_with(&spec, policy.as_mut(), Record::ALL)?;
         let image = policy.snapshot().context("the learner made no snapshot")?;
         std::fs::write(path, &image).with_context(|| format!("writing {}", path.display()))?;
         let mut summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);

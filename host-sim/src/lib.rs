@@ -1,7 +1,7 @@
 //! host-sim: the paper's flexible-wing experiments driven through the adaptrack core at 1 kHz.
 //!
 //! Plant models ([`plant`]), plant files for any linear plant ([`plant_file`]), references and scenarios ([`scenario`]), the simulation loop
-//! ([`sim`]), metrics ([`metrics`]), poles ([`poles`]), outputs ([`output`], [`plots`],
+//! ([`run`]), metrics ([`metrics`]), poles ([`poles`]), outputs ([`output`], [`plots`],
 //! [`table`]) and the command line ([`cli`]). `cargo run -p host-sim --release` runs the default
 //! comparison.
 pub mod baselines;
@@ -18,8 +18,8 @@ pub mod plots;
 pub mod poles;
 pub mod policy;
 pub mod qlqt;
+pub mod run;
 pub mod scenario;
-pub mod sim;
 pub mod table;
 
 /// docs/TUNING.md, the tuning guide (its Rust examples run as doc tests).

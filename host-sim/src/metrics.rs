@@ -21,8 +21,8 @@ use crate::faults::{FaultKind, SATURATION_LIMIT};
 use crate::plant::{Drift, Input, State};
 use crate::poles::{as_pairs, closed_loop_poles};
 use crate::policy::Output;
+use crate::run::{RunSpec, Trace};
 use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
-use crate::sim::{RunSpec, Trace};
 
 /// The NACI state weights V1 (diagonal) and command weight V2 printed in the paper.
 pub const NACI_V1: [f64; 5] = [0.0006, 0.0174, 0.0208, 1.5625, 0.0483];
@@ -317,7 +317,7 @@ pub struct Row<'a> {
 /// The metrics of one run, accumulated sample by sample: the [`Summary`] that [`summarize`] makes
 /// of a whole [`Trace`], from the same sums in the same order (so the same bits), without keeping
 /// the trace. It keeps only the times and tracker gains (for the settling time). Sweeps and
-/// comparisons run with it ([`crate::sim::summarize_run`]).
+/// comparisons run with it ([`crate::run::summarize_run`]).
 #[derive(Clone, Debug)]
 pub struct RunMetrics {
     ts: f64,
@@ -481,7 +481,7 @@ mod tests {
     #[test]
     fn a_summarised_run_is_the_summary_of_its_trace_bit_for_bit() {
         use crate::faults::FaultKind;
-        use crate::sim::{Record, RunSpec, simulate, summarize_run};
+        use crate::run::{Record, RunSpec, simulate, summarize_run};
         let spec = |mode, scenario, fault, duration| RunSpec {
             seed: 3,
             fault,

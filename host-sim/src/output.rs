@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use crate::sim::Trace;
+use crate::run::Trace;
 
 /// Creates `dir` (and parents) or explains why it cannot.
 pub fn ensure_dir(dir: &Path) -> Result<()> {

@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::metrics::accumulated_squared_error;
-use crate::sim::Trace;
+use crate::run::Trace;
 
 static FONT: Once = Once::new();
 

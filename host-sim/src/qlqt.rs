@@ -259,8 +259,8 @@ pub struct QlqtSummary {
 
 /// The learning report of a learner run (`trace` of `spec`): gains against the model-based LQT,
 /// convergence times, and the final policy frozen and rerun from t = 0 against the LQT baseline.
-pub fn report(spec: &crate::sim::RunSpec, trace: &crate::sim::Trace) -> Result<QlqtSummary> {
-    use crate::sim::{Record, simulate, simulate_with, timing};
+pub fn report(spec: &crate::run::RunSpec, trace: &crate::run::Trace) -> Result<QlqtSummary> {
+    use crate::run::{Record, simulate, simulate_with, timing};
     let (_, ts, _, _, reference) = timing(spec)?;
     let paper = ContinuousWing::paper();
     let before = lqt_gain(&paper, ts, &reference)?;
@@ -286,7 +286,7 @@ pub fn report(spec: &crate::sim::RunSpec, trace: &crate::sim::Trace) -> Result<Q
     };
     let mut frozen = FrozenPolicy::new(&policy_gain, ts, &reference);
     let frozen_trace = simulate_with(spec, &mut frozen, Record::METRICS)?;
-    let lqt_spec = crate::sim::RunSpec { mode: crate::scenario::ModeName::Lqt, ..spec.clone() };
+    let lqt_spec = crate::run::RunSpec { mode: crate::scenario::ModeName::Lqt, ..spec.clone() };
     let lqt_trace = simulate(&lqt_spec, Record::METRICS)?;
     let frozen_jtrk_ratio = crate::metrics::jtrk(&frozen_trace) / crate::metrics::jtrk(&lqt_trace);
     let count = |flag: adaptrack::Status| trace.out.iter().filter(|o| o.status & flag.bits() != 0).count();

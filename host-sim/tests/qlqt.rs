@@ -3,8 +3,8 @@
 //! bounded, and a snapshot carries the learned gain into a second run.
 
 use host_sim::qlqt::report;
+use host_sim::run::{Record, RunSpec, build_policy, simulate, simulate_with};
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
-use host_sim::sim::{Record, RunSpec, build_policy, simulate, simulate_with};
 
 fn spec(mode: ModeName) -> RunSpec {
     RunSpec::new(mode, ScenarioName::Nominal)

@@ -26,8 +26,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use host_sim::metrics::summarize;
+use host_sim::run::{Record, RunSpec, simulate};
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
-use host_sim::sim::{Record, RunSpec, simulate};
 
 const BUILD_TIMEOUT_S: u32 = 1200;
 const RUN_TIMEOUT_S: u32 = 300;

@@ -14,8 +14,8 @@ use std::path::PathBuf;
 
 use adaptrack_tests::inner::in_ci;
 
+use host_sim::run::{Record, RunSpec, simulate};
 use host_sim::scenario::{ModeName, ScenarioName};
-use host_sim::sim::{Record, RunSpec, simulate};
 
 const TICKS: usize = 200;
 

@@ -21,8 +21,8 @@ use rayon::prelude::*;
 use crate::baselines::pid::{FixedTaps, Pid};
 use crate::metrics::{BOUND, JTRK_M, JTRK_S};
 use crate::policy::Policy;
+use crate::run::{RunSpec, drive};
 use crate::scenario::{ModeName, ScenarioName};
-use crate::sim::{RunSpec, drive};
 
 /// The outcome of a search.
 #[derive(Clone, Debug, serde::Serialize)]
