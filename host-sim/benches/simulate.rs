@@ -10,8 +10,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use host_sim::run::{Record, RunSpec, simulate};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::trace::Record;
 
 fn run(spec: &RunSpec) -> usize {
     let trace = simulate(spec, Record::METRICS).expect("the scenario runs");

@@ -3,8 +3,10 @@
 //! jtrk_transient`. Quoted in `docs/REPRODUCTION.md` ("Beyond the paper").
 use host_sim::baselines::pid::FixedTaps;
 use host_sim::metrics::{JTRK_M, JTRK_S};
-use host_sim::run::{Record, RunSpec, build_policy, simulate_with};
+use host_sim::registry::build_policy;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, ScenarioName};
+use host_sim::trace::{Record, simulate_with};
 
 fn parts(name: &str, p: &mut dyn host_sim::policy::Policy) {
     let spec = RunSpec::new(ModeName::Sta2, ScenarioName::Nominal);

@@ -12,8 +12,9 @@ use adaptrack::{Controller, ControllerConfig, Mode};
 use flexwing::presets;
 use host_sim::metrics::summarize;
 use host_sim::policy::Policy;
-use host_sim::run::{Record, RunSpec, simulate_with};
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, PresetName, ScenarioName};
+use host_sim::trace::{Record, simulate_with};
 
 fn tweak<const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
     mode: Mode,

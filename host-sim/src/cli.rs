@@ -12,8 +12,10 @@ use crate::metrics::{Summary, summarize};
 use crate::output::{ensure_dir, write_json, write_timeseries};
 use crate::plant::ContinuousWing;
 use crate::poles::{closed_loop_poles, describe, discrete_to_continuous};
-use crate::run::{Record, RunSpec, Trace, simulate};
+use crate::registry::simulate;
+use crate::run::RunSpec;
 use crate::scenario::{ModeName, Precision, PresetName, ReferenceName, ScenarioName};
+use crate::trace::{Record, Trace};
 use crate::{experiments, linalg, plots, table};
 
 /// Reproduces the experiments of Abouheaf, Gueaieb and Spinello (2019) on the flexible-wing
@@ -307,7 +309,7 @@ fn run_one(spec: &RunSpec) -> Result<(Trace, Summary)> {
     let trace = simulate(spec, Record::ALL).with_context(|| format!("running {}", spec.mode.label()))?;
     let mut summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
     if spec.mode.is_qlqt() {
-        summary.qlqt = Some(crate::qlqt::report(spec, &trace)?);
+        summary.qlqt = Some(crate::qlqt_report::report(spec, &trace)?);
     }
     Ok((trace, summary))
 }
@@ -352,12 +354,12 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
         if !spec.mode.is_qlqt() {
             anyhow::bail!("--save applies to --mode qlqt and qlqt-ota only");
         }
-        let mut policy = crate::run::build_policy(&spec)?;
-        let trace = crate::run::simulate_with(&spec, policy.as_mut(), Record::ALL)?;
+        let mut policy = crate::registry::build_policy(&spec)?;
+        let trace = crate::trace::simulate_with(&spec, policy.as_mut(), Record::ALL)?;
         let image = policy.snapshot().context("the learner made no snapshot")?;
         std::fs::write(path, &image).with_context(|| format!("writing {}", path.display()))?;
         let mut summary = summarize(&trace, spec.mode, spec.scenario, spec.preset, spec.precision, spec.seed);
-        summary.qlqt = Some(crate::qlqt::report(&spec, &trace)?);
+        summary.qlqt = Some(crate::qlqt_report::report(&spec, &trace)?);
         (trace, summary)
     } else {
         run_one(&spec)?
@@ -391,7 +393,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
 }
 
 /// Prints the learner's report of a run: its gain, the LQT's, and how it converged.
-pub fn print_learner_report(q: &crate::qlqt::QlqtSummary) {
+pub fn print_learner_report(q: &crate::metrics::QlqtSummary) {
     let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
     println!("policy gain K = [{}]", fmt(&q.policy_gain));
     if let Some(k) = &q.lqt_gain {

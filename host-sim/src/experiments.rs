@@ -13,8 +13,11 @@ use serde::Serialize;
 use crate::metrics::Summary;
 use crate::plant::{State, paper_initial_state};
 use crate::plots::{self, Panel, Series};
-use crate::run::{Record, RunSpec, Stream, rng, simulate, summarize_run};
+use crate::registry::{simulate, summarize_run};
+use crate::rng::{Stream, rng};
+use crate::run::RunSpec;
 use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
+use crate::trace::Record;
 
 /// One row of the comparison: a run's summary and its ratios to the LQT.
 #[derive(Clone, Debug, Serialize)]
@@ -253,11 +256,11 @@ pub fn regulator_check(base: &RunSpec) -> Result<RegulatorCheck> {
     };
     let (q, r, discount) = match spec.preset {
         PresetName::Rls => {
-            let c = crate::run::rls_config::<f64>(&spec)?;
+            let c = crate::registry::rls_config::<f64>(&spec)?;
             (c.optimizer.state_weight, c.optimizer.control_weight, c.optimizer.learning.critic.discount)
         }
         _ => {
-            let c = crate::run::learned_config::<f64>(&spec)?;
+            let c = crate::registry::learned_config::<f64>(&spec)?;
             (c.optimizer.state_weight, c.optimizer.control_weight, c.optimizer.learning.critic.discount)
         }
     };

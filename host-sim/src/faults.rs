@@ -18,7 +18,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::plant::State;
-use crate::run::{Stream, rng};
+use crate::rng::{Stream, rng};
 
 /// Which fault to inject.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -21,8 +21,9 @@ use crate::faults::{FaultKind, SATURATION_LIMIT};
 use crate::plant::{Drift, Input, State};
 use crate::poles::{as_pairs, closed_loop_poles};
 use crate::policy::Output;
-use crate::run::{RunSpec, Trace};
+use crate::run::RunSpec;
 use crate::scenario::{ModeName, Precision, PresetName, ScenarioName};
+use crate::trace::Trace;
 
 /// The NACI state weights V1 (diagonal) and command weight V2 printed in the paper.
 pub const NACI_V1: [f64; 5] = [0.0006, 0.0174, 0.0208, 1.5625, 0.0483];
@@ -88,7 +89,29 @@ pub struct Summary {
     pub fault: Option<FaultSummary>,
     /// The Q-learning LQT modes' learning report (absent for the other modes).
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
-    pub qlqt: Option<crate::qlqt::QlqtSummary>,
+    pub qlqt: Option<QlqtSummary>,
+}
+
+/// What summary.json adds for a learner run.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct QlqtSummary {
+    /// The learned policy gain `[K_x (5); K_w (2)]` at the end (physical units).
+    pub policy_gain: Vec<f64>,
+    /// The model-based discounted LQT gain over the same augmented state (null when the
+    /// reference is not one sinusoid); after a `--change`, the changed plant's.
+    pub lqt_gain: Option<Vec<f64>>,
+    /// `|K - K_lqt| / |K_lqt|` at the end.
+    pub gain_error_rel: Option<f64>,
+    /// First time from which the gain error stays <= 0.05, s.
+    pub converged_s: Option<f64>,
+    /// The final policy frozen and rerun from t = 0: its jtrk over the LQT baseline's.
+    pub frozen_jtrk_ratio: Option<f64>,
+    /// With a change: time after it until the gain stays within 5 % of the new LQT gain, s.
+    pub reconverged_s: Option<f64>,
+    /// Windows whose gain was adopted, and gains reverted by the supervisor.
+    pub adopted: usize,
+    /// Gains reverted by the supervisor.
+    pub reverted: usize,
 }
 
 /// The effect of an injected fault.
@@ -317,7 +340,7 @@ pub struct Row<'a> {
 /// The metrics of one run, accumulated sample by sample: the [`Summary`] that [`summarize`] makes
 /// of a whole [`Trace`], from the same sums in the same order (so the same bits), without keeping
 /// the trace. It keeps only the times and tracker gains (for the settling time). Sweeps and
-/// comparisons run with it ([`crate::run::summarize_run`]).
+/// comparisons run with it ([`crate::registry::summarize_run`]).
 #[derive(Clone, Debug)]
 pub struct RunMetrics {
     ts: f64,
@@ -476,33 +499,5 @@ mod tests {
         // Still moving in the final 5% of the run.
         let late: Vec<Vec<f64>> = (0..100).map(|k| vec![if k < 97 { 1.0 } else { 2.0 }]).collect();
         assert_eq!(settle_time(&t, &late), None);
-    }
-
-    #[test]
-    fn a_summarised_run_is_the_summary_of_its_trace_bit_for_bit() {
-        use crate::faults::FaultKind;
-        use crate::run::{Record, RunSpec, simulate, summarize_run};
-        let spec = |mode, scenario, fault, duration| RunSpec {
-            seed: 3,
-            fault,
-            duration: Some(duration),
-            ..RunSpec::new(mode, scenario)
-        };
-        let mut specs = vec![
-            spec(ModeName::Ota2, ScenarioName::Nominal, None, 6.0),
-            spec(ModeName::Sta1, ScenarioName::Uncertain, None, 6.0),
-            spec(ModeName::Pid, ScenarioName::Uncertain, None, 3.0),
-            spec(ModeName::Lqt, ScenarioName::Nominal, None, 1.0),
-        ];
-        for fault in [FaultKind::Dropout, FaultKind::Stuck, FaultKind::Spike, FaultKind::Saturation] {
-            specs.push(spec(ModeName::Ota2, ScenarioName::Uncertain, Some(fault), 10.0));
-        }
-        for s in &specs {
-            let trace = simulate(s, Record::METRICS).unwrap();
-            let whole = summarize(&trace, s.mode, s.scenario, s.preset, s.precision, s.seed);
-            let streamed = summarize_run(s).unwrap();
-            let json = |v: &Summary| serde_json::to_string(v).unwrap();
-            assert_eq!(json(&streamed), json(&whole), "{s:?}");
-        }
     }
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use crate::run::Trace;
+use crate::trace::Trace;
 
 /// Creates `dir` (and parents) or explains why it cannot.
 pub fn ensure_dir(dir: &Path) -> Result<()> {

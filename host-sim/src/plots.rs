@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::metrics::accumulated_squared_error;
-use crate::run::Trace;
+use crate::trace::Trace;
 
 static FONT: Once = Once::new();
 

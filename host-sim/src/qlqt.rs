@@ -1,6 +1,7 @@
 //! The Q-learning LQT learner of `adaptrack::qlqt` on the wing: its configuration for the
 //! paper's plant, the model-based LQT gain over the same augmented state (for comparison only),
-//! the frozen final policy, and the report of a run (gain error, convergence, frozen cost).
+//! the frozen final policy, and what its report ([`crate::qlqt_report`]) measures with (gain error,
+//! convergence time).
 //!
 //! The learner's augmented state is `[x; w]`, `w = [phi_d, (phi_d,k - phi_d,k-1) / (omega Ts)]`
 //! (rad), the 8 x 8 critic of the wing; its stage cost is the tracker cost jtrk's
@@ -8,7 +9,6 @@
 
 use anyhow::{Context, Result, bail};
 use nalgebra::{DMatrix, SVector};
-use serde::Serialize;
 
 use adaptrack::qlqt::{LearnerConfig, PolicyGain, reference::ReferenceMemory};
 use adaptrack::{RateScale, Scalar, SnapshotScalar};
@@ -233,71 +233,4 @@ pub fn converged_time(t: &[f64], gains: &[Vec<f64>], target: &[f64], band: f64, 
         }
     }
     since
-}
-
-/// What summary.json adds for a learner run.
-#[derive(Clone, Debug, Serialize, Default)]
-pub struct QlqtSummary {
-    /// The learned policy gain `[K_x (5); K_w (2)]` at the end (physical units).
-    pub policy_gain: Vec<f64>,
-    /// The model-based discounted LQT gain over the same augmented state (null when the
-    /// reference is not one sinusoid); after a `--change`, the changed plant's.
-    pub lqt_gain: Option<Vec<f64>>,
-    /// `|K - K_lqt| / |K_lqt|` at the end.
-    pub gain_error_rel: Option<f64>,
-    /// First time from which the gain error stays <= 0.05, s.
-    pub converged_s: Option<f64>,
-    /// The final policy frozen and rerun from t = 0: its jtrk over the LQT baseline's.
-    pub frozen_jtrk_ratio: Option<f64>,
-    /// With a change: time after it until the gain stays within 5 % of the new LQT gain, s.
-    pub reconverged_s: Option<f64>,
-    /// Windows whose gain was adopted, and gains reverted by the supervisor.
-    pub adopted: usize,
-    /// Gains reverted by the supervisor.
-    pub reverted: usize,
-}
-
-/// The learning report of a learner run (`trace` of `spec`): gains against the model-based LQT,
-/// convergence times, and the final policy frozen and rerun from t = 0 against the LQT baseline.
-pub fn report(spec: &crate::run::RunSpec, trace: &crate::run::Trace) -> Result<QlqtSummary> {
-    use crate::run::{Record, simulate, simulate_with, timing};
-    let (_, ts, _, _, reference) = timing(spec)?;
-    let paper = ContinuousWing::paper();
-    let before = lqt_gain(&paper, ts, &reference)?;
-    let after = match spec.change {
-        Some(change) => lqt_gain(&change.apply(&paper), ts, &reference)?,
-        None => before.clone(),
-    };
-    let policy_gain = trace.tracker_gain.last().cloned().unwrap_or_default();
-    let until = spec.change.map_or(f64::INFINITY, |c| c.at_s);
-    let (t_before, g_before): (Vec<f64>, Vec<Vec<f64>>) = trace
-        .t
-        .iter()
-        .zip(&trace.tracker_gain)
-        .filter(|(t, _)| **t < until)
-        .map(|(t, g)| (*t, g.clone()))
-        .unzip();
-    let converged_s = before.as_ref().and_then(|k| converged_time(&t_before, &g_before, k, 0.05, 0.0));
-    let reconverged_s = match (spec.change, after.as_ref()) {
-        (Some(change), Some(k)) => {
-            converged_time(&trace.t, &trace.tracker_gain, k, 0.05, change.at_s).map(|t| t - change.at_s)
-        }
-        _ => None,
-    };
-    let mut frozen = FrozenPolicy::new(&policy_gain, ts, &reference);
-    let frozen_trace = simulate_with(spec, &mut frozen, Record::METRICS)?;
-    let lqt_spec = crate::run::RunSpec { mode: crate::scenario::ModeName::Lqt, ..spec.clone() };
-    let lqt_trace = simulate(&lqt_spec, Record::METRICS)?;
-    let frozen_jtrk_ratio = crate::metrics::jtrk(&frozen_trace) / crate::metrics::jtrk(&lqt_trace);
-    let count = |flag: adaptrack::Status| trace.out.iter().filter(|o| o.status & flag.bits() != 0).count();
-    Ok(QlqtSummary {
-        gain_error_rel: after.as_ref().map(|k| relative_error(&policy_gain, k)),
-        policy_gain,
-        lqt_gain: after,
-        converged_s,
-        frozen_jtrk_ratio: Some(frozen_jtrk_ratio),
-        reconverged_s,
-        adopted: count(adaptrack::Status::GAIN_ADOPTED),
-        reverted: count(adaptrack::Status::GAIN_REVERTED),
-    })
 }

@@ -2,9 +2,11 @@
 //! augmented LQT gain, its frozen policy costs what the LQT costs, the combined mode stays
 //! bounded, and a snapshot carries the learned gain into a second run.
 
-use host_sim::qlqt::report;
-use host_sim::run::{Record, RunSpec, build_policy, simulate, simulate_with};
+use host_sim::qlqt_report::report;
+use host_sim::registry::{build_policy, simulate};
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::trace::{Record, simulate_with};
 
 fn spec(mode: ModeName) -> RunSpec {
     RunSpec::new(mode, ScenarioName::Nominal)

@@ -10,8 +10,10 @@
 
 use host_sim::faults::FaultKind;
 use host_sim::metrics::summarize;
-use host_sim::run::{Record, RunSpec, simulate};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, ScenarioName};
+use host_sim::trace::Record;
 
 /// (recovery time (s), RMS error after the faults (deg)) allowed, for Algorithm 1 or 2. Measured
 /// (Algorithm 1 / 2): dropout 0 / 0 s, 0.089 / 0.060 deg; stuck 0.824 / 0.369 s, 0.584 / 0.260 deg;

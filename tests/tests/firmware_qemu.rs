@@ -32,8 +32,10 @@ use std::process::Output;
 use std::time::Instant;
 
 use host_sim::metrics::summarize;
-use host_sim::run::{Record, RunSpec, simulate};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::trace::Record;
 
 /// Upper bound for building the firmware (a cold release build with fat LTO takes about a minute).
 const BUILD_TIMEOUT_S: u32 = 1200;

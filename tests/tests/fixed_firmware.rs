@@ -26,8 +26,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use host_sim::metrics::summarize;
-use host_sim::run::{Record, RunSpec, simulate};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
+use host_sim::trace::Record;
 
 const BUILD_TIMEOUT_S: u32 = 1200;
 const RUN_TIMEOUT_S: u32 = 300;

@@ -17,8 +17,10 @@ use adaptrack::fixed_point::{Fix32, Fix64};
 use adaptrack::{Algorithm, ConfigError, Mode, Scalar, Status};
 use flexwing::presets::{self, WingController};
 use host_sim::metrics::summarize;
-use host_sim::run::{Record, RunSpec, Trace, simulate, simulate_with};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, PresetName, ScenarioName};
+use host_sim::trace::{Record, Trace, simulate_with};
 use nalgebra::{DMatrix, SMatrix};
 
 fn run(mode: ModeName, scenario: ScenarioName, precision: Precision) -> Trace {

@@ -14,8 +14,10 @@ use std::path::PathBuf;
 
 use adaptrack_tests::inner::in_ci;
 
-use host_sim::run::{Record, RunSpec, simulate};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, ScenarioName};
+use host_sim::trace::Record;
 
 const TICKS: usize = 200;
 

@@ -3,8 +3,10 @@
 //! robust preset (last-5 s RMS error within about twice the measured, per scenario and algorithm).
 
 use host_sim::metrics::summarize;
-use host_sim::run::{Record, RunSpec, simulate};
+use host_sim::registry::simulate;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, PresetName, ScenarioName};
+use host_sim::trace::Record;
 
 fn spec(mode: ModeName, scenario: ScenarioName, preset: PresetName, seed: u64) -> RunSpec {
     RunSpec { preset, seed, ..RunSpec::new(mode, scenario) }

@@ -8,8 +8,8 @@ use anyhow::{Result, bail};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::metrics::rms;
-use crate::qlqt::{QlqtSummary, converged_time, relative_error};
+use crate::metrics::{QlqtSummary, rms};
+use crate::qlqt::{converged_time, relative_error};
 use crate::scenario::{ModeName, Precision};
 
 use super::control::{LinearPolicy, PlantController, PlantPid, learner};
