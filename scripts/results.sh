@@ -28,8 +28,7 @@ if [ "$check" = 0 ] && { [ "$sweep" = 1 ] || [ "$profile" = debug ]; }; then
   echo "--sweep and --debug go with --check" >&2; exit 2
 fi
 
-# Cargo puts the host workspace's builds in target/ (scripts/ci-lib.sh points CARGO_TARGET_DIR at
-# the inner workspaces' directory).
+# The host workspace's builds, in target/ (whatever CARGO_TARGET_DIR says).
 unset CARGO_TARGET_DIR
 if [ "$profile" = release ]; then
   cargo build -q -p host-sim --release --bins

@@ -53,7 +53,7 @@ fn wing_trajectory<
 }
 
 /// The 8 x 8 instance: 7 states, 1 control, the wing's tracker on state 5 of a damped chain of
-/// integrators, identity weights and critic (as in firmware-timing's 8 x 8 run).
+/// integrators, identity weights and critic (as in the timing rig's 8 x 8 run).
 type Chain<T> = ControllerConfig<T, 7, 1, 8, 3, 0, 3, 4>;
 
 fn chain_config<T: RealField + Copy>() -> Chain<T> {
@@ -162,7 +162,7 @@ fn critic8x8_ticks(c: &mut Criterion) {
 }
 
 /// The Q-learning LQT learner on the wing (an 8 x 8 critic, 36 weights; the settings of
-/// `flexwing::learner::config` with 0.1 s windows, as in firmware-timing's `qlqt` run), replaying
+/// `flexwing::learner::config` with 0.1 s windows, as in the timing rig's `qlqt` run), replaying
 /// the OTA2 controller's trajectory.
 fn qlqt_ticks(c: &mut Criterion) {
     fn config<T: adaptrack::Scalar>() -> adaptrack::qlqt::LearnerConfig<T, 5, 2, 0> {

@@ -1,12 +1,14 @@
-//! Running inner builds and QEMU from a test: the firmware workspaces (`firmware-template/`,
-//! `firmware-timing/`, `firmware-fixed/`) and `tools/icount-plugin/` are built by their own cargo,
-//! with the outer test run's build variables removed, and every child process runs under
-//! `timeout`, so that a hung QEMU cannot hang the test suite.
+//! Running inner builds and QEMU from a test: the firmware workspace (`firmware-template/`: the
+//! template and the on-target rigs under `firmware-template/rigs/`, among them the QEMU plugin
+//! `rigs/icount-plugin/`) is built by its own cargo, with the outer test run's build variables
+//! removed, and every child process runs under `timeout`, so that a hung QEMU cannot hang the test
+//! suite.
 //!
-//! Target directory: each workspace's own `target/`, unless `ADAPTRACK_INNER_TARGET_DIR` names one
-//! for all of them (`scripts/ci.sh` sets it to `target/inner/`, so that they share the crates they
-//! have in common); then the inner builds use that directory ([`target_dir`]), and reuse what the
-//! scripts built. The outer run's own `CARGO_TARGET_DIR` is not passed on.
+//! Target directory: the firmware workspace's own `target/`, unless `ADAPTRACK_INNER_TARGET_DIR`
+//! names another (`scripts/ci.sh` sets it to `target/inner/`, shared with the fuzz targets'
+//! workspace, so that they share the crates they have in common); then the inner builds use that
+//! directory ([`target_dir`]), and reuse what the script built. The outer run's own
+//! `CARGO_TARGET_DIR` is not passed on.
 //!
 //! Skipping: [`skip`] prints a `SKIPPED` line past the test harness's capture and, when the
 //! environment variable `CI` is set, fails instead (nothing may be skipped silently in CI).
@@ -49,6 +51,16 @@ pub fn is_outer_build_var(name: &str) -> bool {
     name.starts_with("CARGO_") && !KEEP.iter().any(|k| name.starts_with(k))
 }
 
+/// The firmware workspace: the template, the board's example and the on-target rigs.
+pub fn firmware_workspace() -> PathBuf {
+    repo().join("firmware-template")
+}
+
+/// The on-target rig `name` of the firmware workspace (`firmware-template/rigs/NAME/`).
+pub fn rig(name: &str) -> PathBuf {
+    firmware_workspace().join("rigs").join(name)
+}
+
 /// The target directory shared by the inner workspaces: `ADAPTRACK_INNER_TARGET_DIR`, made
 /// absolute against the repository root; `None` if it is not set (or empty).
 pub fn shared_target_dir() -> Option<PathBuf> {
@@ -56,21 +68,35 @@ pub fn shared_target_dir() -> Option<PathBuf> {
     Some(if dir.is_absolute() { dir } else { repo().join(dir) })
 }
 
-/// Where [`run`] builds the workspace at `workspace`: the shared target directory if there is one,
-/// else the workspace's own `target/`.
-pub fn target_dir(workspace: &Path) -> PathBuf {
-    shared_target_dir().unwrap_or_else(|| workspace.join("target"))
+/// Where [`run`] builds the firmware workspace: the shared target directory if there is one, else
+/// the workspace's own `target/`.
+pub fn target_dir() -> PathBuf {
+    shared_target_dir().unwrap_or_else(|| firmware_workspace().join("target"))
 }
 
-/// The instruction-counting QEMU plugin (`tools/icount-plugin/`, release), built (or found up to
-/// date) by its own cargo: its path, or the build's failure message.
+/// The host's target triple (the `host:` line of `rustc -vV`): the icount plugin builds for it.
+pub fn host_triple() -> Result<String, String> {
+    let out = Command::new("rustc")
+        .arg("-vV")
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("could not run `rustc -vV`: {e}"))?;
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .find_map(|line| line.strip_prefix("host: "))
+        .map(str::to_owned)
+        .ok_or_else(|| "`rustc -vV` printed no `host:` line".to_string())
+}
+
+/// The instruction-counting QEMU plugin (`rigs/icount-plugin/`, release, for the host: its
+/// `.cargo/config.toml` says `build.target = "host-tuple"`), built (or found up to date) by the
+/// firmware workspace's cargo: its path, or the build's failure message.
 pub fn build_icount_plugin() -> Result<PathBuf, String> {
-    let dir = repo().join("tools").join("icount-plugin");
-    let out = run(&dir, 1200, cargo(), &["build", "--release"]);
+    let out = run(&rig("icount-plugin"), 1200, cargo(), &["build", "--release"]);
     if !out.status.success() {
-        return Err(describe("`cargo build --release` in tools/icount-plugin/", &out));
+        return Err(describe("`cargo build --release` in firmware-template/rigs/icount-plugin/", &out));
     }
-    Ok(target_dir(&dir).join("release").join("libadaptrack_icount_plugin.so"))
+    Ok(target_dir().join(host_triple()?).join("release").join("libadaptrack_icount_plugin.so"))
 }
 
 /// True when the environment variable `CI` is set (to anything): then nothing may be skipped.

@@ -25,9 +25,8 @@
 //! `SKIPPED` line) except when `CI` is set, where a skip fails.
 
 use adaptrack_tests::goals::M4F_1MS;
-use adaptrack_tests::inner::{cargo, describe, qemu_available, repo, run, skip_qemu};
+use adaptrack_tests::inner::{cargo, describe, firmware_workspace, qemu_available, run, skip_qemu};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::process::Output;
 use std::time::Instant;
 
@@ -42,13 +41,9 @@ const BUILD_TIMEOUT_S: u32 = 1200;
 /// Upper bound for the QEMU run (it takes about a second with `-icount`).
 const RUN_TIMEOUT_S: u32 = 120;
 
-fn firmware_dir() -> PathBuf {
-    repo().join("firmware-template")
-}
-
 /// `timeout <secs> cargo <args>` in `firmware-template/`, with the outer build's variables removed.
 fn firmware_cargo(secs: u32, args: &[&str]) -> Output {
-    run(&firmware_dir(), secs, cargo(), args)
+    run(&firmware_workspace(), secs, cargo(), args)
 }
 
 /// `key -> [value, bits...]` for every `key value [0xbits]` line.

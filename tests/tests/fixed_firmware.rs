@@ -1,4 +1,4 @@
-//! The fixed-point firmware (`firmware-fixed/`) on FPU-less cores under QEMU (issue 9).
+//! The fixed-point rig (`firmware-template/rigs/fixed/`) on FPU-less cores under QEMU (issue 9).
 //!
 //! Builds it for `thumbv6m-none-eabi` (Cortex-M0, QEMU `microbit`) and `thumbv7m-none-eabi`
 //! (Cortex-M3, `lm3s6965evb`), runs it, and requires its nominal STA2 scenario in I32F32 (the wing
@@ -6,11 +6,11 @@
 //! `--precision i32f32` run, bit for bit: I32F32 arithmetic is integer arithmetic, the plant's f64
 //! arithmetic is IEEE-754 on both sides (soft float on the MCU), and `sin` comes from libm on both.
 //!
-//! With the instruction-counting plugin (`tools/icount-plugin`, which the test builds as
-//! `timing_mcu.rs` does) it also counts every tick's instructions and checks each run's dearest
-//! tick against its budget and its absolute goal ([`BUDGETS`]) and every I32F32 run's spread
-//! against 5 % ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad input)
-//! included. If the plugin does not build, the counts are skipped with a `SKIPPED` line, except
+//! With the instruction-counting plugin (`firmware-template/rigs/icount-plugin/`, which the test
+//! builds as `timing_mcu.rs` does) it also counts every tick's instructions and checks each run's
+//! dearest tick against its budget and its absolute goal ([`BUDGETS`]) and every I32F32 run's
+//! spread against 5 % ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad
+//! input) included. If the plugin does not build, the counts are skipped with a `SKIPPED` line, except
 //! when the environment variable `CI` is set (CI sets `CI=true`): there the skip fails. That each
 //! stress condition occurred ([`STRESS_CONDITIONS`]) is checked with or without the plugin.
 //!
@@ -20,7 +20,7 @@
 
 use adaptrack_tests::goals::{M0_OTA2_1MS, M0_STA2_1MS, M3_OTA2_1MS, M3_STA2_1MS};
 use adaptrack_tests::inner::{
-    build_icount_plugin, cargo, describe, qemu_available, repo, run, skip, skip_qemu, target_dir,
+    build_icount_plugin, cargo, describe, qemu_available, rig, run, skip, skip_qemu, target_dir,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -33,6 +33,9 @@ use host_sim::trace::Record;
 
 const BUILD_TIMEOUT_S: u32 = 1200;
 const RUN_TIMEOUT_S: u32 = 300;
+/// The firmware workspace's profile the rig builds with (release at opt-level "s": at 3 it does not
+/// fit the micro:bit's flash).
+const PROFILE: &str = "release-small";
 
 /// The boards: Rust target, QEMU CPU and machine.
 const BOARDS: [(&str, &str, &str); 2] =
@@ -43,7 +46,7 @@ const BOARDS: [(&str, &str, &str); 2] =
 /// I32F32, the measured worst plus 2 %, rounded up (its work does not depend on the data, see
 /// [`MAX_FIXED_SPREAD`]); for soft-float `f32`, about 10 % above the measured worst, as
 /// compiler-builtins' soft-float routines take data-dependent paths (their spread over all ticks,
-/// 14 to 30 %, is printed, not asserted). Measured figures: firmware-fixed/README.md. The goal is
+/// 14 to 30 %, is printed, not asserted). Measured figures: firmware-template/rigs/fixed/README.md. The goal is
 /// fixed (issue 17): 1 ms at the clock README.md quotes for the controller on that core (STA2 and
 /// OTA2: M3 28 and 74 MHz, M0 154 and 444 MHz; [`adaptrack_tests::goals`]), for every run of it
 /// (soft-float and stress runs included); where it is below the budget, it is the binding check.
@@ -63,7 +66,7 @@ const BUDGETS: [(&str, &str, u64, u64); 12] = [
     ("cortex-m3", "ota2-i32f32-stress", 75_034, M3_OTA2_1MS),
 ];
 
-/// The stress runs (`firmware-fixed/src/stress.rs`: saturation, the guards, bad input) and the
+/// The stress runs (`firmware-template/rigs/fixed/src/stress.rs`: saturation, the guards, bad input) and the
 /// conditions each must show on some of its ticks and not on all, as the `stress` line counts them.
 const STRESS_CONDITIONS: [(&str, &[&str]); 2] = [
     (
@@ -143,7 +146,7 @@ fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
 }
 
 fn firmware_dir() -> PathBuf {
-    repo().join("firmware-fixed")
+    rig("fixed")
 }
 
 /// One `result NAME ticks N gains A B C rms R saturated S faults F` line.
@@ -189,12 +192,17 @@ fn host_sta2() -> ([f64; 3], f64) {
 }
 
 fn elf(target: &str) -> PathBuf {
-    target_dir(&firmware_dir()).join(target).join("release/adaptrack-fixed")
+    target_dir().join(target).join(format!("{PROFILE}/adaptrack-fixed"))
 }
 
 fn build(target: &str) {
-    let out = run(&firmware_dir(), BUILD_TIMEOUT_S, cargo(), &["build", "--release", "--target", target]);
-    assert!(out.status.success(), "{}", describe(&format!("building firmware-fixed for {target}"), &out));
+    let out =
+        run(&firmware_dir(), BUILD_TIMEOUT_S, cargo(), &["build", "--profile", PROFILE, "--target", target]);
+    assert!(
+        out.status.success(),
+        "{}",
+        describe(&format!("building the fixed-point rig for {target}"), &out)
+    );
 }
 
 /// Runs the ELF on QEMU (with the counting plugin at `plugin`, writing to `counts`, if given);
@@ -220,7 +228,7 @@ fn qemu(target: &str, cpu: &str, machine: &str, counting: Option<(&Path, &Path)>
     }
     args.extend(["-kernel", elf_s.as_str()]);
     let out = run(&firmware_dir(), RUN_TIMEOUT_S, "qemu-system-arm", &args);
-    assert!(out.status.success(), "{}", describe(&format!("firmware-fixed on QEMU {machine}"), &out));
+    assert!(out.status.success(), "{}", describe(&format!("the fixed-point rig on QEMU {machine}"), &out));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 

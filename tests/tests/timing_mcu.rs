@@ -1,18 +1,19 @@
 //! Deterministic per-tick budget on the Cortex-M4F: every tick's instructions, counted exactly.
 //!
-//! Builds the timing firmware (`firmware-timing/`, its own workspace, `thumbv7em-none-eabihf`,
-//! release profile: opt-level 3, fat LTO, as the shipped firmware) and the instruction-counting
-//! QEMU plugin (`tools/icount-plugin/`, a cdylib on crates.io's `qemu-plugin-sys`, plugin API v1),
-//! runs the firmware on QEMU's `mps2-an386` with the plugin, and matches the count of every tick
+//! Builds the timing rig (`firmware-template/rigs/timing/`, `thumbv7em-none-eabihf`, release
+//! profile: opt-level 3, fat LTO, as the shipped firmware) and the instruction-counting QEMU plugin
+//! (`firmware-template/rigs/icount-plugin/`, a cdylib on crates.io's `qemu-plugin-sys`, plugin API
+//! v1), runs the firmware on QEMU's `mps2-an386` with the plugin, and matches the count of every tick
 //! (the instructions between the firmware's `adaptrack_tick_begin` and `adaptrack_tick_end`
 //! markers, minus the markers' own cost measured on empty regions) with the status bits the
 //! firmware printed for that tick.
 //!
-//! The runs (see `firmware-timing/src/lib.rs`): STA1, STA2, OTA1 and OTA2 on the flexible wing, an
-//! 8 x 8 state critic on a chain of integrators, and the `rls` preset (recursive-least-squares
-//! critics) on the wing, tracker only and tracker plus optimizer; each is three segments of 1000
-//! ticks (steady learning, saturation, the H_cc guard firing), every segment with NaN / +-inf
-//! measurements, a NaN burst that goes from holding to neutral, and a NaN reference.
+//! The runs (see `firmware-template/rigs/timing/src/lib.rs`): STA1, STA2, OTA1 and OTA2 on the
+//! flexible wing, an 8 x 8 state critic on a chain of integrators, and the `rls` preset
+//! (recursive-least-squares critics) on the wing, tracker only and tracker plus optimizer; each is
+//! three segments of 1000 ticks (steady learning, saturation, the H_cc guard firing), every
+//! segment with NaN / +-inf measurements, a NaN burst that goes from holding to neutral, and a NaN
+//! reference.
 //!
 //! The tests assert, for each run: the worst tick is at or below its budget in [`BUDGETS`] (the
 //! ratchet: measured worst plus 2 %) and at or below its absolute goal there (issue 17: the OTA2
@@ -33,7 +34,7 @@
 //! `SKIPPED` line) except when `CI` is set, where a skip fails.
 
 use adaptrack_tests::goals::{M4F_1MS, OTA2_GOAL};
-use adaptrack_tests::inner::{build_icount_plugin, cargo, describe, repo, run, skip_qemu, target_dir};
+use adaptrack_tests::inner::{build_icount_plugin, cargo, describe, repo, rig, run, skip_qemu, target_dir};
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
@@ -75,7 +76,7 @@ const BUDGETS: [(&str, u64, u64); 8] = [
 const QLQT_GOAL: u64 = 15_000;
 
 /// The runs with no per-tick guard at all (the Q-learning LQT learner: its guard segment refuses
-/// window gains instead, checked by firmware-timing's host test).
+/// window gains instead, checked by the timing rig's host test).
 const NO_GUARDS: [&str; 1] = ["qlqt"];
 
 /// The runs without an optimizer (no state critic, so no optimizer guard to fire).
@@ -155,14 +156,14 @@ fn measure() -> Measurement {
     let started = Instant::now();
     let plugin = build_icount_plugin().unwrap_or_else(|e| panic!("{e}"));
 
-    let firmware_dir = repo().join("firmware-timing");
+    let firmware_dir = rig("timing");
     let build = run(&firmware_dir, BUILD_TIMEOUT_S, cargo(), &["build", "--release"]);
     assert!(
         build.status.success(),
         "{}\n(is the target installed? `rustup target add thumbv7em-none-eabihf`)",
-        describe("`cargo build --release` in firmware-timing/", &build)
+        describe("`cargo build --release` in firmware-template/rigs/timing/", &build)
     );
-    let elf = target_dir(&firmware_dir).join("thumbv7em-none-eabihf/release/adaptrack-timing");
+    let elf = target_dir().join("thumbv7em-none-eabihf/release/adaptrack-timing");
     let built = started.elapsed();
 
     let counts_path =
