@@ -138,7 +138,7 @@ firmware() (
   elf_size "$CARGO_TARGET_DIR/thumbv7em-none-eabihf/release/adaptrack-firmware"
 
   local ran=$'^ticks 10001$\n^overruns 0$'
-  # (tests/tests/firmware_qemu.rs runs the default build once more, compares it with the
+  # (tests/tests/on_target/firmware_qemu.rs runs the default build once more, compares it with the
   # host bit for bit and holds its worst task to 1 ms at 168 MHz.)
   step "firmware: the defmt build on QEMU (defmt-rtt; the summary still goes to semihosting)"
   qemu_run "the firmware's defmt build on QEMU" "$ran" cargo run --release --no-default-features --features defmt
@@ -152,7 +152,7 @@ firmware() (
 # The on-target rigs (firmware-template/rigs/): the instruction-counting QEMU plugin, what the
 # timing rigs share, the timing rig (every tick's instructions on the Cortex-M4F) and the
 # fixed-point rig (I32F32 on the FPU-less Cortex-M0 and M3). The tests that measure them,
-# tests/tests/{timing_mcu,fixed_firmware}.rs, run with the host tests.
+# tests/tests/on_target/{timing_mcu,fixed_firmware}.rs, run with the host tests.
 rigs() (
   inner_env
   local rigs="$root/firmware-template/rigs"
@@ -192,7 +192,7 @@ rigs() (
     cargo build --profile "$profile" --target "$target"
     local elf="$CARGO_TARGET_DIR/$target/$profile/adaptrack-fixed"
     elf_size "$elf"
-    # With the host tests, tests/tests/fixed_firmware.rs runs this build on QEMU (and
+    # With the host tests, tests/tests/on_target/fixed_firmware.rs runs this build on QEMU (and
     # checks more).
     if [ "$all" = 0 ]; then
       qemu_run "the fixed-point rig on QEMU $machine" '^result sta2-i32f32 ticks 10001 .* saturated 0 faults 0$' \
@@ -205,8 +205,8 @@ rigs() (
     step "rigs' tests: instructions per tick on the Cortex-M4F, M0 and M3 (QEMU + plugin), host wall clock"
     cd "$root"
     unset CARGO_TARGET_DIR
-    cargo test -p adaptrack-tests --test timing_mcu --test fixed_firmware --test timing_host -- --nocapture \
-      --test-threads=1
+    cargo test -p adaptrack-tests --test on_target -- --nocapture timing_mcu:: fixed_firmware::
+    cargo test -p adaptrack-tests --test wall_clock -- --nocapture --test-threads=1
   fi
   step "rigs' checks passed"
 )

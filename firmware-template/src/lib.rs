@@ -45,7 +45,7 @@ pub const TICK_HZ: u32 = 1_000;
 /// The whole 1 kHz task's budget per tick, instructions: 1 ms of a 168 MHz Cortex-M4F (such as
 /// the STM32F407) at one instruction a cycle, issue 17's absolute goal (`M4F_1MS` in
 /// `tests/src/goals.rs`). The binary's SysTick period is this budget ([`task::period_for_budget`]),
-/// so its overrun count is the count of ticks over budget; `tests/tests/firmware_qemu.rs`
+/// so its overrun count is the count of ticks over budget; `tests/tests/on_target/firmware_qemu.rs`
 /// checks the period it reports against the goal.
 pub const TASK_BUDGET_INSTRUCTIONS: u32 = 168_000;
 

@@ -18,7 +18,7 @@
 //!
 //! A second property runs 20 arbitrary edge ticks in a row and checks the same invariants on every
 //! one. 256 and 64 cases. A third runs the shipped configuration in I32F32 in closed loop on the
-//! wing with sparse wild sensor values (the harness of tests/tests/properties.rs, 48 cases of 2 s).
+//! wing with sparse wild sensor values (the harness of tests/tests/properties/wild_inputs.rs, 48 cases of 2 s).
 //! Each asserts its own coverage from the status flags of its ticks (fixed-saturated, faults,
 //! rejected updates, learned; [`adaptrack_tests::coverage`]).
 //!
@@ -188,7 +188,7 @@ fn runs_of_edge_ticks_keep_every_invariant() {
 }
 
 /// The shipped configuration in I32F32 in closed loop with sparse wild values (as
-/// tests/tests/properties.rs does for floats: [`adaptrack_tests::wild`]), 48 cases of 2 s. Coverage:
+/// tests/tests/properties/wild_inputs.rs does for floats: [`adaptrack_tests::wild`]), 48 cases of 2 s. Coverage:
 /// [`CONTROLLER_MINIMUM`] and fixed-saturated ticks, measured 16.0 %, at least 8 %.
 #[test]
 fn sparse_wild_values_in_closed_loop_keep_every_invariant_i32f32() {

@@ -2,10 +2,9 @@
 //!
 //! What the timing rigs share: the scenario of the per-tick timing runs and the [`markers`] that
 //! bracket each measured tick. Shared by `rigs/timing/` (the Cortex-M4F, `f32`,
-//! `tests/tests/timing_mcu.rs`) and `rigs/fixed/` (the FPU-less Cortex-M0 and M3 in
-//! I32F32, `tests/tests/fixed_firmware.rs`), so that both measure the same conditions the
-//! same way: three segments of
-//! [`SEGMENT_TICKS`] ticks, each with a fresh controller,
+//! `tests/tests/timing_mcu.rs`) and `rigs/fixed/` (the FPU-less Cortex-M0 and M3 in I32F32,
+//! `tests/tests/on_target/fixed_firmware.rs`), so that both measure the same conditions the same
+//! way: three segments of [`SEGMENT_TICKS`] ticks, each with a fresh controller,
 //! - [`Segment::Steady`]: the robust preset, limits that never act ([`WIDE_LIMIT`]);
 //! - [`Segment::Saturation`]: tight actuator limits ([`TIGHT_LIMIT`] for the wing);
 //! - [`Segment::Guard`]: the plant at rest, then a reference step ([`WING_STEP_DEG`] at

@@ -60,7 +60,7 @@ fn unnormalised_algorithm1_with_errors_in_degrees_diverges_within_tens_of_ms() {
 /// The bound on the last-5 s RMS error (deg), about twice the worst measured per scenario and
 /// algorithm (OTA = STA): nominal 0.198 (Algorithm 1) and 0.133 (Algorithm 2); uncertain, seeds 0
 /// to 4, 1.23 and 0.572. Uncertain Algorithm 1 keeps the old 2 deg (1.6 x: its 200-seed worst is
-/// 1.36, tests/tests/uncertain_sweep.rs).
+/// 1.36, tests/tests/closed_loop/uncertain_sweep.rs).
 fn last5s_bound(scenario: ScenarioName, mode: ModeName) -> f64 {
     let algorithm1 = matches!(mode, ModeName::Sta1 | ModeName::Ota1);
     match (scenario, algorithm1) {
