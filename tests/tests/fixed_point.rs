@@ -5,9 +5,9 @@
 //!   errors, last-5 s RMS errors and final gains are within about twice the measured difference
 //!   of f64's on the nominal and the uncertain scenario (RMS measured 5.1e-8 nominal, 1.7e-7
 //!   uncertain; 4e-7 and 1.4e-5 before the step was divided last).
-//! - The ranges of every signal and weight in f64 runs (`cargo test --test closed_loop fixed_point:: -- --nocapture`
-//!   prints them) fit I32F32 with a margin; they do not all fit I16F16 (`|phi|^2` exceeds its
-//!   range, and its ulp is above the smallest step).
+//! - The ranges of every signal and weight in f64 runs (`cargo test --test closed_loop
+//!   fixed_point:: -- --nocapture` prints them) fit I32F32 with a margin; they do not all fit
+//!   I16F16 (`|phi|^2` exceeds its range, and its ulp is above the smallest step).
 //! - What fixed point can and cannot carry, with numbers: the exact state Q-function at Ts = 1 ms
 //!   (entries 2.9e5) fits I32F32 but not I16F16; the `rls` preset's state critic does not fit
 //!   I32F32 (its covariance starts at 1e10, beyond 2.1e9, and scaled down to 1e8 its update

@@ -18,8 +18,8 @@
 //!
 //! A second property runs 20 arbitrary edge ticks in a row and checks the same invariants on every
 //! one. 256 and 64 cases. A third runs the shipped configuration in I32F32 in closed loop on the
-//! wing with sparse wild sensor values (the harness of tests/tests/properties/wild_inputs.rs, 48 cases of 2 s).
-//! Each asserts its own coverage from the status flags of its ticks (fixed-saturated, faults,
+//! wing with sparse wild sensor values (the harness of tests/tests/properties/wild_inputs.rs, 48
+//! cases of 2 s). Each asserts its own coverage from the status flags of its ticks (fixed-saturated, faults,
 //! rejected updates, learned; [`adaptrack_tests::coverage`]).
 //!
 //! Last, the I32F32 multiply on operands drawn mostly in range: exact to one unit in the last
@@ -188,8 +188,8 @@ fn runs_of_edge_ticks_keep_every_invariant() {
 }
 
 /// The shipped configuration in I32F32 in closed loop with sparse wild values (as
-/// tests/tests/properties/wild_inputs.rs does for floats: [`adaptrack_tests::wild`]), 48 cases of 2 s. Coverage:
-/// [`CONTROLLER_MINIMUM`] and fixed-saturated ticks, measured 16.0 %, at least 8 %.
+/// tests/tests/properties/wild_inputs.rs does for floats: [`adaptrack_tests::wild`]), 48 cases of
+/// 2 s. Coverage: [`CONTROLLER_MINIMUM`] and fixed-saturated ticks, measured 16.0 %, at least 8 %.
 #[test]
 fn sparse_wild_values_in_closed_loop_keep_every_invariant_i32f32() {
     let coverage = run_cases(48, 9, controller_cases(CONTROLLER_TICKS, 4..20), |case, coverage| {

@@ -4,10 +4,11 @@
 //! deterministic, so the only slack needed is for a different libm or compiler rounding the last
 //! bit differently.
 //!
-//! To regenerate after an intended change: `ADAPTRACK_BLESS=1 cargo test -p adaptrack-tests --test closed_loop golden::`
-//! (and say why in the commit). Only the value `1` blesses (any other value compares, as unset),
-//! and never when the environment variable `CI` is set: there `ADAPTRACK_BLESS=1` fails the test,
-//! so that CI cannot rewrite the traces it is meant to check.
+//! To regenerate after an intended change:
+//! `ADAPTRACK_BLESS=1 cargo test -p adaptrack-tests --test closed_loop golden::` (and say why in
+//! the commit). Only the value `1` blesses (any other value compares, as unset), and never when the
+//! environment variable `CI` is set: there `ADAPTRACK_BLESS=1` fails the test, so that CI cannot
+//! rewrite the traces it is meant to check.
 
 use std::ffi::OsStr;
 use std::path::PathBuf;

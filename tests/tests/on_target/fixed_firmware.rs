@@ -46,10 +46,11 @@ const BOARDS: [(&str, &str, &str); 2] =
 /// I32F32, the measured worst plus 2 %, rounded up (its work does not depend on the data, see
 /// [`MAX_FIXED_SPREAD`]); for soft-float `f32`, about 10 % above the measured worst, as
 /// compiler-builtins' soft-float routines take data-dependent paths (their spread over all ticks,
-/// 14 to 30 %, is printed, not asserted). Measured figures: firmware-template/rigs/fixed/README.md. The goal is
-/// fixed (issue 17): 1 ms at the clock README.md quotes for the controller on that core (STA2 and
-/// OTA2: M3 28 and 74 MHz, M0 154 and 444 MHz; [`adaptrack_tests::goals`]), for every run of it
-/// (soft-float and stress runs included); where it is below the budget, it is the binding check.
+/// 14 to 30 %, is printed, not asserted). Measured figures: firmware-template/rigs/fixed/README.md.
+/// The goal is fixed (issue 17): 1 ms at the clock README.md quotes for the controller on that
+/// core (STA2 and OTA2: M3 28 and 74 MHz, M0 154 and 444 MHz; [`adaptrack_tests::goals`]), for
+/// every run of it (soft-float and stress runs included); where it is below the budget, it is the
+/// binding check.
 /// One row per run: `(cpu, run, budget, goal)`.
 const BUDGETS: [(&str, &str, u64, u64); 12] = [
     ("cortex-m0", "sta2-i32f32", 156_936, M0_STA2_1MS),
