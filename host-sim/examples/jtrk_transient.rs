@@ -5,8 +5,10 @@
 //! paper").
 use host_sim::baselines::pid::FixedTaps;
 use host_sim::metrics::{JTRK_M, JTRK_S, summarize};
+use host_sim::registry::build_policy;
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, ScenarioName};
-use host_sim::sim::{Record, RunSpec, build_policy, simulate_with};
+use host_sim::trace::{Record, simulate_with};
 
 /// Ticks of the first 0.3 s and the first 1 s at Ts = 1 ms.
 const FIRST_0_3_S: usize = 300;

@@ -2,9 +2,11 @@
 //! augmented LQT gain, its frozen policy costs what the LQT costs, the combined mode stays
 //! bounded, and a snapshot carries the learned gain into a second run.
 
-use host_sim::qlqt::report;
+use host_sim::qlqt_report::report;
+use host_sim::registry::{build_policy, simulate};
+use host_sim::run::RunSpec;
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
-use host_sim::sim::{Record, RunSpec, build_policy, simulate, simulate_with};
+use host_sim::trace::{Record, simulate_with};
 
 fn spec(mode: ModeName) -> RunSpec {
     RunSpec::new(mode, ScenarioName::Nominal)
@@ -31,7 +33,7 @@ fn the_timing_firmwares_copy_of_the_lqt_gain_is_host_sims() {
     let s = spec(ModeName::Qlqt);
     let trace = simulate(&s, Record::METRICS).unwrap();
     let lqt = report(&s, &trace).unwrap().lqt_gain.expect("the nominal wing has an LQT gain");
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware-timing/src/lib.rs");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../firmware-template/rigs/timing/src/lib.rs");
     let source = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let copy: Vec<f64> = source
         .split_once("pub const QLQT_INITIAL_GAIN: [f64; 7] = [")

@@ -994,7 +994,7 @@ fn paper_preset(inp: &Inputs) -> Result<String> {
          greedy gains and the actors stay exactly zero: `paper` preset, all four modes, final gains 0, RMS\n  \
          error {} deg, last-5 s {} deg (the aircraft is not steered; `host-sim compare --preset paper`,\n  \
          ![](figures/paper_preset_roll.png)). Test:\n  \
-         `tests/tests/paper_behaviour.rs::paper_preset_learns_nothing`.\n",
+         `tests/tests/closed_loop/paper_behaviour.rs::paper_preset_learns_nothing`.\n",
         fixed(num(sta1, "rms_error_deg")?, 1),
         fixed(num(sta1, "rms_error_last5s_deg")?, 1),
     ))
