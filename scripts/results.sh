@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
-# Regenerates every table and figure quoted in README.md and docs/REPRODUCTION.md: JSON and text
-# into out/results/, figures into docs/figures/, and the tables and sentences between the markers
-# `<!-- results:NAME begin -->` / `<!-- results:NAME end -->` of README.md and docs/REPRODUCTION.md
-# (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on two cores.
+# Regenerates every table and figure quoted in README.md, docs/REPRODUCTION.md and
+# docs/BENCHMARKS.md: JSON and text into out/results/, figures into docs/figures/, and the tables
+# and sentences between the markers `<!-- results:NAME begin -->` / `<!-- results:NAME end -->` of
+# those files (host-sim/src/bin/results-tables.rs writes them from the JSON). About a minute on
+# two cores.
 #
 # `--check` regenerates only the seeded runs behind the marked blocks (reproduce, compare, tune and
-# poles on the wing, the four faults, the four plant files, the Q-learning runs, the example
-# jtrk_transient: a few seconds), rewrites copies of the two files and fails with a diff when the
-# committed ones differ. The blocks that need the 1000-seed sweeps (`sweep`, `compare-median`,
-# `qlqt-sweep`, `rls-targets`, `readme-summary`) are left out of the check (the sweeps take 10-15 s
-# in release, 45 s of CPU in debug); add `--sweep` to check them too. `--debug` uses the debug build (what `cargo test`
-# builds, so CI reuses it) instead of building host-sim in release; the results are the same to the
-# bit.
+# poles on the wing, the four faults, the four plant files, the Q-learning runs, the accuracy of
+# each scalar type, the example jtrk_transient: a few seconds), rewrites copies of the three files
+# and fails with a diff when the committed ones differ. The blocks that need the 1000-seed sweeps
+# (`sweep`, `compare-median`, `qlqt-sweep`, `rls-targets`, `readme-summary`) are left out of the
+# check (the sweeps take 10-15 s in release, 45 s of CPU in debug); add `--sweep` to check them
+# too. `--debug` uses the debug build (what `cargo test` builds, so CI reuses it) instead of
+# building host-sim in release; the results are the same to the bit.
 # Usage: bash scripts/results.sh [--check [--sweep] [--debug]]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -42,7 +43,7 @@ hs=target/$profile/host-sim
 tables=target/$profile/results-tables
 jtrk_transient=target/$profile/examples/jtrk_transient
 plants=(wing dc-motor-speed mass-spring-damper aircraft-pitch)
-docs=(README.md docs/REPRODUCTION.md)
+docs=(README.md docs/REPRODUCTION.md docs/BENCHMARKS.md)
 # The paper's printed optimizer gains (its table "Final control laws").
 paper_ota1=-0.0535,-0.0897,-0.1386,-0.3704,-0.3545
 paper_ota2=-0.0422,-0.1487,-0.3479,-0.4356,-0.1217
@@ -69,6 +70,19 @@ table_runs() {
     "$hs" run --mode ota2 --config "docs/configs/$config.toml" --out "$r/$config" >/dev/null
   done
   "$hs" run --mode sta1 --fault saturation --config docs/configs/learn_applied.toml --out "$r/learn_applied" >/dev/null
+  # The rls preset's updates in f32 and f64 (docs/BENCHMARKS.md, R3).
+  for precision in f32 f64; do
+    "$hs" run --preset rls --mode ota2 --precision "$precision" --out "$r/rls_ota2_$precision" >/dev/null
+  done
+  # The accuracy of each scalar type (docs/BENCHMARKS.md, "Fixed point").
+  for precision in f64 f32 i32f32 i16f16; do
+    for scenario in nominal uncertain; do
+      "$hs" run --mode sta2 --scenario "$scenario" --precision "$precision" --out "$r/precision_sta2_${scenario}_$precision" >/dev/null
+    done
+    if [ "$precision" != f32 ]; then
+      "$hs" run --mode sta1 --precision "$precision" --out "$r/precision_sta1_nominal_$precision" >/dev/null
+    fi
+  done
   "$hs" poles "--gains=$paper_ota1" >"$r/poles_paper_ota1.txt"
   "$hs" poles "--gains=$paper_ota2" >"$r/poles_paper_ota2.txt"
   for p in "${plants[@]}"; do

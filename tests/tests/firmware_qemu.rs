@@ -139,6 +139,17 @@ fn ulps_f64(a: f64, b: f64) -> u64 {
 /// Instructions per second of virtual time under the runner's `-icount shift=0`.
 const ICOUNT_INSTRUCTIONS_PER_S: u64 = 1_000_000_000;
 
+/// Ratchets on the firmware's whole 1 kHz task and its stack (the measured figures plus 2 %,
+/// rounded up; update them with the measured numbers in the commit message), beside the
+/// deadline: measured worst task 518 SysTick counts (20 720 instructions), mean 417 counts,
+/// stack high-water mark 9 512 bytes (opt-level 3, default features).
+const WORST_TASK_BUDGET_COUNTS: u64 = 529;
+const MEAN_TASK_BUDGET_COUNTS: u64 = 426;
+const STACK_BUDGET_BYTES: u64 = 9_703;
+/// The stack's absolute goal: 16 KiB, so that with the static RAM's goal (48 KiB,
+/// tests/tests/firmware_sizes.rs) the template fits 64 KiB of SRAM.
+const STACK_GOAL_BYTES: u64 = 16 * 1024;
+
 /// The deadline check, from the firmware's `period_counts`, `timer_hz` and `max_tick_counts`: its
 /// SysTick period (the deadline an overrun is counted against) must be [`M4F_1MS`] instructions
 /// exactly (`10^9 / timer_hz` instructions a count), and the worst task must fit it. Returns the
@@ -225,6 +236,18 @@ fn firmware_on_qemu_matches_the_host_bit_for_bit() {
     )
     .unwrap_or_else(|e| panic!("{e}\n{stdout}"));
     eprintln!("firmware_qemu: worst task {worst} instructions of the {M4F_1MS}-instruction deadline");
+    for (key, budget) in [
+        ("max_tick_counts", WORST_TASK_BUDGET_COUNTS),
+        ("mean_tick_counts", MEAN_TASK_BUDGET_COUNTS),
+        ("stack_bytes", STACK_BUDGET_BYTES.min(STACK_GOAL_BYTES)),
+    ] {
+        let measured = count(&values, key, &stdout);
+        eprintln!("firmware_qemu: {key} {measured} (budget {budget})");
+        assert!(
+            0 < measured && measured <= budget,
+            "{key} {measured}, budget {budget} (0: not measured):\n{stdout}"
+        );
+    }
     assert_eq!(count(&values, "fault_ticks", &stdout), 0, "the controller flagged faults:\n{stdout}");
     // The weight store: a snapshot every second plus one on shutdown, and the last one restores.
     assert_eq!(count(&values, "snapshots_saved", &stdout), 11, "snapshots stored:\n{stdout}");

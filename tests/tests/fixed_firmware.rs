@@ -8,9 +8,9 @@
 //!
 //! With the instruction-counting plugin (`tools/icount-plugin`, which the test builds as
 //! `timing_mcu.rs` does) it also counts every tick's instructions and checks each run's dearest
-//! tick against its budget and its absolute goal ([`BUDGETS`]) and every I32F32 run's spread
-//! against 5 % ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad input)
-//! included. If the plugin does not build, the counts are skipped with a `SKIPPED` line, except
+//! tick against its budget and its absolute goal ([`BUDGETS`]) and every run's spread against its
+//! own limit, about twice the measured ([`SPREAD_LIMITS`]), and every I32F32 run's against 5 %
+//! ([`MAX_FIXED_SPREAD`]), the stress runs (saturation, the guards firing, bad input) included. If the plugin does not build, the counts are skipped with a `SKIPPED` line, except
 //! when the environment variable `CI` is set (CI sets `CI=true`): there the skip fails. That each
 //! stress condition occurred ([`STRESS_CONDITIONS`]) is checked with or without the plugin.
 //!
@@ -37,11 +37,11 @@ const BOARDS: [(&str, &str, &str); 2] =
     [("thumbv6m-none-eabi", "cortex-m0", "microbit"), ("thumbv7m-none-eabi", "cortex-m3", "lm3s6965evb")];
 
 /// Budgets and goals: the dearest tick of each run may take at most `budget` instructions (the
-/// markers' own cost subtracted), per core, and at most `goal`. The budget (the ratchet) is, for
-/// I32F32, the measured worst plus 2 %, rounded up (its work does not depend on the data, see
-/// [`MAX_FIXED_SPREAD`]); for soft-float `f32`, about 10 % above the measured worst, as
-/// compiler-builtins' soft-float routines take data-dependent paths (their spread over all ticks,
-/// 14 to 30 %, is printed, not asserted). Measured figures: firmware-fixed/README.md. The goal is
+/// markers' own cost subtracted), per core, and at most `goal`. The budget (the ratchet) is the
+/// measured worst plus 2 %, rounded up, for I32F32 (its work does not depend on the data, see
+/// [`MAX_FIXED_SPREAD`]) and for soft-float `f32` alike (compiler-builtins' soft-float routines
+/// take data-dependent paths, but the runs' data are fixed: measured worst M0 29 410 and 73 962,
+/// M3 16 975 and 44 404). Measured figures: firmware-fixed/README.md. The goal is
 /// fixed (issue 17): 1 ms at the clock README.md quotes for the controller on that core (STA2 and
 /// OTA2: M3 28 and 74 MHz, M0 154 and 444 MHz; [`adaptrack_tests::goals`]), for every run of it
 /// (soft-float and stress runs included); where it is below the budget, it is the binding check.
@@ -49,14 +49,14 @@ const BOARDS: [(&str, &str, &str); 2] =
 const BUDGETS: [(&str, &str, u64, u64); 12] = [
     ("cortex-m0", "sta2-i32f32", 156_936, M0_STA2_1MS),
     ("cortex-m0", "ota2-i32f32", 452_194, M0_OTA2_1MS),
-    ("cortex-m0", "sta2-f32", 33_000, M0_STA2_1MS),
-    ("cortex-m0", "ota2-f32", 82_000, M0_OTA2_1MS),
+    ("cortex-m0", "sta2-f32", 29_999, M0_STA2_1MS),
+    ("cortex-m0", "ota2-f32", 75_442, M0_OTA2_1MS),
     ("cortex-m0", "sta2-i32f32-stress", 157_028, M0_STA2_1MS),
     ("cortex-m0", "ota2-i32f32-stress", 452_301, M0_OTA2_1MS),
     ("cortex-m3", "sta2-i32f32", 28_380, M3_STA2_1MS),
     ("cortex-m3", "ota2-i32f32", 74_963, M3_OTA2_1MS),
-    ("cortex-m3", "sta2-f32", 19_000, M3_STA2_1MS),
-    ("cortex-m3", "ota2-f32", 49_000, M3_OTA2_1MS),
+    ("cortex-m3", "sta2-f32", 17_315, M3_STA2_1MS),
+    ("cortex-m3", "ota2-f32", 45_293, M3_OTA2_1MS),
     ("cortex-m3", "sta2-i32f32-stress", 28_450, M3_STA2_1MS),
     ("cortex-m3", "ota2-i32f32-stress", 75_034, M3_OTA2_1MS),
 ];
@@ -106,10 +106,28 @@ fn check_stress_conditions(cpu: &str, stdout: &str) -> Result<(), String> {
 
 /// Largest allowed spread `(dearest - cheapest) / dearest` over every tick of an I32F32 run, as
 /// for the Cortex-M4F runs of `timing_mcu.rs` (measured: at most 0.31 %, since the fixed-point
-/// division does the same work for every operand).
+/// division does the same work for every operand): the goal.
 const MAX_FIXED_SPREAD: f64 = 0.05;
 
-/// The budget, goal and, for fixed point, the spread checks of one run.
+/// Each run's own spread limit, about twice its measured spread (I32F32: M0 0.30, 0.13, 0.31 and
+/// 0.23 %, M3 0.09, 0.03, 0.15 and 0.06 %; soft-float f32, whose routines take data-dependent
+/// paths: M0 30.0 and 20.3 %, M3 22.2 and 14.4 %): `(cpu, run, limit)`.
+const SPREAD_LIMITS: [(&str, &str, f64); 12] = [
+    ("cortex-m0", "sta2-i32f32", 0.0061),
+    ("cortex-m0", "ota2-i32f32", 0.0026),
+    ("cortex-m0", "sta2-f32", 0.61),
+    ("cortex-m0", "ota2-f32", 0.41),
+    ("cortex-m0", "sta2-i32f32-stress", 0.0062),
+    ("cortex-m0", "ota2-i32f32-stress", 0.0047),
+    ("cortex-m3", "sta2-i32f32", 0.0018),
+    ("cortex-m3", "ota2-i32f32", 0.00066),
+    ("cortex-m3", "sta2-f32", 0.45),
+    ("cortex-m3", "ota2-f32", 0.29),
+    ("cortex-m3", "sta2-i32f32-stress", 0.003),
+    ("cortex-m3", "ota2-i32f32-stress", 0.0012),
+];
+
+/// The budget, goal and spread checks of one run.
 fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
     let (Some(&lo), Some(&hi)) = (ticks.iter().min(), ticks.iter().max()) else {
         return Err(format!("{cpu} {name}: no ticks counted"));
@@ -130,11 +148,17 @@ fn check_counts(cpu: &str, name: &str, ticks: &[u64]) -> Result<(), String> {
         return Err(format!("{cpu} {name}: dearest tick {hi} instructions, over the budget of {budget}"));
     }
     let spread = (hi - lo) as f64 / hi as f64;
-    if name.contains("i32f32") && spread > MAX_FIXED_SPREAD {
+    let own = SPREAD_LIMITS
+        .iter()
+        .find(|(c, n, _)| *c == cpu && *n == name)
+        .map(|l| l.2)
+        .ok_or_else(|| format!("no spread limit for {cpu} {name}"))?;
+    let limit = if name.contains("i32f32") { own.min(MAX_FIXED_SPREAD) } else { own };
+    if spread > limit {
         return Err(format!(
-            "{cpu} {name}: spread {:.2} % (ticks {lo} to {hi}), over {:.0} %",
+            "{cpu} {name}: spread {:.3} % (ticks {lo} to {hi}), over {:.3} %",
             100.0 * spread,
-            100.0 * MAX_FIXED_SPREAD
+            100.0 * limit
         ));
     }
     Ok(())
@@ -325,12 +349,13 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budge
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
-/// The checks are not vacuous: a budget or an absolute goal below the worst tick, an I32F32 run
-/// whose ticks differ by more than 5 %, or a stress run in which a condition never (or always)
-/// occurred, fails; soft-float runs are held to their budget and goal only.
+/// The checks are not vacuous: a budget or an absolute goal below the worst tick, a run whose
+/// ticks differ by more than its spread limit (an I32F32 run by more than 5 % whatever its own
+/// limit), or a stress run in which a condition never (or always) occurred, fails.
 #[test]
 fn the_fixed_point_checks_fail_over_the_budget_the_goal_or_the_spread() {
-    assert!(check_counts("cortex-m3", "sta2-i32f32", &[27_900, 28_000]).is_ok());
+    assert!(check_counts("cortex-m3", "sta2-i32f32", &[27_960, 28_000]).is_ok());
+    assert!(check_counts("cortex-m3", "sta2-i32f32", &[27_900, 28_000]).unwrap_err().contains("spread"));
     // The ratchet: the budget (28 380) is above the goal (28 000) here, so check it with a budget
     // row below its goal.
     assert!(check_counts("cortex-m3", "sta2-f32", &[18_000, 19_001]).unwrap_err().contains("budget"));
@@ -340,7 +365,8 @@ fn the_fixed_point_checks_fail_over_the_budget_the_goal_or_the_spread() {
         assert!(e.contains("absolute goal"), "{cpu} {name}: {e}");
     }
     assert!(check_counts("cortex-m3", "sta2-i32f32", &[26_000, 28_000]).unwrap_err().contains("spread"));
-    assert!(check_counts("cortex-m3", "sta2-f32", &[12_000, 18_000]).is_ok());
+    assert!(check_counts("cortex-m3", "sta2-f32", &[12_000, 17_000]).is_ok());
+    assert!(check_counts("cortex-m3", "sta2-f32", &[8_000, 17_000]).unwrap_err().contains("spread"));
     assert!(check_counts("cortex-m9", "sta2-f32", &[1]).unwrap_err().contains("no budget"));
     assert!(
         check_counts("cortex-m0", "ota2-i32f32-stress", &[400_000, 443_000]).unwrap_err().contains("spread")

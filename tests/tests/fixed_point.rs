@@ -173,6 +173,7 @@ fn measured_ranges_fit_i32f32_with_margin_and_not_i16f16() {
         "step_X"
     );
     let mut widest_phi2 = 0.0f64;
+    let mut all = Vec::new();
     for scenario in [ScenarioName::Nominal, ScenarioName::Uncertain] {
         for mode in [ModeName::Sta2, ModeName::Ota2] {
             let r = ranges(&run(mode, scenario, Precision::F64));
@@ -204,7 +205,27 @@ fn measured_ranges_fit_i32f32_with_margin_and_not_i16f16() {
             // 3.3e-6 nominal, 6.8e-8 uncertain): it would round those steps to zero.
             assert!(r.tracker_step_min < ulp32, "step {} vs I16F16 ulp {ulp32}", r.tracker_step_min);
             widest_phi2 = widest_phi2.max(r.tracker_phi2);
+            all.push(r);
         }
+    }
+    // The extremes over the four runs that docs/BENCHMARKS.md quotes (section 6), each within a
+    // factor of 2 either way: |e| 61 deg, |U_T| 95, |Omega_c| 2.0, |Upsilon_c| 5.0e3, TD errors
+    // 2.1e3, |phi_E|^2 1.5e6, the smallest normalised step 6.8e-8.
+    let largest = |f: fn(&Ranges) -> f64| all.iter().map(f).fold(0.0, f64::max);
+    let smallest_step = all.iter().map(|r| r.tracker_step_min).fold(f64::INFINITY, f64::min);
+    for (name, value, quoted) in [
+        ("|e| (deg)", largest(|r| r.error), 61.0),
+        ("|U_T|", largest(|r| r.command), 95.0),
+        ("|Omega_c|", largest(|r| r.tracker_critic), 2.0),
+        ("|Upsilon_c|", largest(|r| r.state_critic), 5.0e3),
+        ("|td|", largest(|r| r.tracker_td.max(r.state_td)), 2.1e3),
+        ("|phi_E|^2", largest(|r| r.tracker_phi2), 1.5e6),
+        ("smallest step", smallest_step, 6.8e-8),
+    ] {
+        assert!(
+            (quoted / 2.0..=quoted * 2.0).contains(&value),
+            "{name}: {value:.3e}, docs quote {quoted:.1e}"
+        );
     }
     // And it cannot hold |phi|^2 of the transient: 1.46e6 on the uncertain scenario (3.06e4 on
     // the nominal one), beyond I16F16's 3.3e4.
@@ -252,7 +273,8 @@ fn the_exact_state_q_function_at_1_ms_fits_i32f32_but_not_i16f16() {
          (I32F32 max {max64:.3e}); |phi|^2 at x0 {phi2:.3e}; sum |w_i phi_i| {weighted:.3e}",
         h[(5, 5)]
     );
-    assert!(largest > 1e5, "the exact critic's entries are of order 1e5 to 1e6");
+    // Measured 2.9e5 (docs/REPRODUCTION.md, docs/BENCHMARKS.md), held within a factor of 2.
+    assert!((1.45e5..5.8e5).contains(&largest), "the exact critic's largest entry {largest:.3e}");
     assert!(value < max64);
 
     // Magnitudes: H*'s entries (2.9e5) and the largest single term of its value at x0,
@@ -265,6 +287,7 @@ fn the_exact_state_q_function_at_1_ms_fits_i32f32_but_not_i16f16() {
     println!("largest term |H*_ij z_i z_j| at x0: {largest_term:.3e}, head room {:.1}", max64 / largest_term);
     assert!(largest > Fix32::MAX.to_f64() && largest * 100.0 < max64);
     assert!(largest_term * 1000.0 < max64, "head room above 1000");
+    assert!((0.6e6..2.4e6).contains(&largest_term), "largest term {largest_term:.3e}, quoted 1.2e6");
     assert!(WingController::<Fix32>::try_new(config_with(h).cast::<Fix32>()).is_err());
 }
 

@@ -17,8 +17,9 @@
 //! The tests assert, for each run: the worst tick is at or below its budget in [`BUDGETS`] (the
 //! ratchet: measured worst plus 2 %) and at or below its absolute goal there (issue 17: the OTA2
 //! tick within [`OTA2_GOAL`] instructions, every run within [`M4F_1MS`], 1 ms at 168 MHz at one
-//! instruction a cycle); the spread between the cheapest and the dearest tick is at most
-//! [`MAX_SPREAD`] of the dearest; and every condition actually happened (so neither check is
+//! instruction a cycle); the spread between the cheapest and the dearest tick is at most its own
+//! limit in [`SPREAD_LIMITS`] (about twice the measured spread) and at most [`MAX_SPREAD`] of the
+//! dearest; and every condition actually happened (so neither check is
 //! vacuous). Further tests feed the measured counts to the same checks with a budget, and a goal,
 //! one instruction below the worst tick and a spread limit below the measured spread, and made-up
 //! ticks over each goal, and require every one to fail.
@@ -81,8 +82,31 @@ const NO_GUARDS: [&str; 1] = ["qlqt"];
 /// The runs without an optimizer (no state critic, so no optimizer guard to fire).
 const TRACKER_ONLY: [&str; 3] = ["sta1", "sta2", "rls-sta"];
 
-/// Largest allowed spread, `(dearest - cheapest) / dearest`, over all the ticks of a run.
+/// Largest allowed spread, `(dearest - cheapest) / dearest`, over all the ticks of a run: the
+/// goal (issue 17), for every run.
 const MAX_SPREAD: f64 = 0.05;
+
+/// Each run's own spread limit, about twice its measured spread (the table above), so that a
+/// spread that grows is caught well before [`MAX_SPREAD`]: `(run, limit)`.
+const SPREAD_LIMITS: [(&str, f64); 8] = [
+    ("sta1", 0.039),
+    ("sta2", 0.039),
+    ("ota1", 0.039),
+    ("ota2", 0.039),
+    ("critic8x8", 0.029),
+    ("rls-sta", 0.015),
+    ("rls-ota", 0.005),
+    ("qlqt", 0.034),
+];
+
+/// The spread limit of run `name`: its own, within the goal.
+fn spread_limit(name: &str) -> f64 {
+    let own = SPREAD_LIMITS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .unwrap_or_else(|| panic!("no spread limit for {name}"));
+    own.1.min(MAX_SPREAD)
+}
 
 /// SysTick cross-check: `40 * systick_counts` may differ from the plugin's count of the region by
 /// one SysTick count (the reads' phase) plus the few instructions of the SysTick reads and calls
@@ -333,7 +357,7 @@ fn every_tick_fits_its_budget_and_the_spread_is_at_most_5_percent() {
         let ticks = m.runs.get(name).unwrap_or_else(|| panic!("the firmware ran no {name}"));
         eprint!("{}", describe_run(name, ticks, budget));
         eprintln!("    absolute goal {goal} ({:.1} % used)", extremes(ticks).1 as f64 / goal as f64 * 100.0);
-        if let Err(e) = check_run(name, ticks, budget, goal, MAX_SPREAD) {
+        if let Err(e) = check_run(name, ticks, budget, goal, spread_limit(name)) {
             problems.push(e);
         }
     }

@@ -1,7 +1,8 @@
-//! `results-tables`: writes the tables of README.md and docs/REPRODUCTION.md that come straight from
-//! host-sim's seeded runs, between the markers `<!-- results:NAME begin -->` and
-//! `<!-- results:NAME end -->`, from the JSON (and text) that `scripts/results.sh` leaves in a
-//! directory. Wall-clock numbers are never generated (they vary from run to run).
+//! `results-tables`: writes the tables and sentences of README.md, docs/REPRODUCTION.md and
+//! docs/BENCHMARKS.md that come straight from host-sim's seeded runs, between the markers
+//! `<!-- results:NAME begin -->` and `<!-- results:NAME end -->`, from the JSON (and text) that
+//! `scripts/results.sh` leaves in a directory, and checks the claims the text around them makes
+//! about them. Wall-clock numbers are never generated (they vary from run to run).
 //!
 //! Usage: `results-tables DIR FILE... [--skip NAME]...`: rewrites every marked block of each FILE in
 //! place (a block named by `--skip` is left as it is, e.g. the 1000-seed sweep in the CI check).
@@ -1273,9 +1274,65 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
     ))
 }
 
+/// docs/BENCHMARKS.md, "Fixed point": the RMS tracking error in each scalar type (`host-sim run
+/// --mode sta2|sta1 --precision P [--scenario uncertain]`), with the updates fixed point refused.
+fn precision(inp: &Inputs) -> Result<String> {
+    const PRECISIONS: [&str; 4] = ["f64", "f32", "i32f32", "i16f16"];
+    let mut s = String::from("| run | f64 | f32 | I32F32 | I16F16 |\n| --- | --- | --- | --- | --- |\n");
+    for (mode, scenario, label) in [
+        ("sta2", "nominal", "STA2, nominal"),
+        ("sta2", "uncertain", "STA2, uncertain"),
+        ("sta1", "nominal", "STA1, nominal"),
+    ] {
+        let mut cells = vec![label.to_string()];
+        for p in PRECISIONS {
+            if mode == "sta1" && p == "f32" {
+                cells.push(String::new());
+                continue;
+            }
+            let run = summary(inp, &format!("precision_{mode}_{scenario}_{p}"))?;
+            ensure!(
+                run["precision"] == p && run["mode"] == mode && run["bounded"] == true,
+                "unexpected run {}",
+                short(&run)
+            );
+            // I16F16 to 4 decimals: it differs from f64 in the third.
+            let decimals = if p == "i16f16" { 4 } else { 6 };
+            let mut cell = format!(
+                "{} / {}",
+                fixed(num(&run, "rms_error_deg")?, decimals),
+                fixed(num(&run, "rms_error_last5s_deg")?, decimals)
+            );
+            let refused = num(&run, "rejected_update_ticks")?;
+            if refused > 0.0 {
+                let _ = write!(cell, " ({refused} updates refused)");
+            }
+            cells.push(cell);
+        }
+        s += &table_row(&cells);
+    }
+    Ok(s.replace(" |  |", " | |"))
+}
+
+/// docs/BENCHMARKS.md, R3: how often the `rls` preset refuses an update in `f32` and in `f64`
+/// (`host-sim run --preset rls --mode ota2 --precision P`, nominal).
+fn rls_f32(inp: &Inputs) -> Result<String> {
+    let (f32_run, f64_run) = (summary(inp, "rls_ota2_f32")?, summary(inp, "rls_ota2_f64")?);
+    for (run, p) in [(&f32_run, "f32"), (&f64_run, "f64")] {
+        ensure!(run["preset"] == "rls" && run["precision"] == p, "unexpected run {}", short(run));
+    }
+    Ok(format!(
+        "  On the nominal wing the preset refuses an update on {} of {} ticks in `f32` and on {} in\n  \
+         `f64` (`host-sim run --preset rls --mode ota2 --precision f32`).\n",
+        num(&f32_run, "rejected_update_ticks")?,
+        num(&f32_run, "ticks")?,
+        num(&f64_run, "rejected_update_ticks")?
+    ))
+}
+
 type Generator = fn(&Inputs) -> Result<String>;
 
-const BLOCKS: [(&str, Generator); 20] = [
+const BLOCKS: [(&str, Generator); 22] = [
     ("readme-reproduce", readme_reproduce),
     ("readme-summary", readme_summary),
     ("paper-preset", paper_preset),
@@ -1296,6 +1353,8 @@ const BLOCKS: [(&str, Generator); 20] = [
     ("qlqt-lqt-gain", qlqt_lqt_gain),
     ("qlqt-sweep", qlqt_sweep),
     ("rls-targets", rls_targets),
+    ("precision", precision),
+    ("rls-f32", rls_f32),
 ];
 
 /// Rewrites every marked block of `text`; returns the new text and the names it found.

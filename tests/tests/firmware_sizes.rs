@@ -1,0 +1,242 @@
+//! Flash and static RAM of the firmware images (issue 17: every size docs/BENCHMARKS.md and
+//! firmware-template/README.md quote is held by a test).
+//!
+//! Builds each image with its own cargo, release profile (a no-op when `firmware_qemu.rs`,
+//! `timing_mcu.rs`, `fixed_firmware.rs` or the CI scripts have built it), reads its ELF section
+//! headers with the `object` crate and sums them as `llvm-size` does: text = the allocated
+//! read-only sections (code, read-only data, the vector table), data = the allocated writable
+//! sections with contents, bss = the allocated sections without (`.bss`, `.uninit`). Flash =
+//! text + data (the data's initial values live in flash), static RAM = data + bss. The stack comes
+//! on top of static RAM: `firmware_qemu.rs` holds the template's high-water mark.
+//!
+//! Each image's flash and static RAM must be within its ratchet (the measured size plus 2 %,
+//! rounded up: update it with the measured numbers in the commit message when an image changes)
+//! and within its absolute goal (the memory of the MCU the image is for), which no ratchet can
+//! loosen. [`IMAGES`] has both; the test prints every measured size.
+//!
+//! Needs the thumb targets (`scripts/ci.sh` installs them); no QEMU.
+
+use adaptrack_tests::inner::{cargo, describe, repo, run, target_dir};
+use object::{Object, ObjectSection, SectionFlags};
+
+/// Upper bound for building one image (a cold release build with fat LTO takes a few minutes on
+/// a shared 2-core machine; the board's HAL the longest).
+const BUILD_TIMEOUT_S: u32 = 1800;
+
+const KIB: u64 = 1024;
+
+/// A firmware image and its size limits, in bytes.
+struct Image {
+    /// What the image is.
+    name: &'static str,
+    /// Its workspace, relative to the repository.
+    workspace: &'static str,
+    /// The Rust target it is built for (also the first part of its path under the target
+    /// directory) and its binary.
+    target: &'static str,
+    binary: &'static str,
+    /// Whether it builds in its own workspace's `target/` whatever the shared target directory
+    /// (the board example: `scripts/ci-board.sh` builds it there).
+    own_target_dir: bool,
+    /// Ratchets (measured plus 2 %) and goals.
+    flash_budget: u64,
+    flash_goal: u64,
+    ram_budget: u64,
+    ram_goal: u64,
+}
+
+/// The images, their ratchets and goals. Measured (Rust 1.95, release profiles: opt-level 3, fat
+/// LTO; firmware-fixed at opt-level "s"), flash / static RAM in bytes:
+///
+/// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
+/// | --- | ---: | ---: | ---: | ---: | ---: | --- |
+/// | firmware-template, default features (`log`) | 122 908 | 4 000 | 432 | 126 908 | 4 432 | 256 KiB / 48 KiB |
+/// | firmware-timing | 138 064 | 0 | 6 520 | 138 064 | 6 520 | 256 KiB / 64 KiB |
+/// | firmware-fixed, Cortex-M0 | 175 916 | 0 | 260 | 175 916 | 260 | 256 KiB / 16 KiB |
+/// | firmware-fixed, Cortex-M3 | 133 000 | 0 | 260 | 133 000 | 260 | 256 KiB / 64 KiB |
+/// | board example STM32F429I-DISC1 | 106 828 | 56 | 2 544 | 106 884 | 2 600 | 1 792 KiB / 192 KiB |
+///
+/// Goals: the template fits a small STM32F4 (256 KiB of flash, 64 KiB of SRAM, of which
+/// `firmware_qemu.rs` allows the stack 16 KiB); the timing firmware the same part; the
+/// fixed-point firmware the micro:bit's nRF51822 (256 KiB, 16 KiB) and the LM3S6965 (256 KiB,
+/// 64 KiB); the board example the STM32F429ZI's flash less the two sectors of the weight store
+/// (2 048 - 256 KiB) and its 192 KiB of SRAM.
+const IMAGES: [Image; 5] = [
+    Image {
+        name: "firmware-template (log, semihosting)",
+        workspace: "firmware-template",
+        target: "thumbv7em-none-eabihf",
+        binary: "adaptrack-firmware",
+        own_target_dir: false,
+        flash_budget: 129_447,
+        flash_goal: 256 * KIB,
+        ram_budget: 4_521,
+        ram_goal: 48 * KIB,
+    },
+    Image {
+        name: "firmware-timing",
+        workspace: "firmware-timing",
+        target: "thumbv7em-none-eabihf",
+        binary: "adaptrack-timing",
+        own_target_dir: false,
+        flash_budget: 140_826,
+        flash_goal: 256 * KIB,
+        ram_budget: 6_651,
+        ram_goal: 64 * KIB,
+    },
+    Image {
+        name: "firmware-fixed, Cortex-M0",
+        workspace: "firmware-fixed",
+        target: "thumbv6m-none-eabi",
+        binary: "adaptrack-fixed",
+        own_target_dir: false,
+        flash_budget: 179_435,
+        flash_goal: 256 * KIB,
+        ram_budget: 266,
+        ram_goal: 16 * KIB,
+    },
+    Image {
+        name: "firmware-fixed, Cortex-M3",
+        workspace: "firmware-fixed",
+        target: "thumbv7m-none-eabi",
+        binary: "adaptrack-fixed",
+        own_target_dir: false,
+        flash_budget: 135_660,
+        flash_goal: 256 * KIB,
+        ram_budget: 266,
+        ram_goal: 64 * KIB,
+    },
+    Image {
+        name: "board example STM32F429I-DISC1",
+        workspace: "firmware-template/boards/stm32f429i-disc",
+        target: "thumbv7em-none-eabihf",
+        binary: "adaptrack-stm32f429i-disc",
+        own_target_dir: true,
+        flash_budget: 109_022,
+        flash_goal: (2048 - 256) * KIB,
+        ram_budget: 2_652,
+        ram_goal: 192 * KIB,
+    },
+];
+
+/// An image's sizes as `llvm-size` (Berkeley format) sums them, bytes.
+#[derive(Debug, Default, PartialEq, Eq)]
+struct Sizes {
+    text: u64,
+    data: u64,
+    bss: u64,
+}
+
+impl Sizes {
+    fn flash(&self) -> u64 {
+        self.text + self.data
+    }
+    fn static_ram(&self) -> u64 {
+        self.data + self.bss
+    }
+}
+
+/// The sizes of the ELF `bytes`.
+fn sizes(bytes: &[u8]) -> Result<Sizes, String> {
+    let file = object::File::parse(bytes).map_err(|e| format!("not an object file: {e}"))?;
+    let mut sizes = Sizes::default();
+    for section in file.sections() {
+        let SectionFlags::Elf { sh_type, sh_flags } = section.flags() else {
+            return Err("not an ELF file".into());
+        };
+        if sh_flags.0 & object::elf::SHF_ALLOC.0 == 0 {
+            continue;
+        }
+        if sh_type == object::elf::SHT_NOBITS {
+            sizes.bss += section.size();
+        } else if sh_flags.0 & object::elf::SHF_WRITE.0 != 0 {
+            sizes.data += section.size();
+        } else {
+            sizes.text += section.size();
+        }
+    }
+    Ok(sizes)
+}
+
+/// The checks of one image's sizes against its ratchets and goals: the problems found.
+fn check(image: &Image, s: &Sizes) -> Vec<String> {
+    let mut problems = Vec::new();
+    for (what, size, budget, goal) in [
+        ("flash", s.flash(), image.flash_budget, image.flash_goal),
+        ("static RAM", s.static_ram(), image.ram_budget, image.ram_goal),
+    ] {
+        if size > goal {
+            problems.push(format!("{}: {what} {size} B, over the goal of {goal} B", image.name));
+        }
+        if size > budget {
+            problems.push(format!("{}: {what} {size} B, over the budget of {budget} B", image.name));
+        }
+    }
+    problems
+}
+
+/// Builds `image` (release) and returns its sizes.
+fn build_and_measure(image: &Image) -> Result<Sizes, String> {
+    let workspace = repo().join(image.workspace);
+    let target_dir = if image.own_target_dir { workspace.join("target") } else { target_dir(&workspace) };
+    let cargo = cargo();
+    let cargo = cargo.to_str().ok_or("cargo's path is not UTF-8")?;
+    let target_dir_var = format!("CARGO_TARGET_DIR={}", target_dir.display());
+    let out = run(
+        &workspace,
+        BUILD_TIMEOUT_S,
+        "env",
+        &[&target_dir_var, cargo, "build", "--release", "--target", image.target],
+    );
+    if !out.status.success() {
+        return Err(describe(&format!("`cargo build --release` in {}", image.workspace), &out));
+    }
+    let elf = target_dir.join(image.target).join("release").join(image.binary);
+    let bytes = std::fs::read(&elf).map_err(|e| format!("{}: {e}", elf.display()))?;
+    sizes(&bytes).map_err(|e| format!("{}: {e}", elf.display()))
+}
+
+#[test]
+fn every_image_fits_its_ratchet_and_its_goal() {
+    let mut problems = Vec::new();
+    for image in &IMAGES {
+        match build_and_measure(image) {
+            Ok(s) => {
+                println!(
+                    "firmware_sizes {}: text {} data {} bss {}; flash {} B ({:.1} KiB), static RAM {} B",
+                    image.name,
+                    s.text,
+                    s.data,
+                    s.bss,
+                    s.flash(),
+                    s.flash() as f64 / KIB as f64,
+                    s.static_ram()
+                );
+                problems.extend(check(image, &s));
+            }
+            Err(e) => problems.push(e),
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+#[test]
+fn the_checks_fail_over_the_budget_or_the_goal() {
+    let image = &IMAGES[0];
+    let at = |flash: u64, ram: u64| check(image, &Sizes { text: flash, data: 0, bss: ram });
+    assert!(at(image.flash_budget, image.ram_budget).is_empty());
+    assert_eq!(at(image.flash_budget + 1, image.ram_budget).len(), 1);
+    assert_eq!(at(image.flash_budget, image.ram_budget + 1).len(), 1);
+    // Over the goal is a failure of its own, whatever the budget says.
+    let loose = Image { flash_budget: u64::MAX, ram_budget: u64::MAX, ..IMAGES[0] };
+    let over = check(&loose, &Sizes { text: loose.flash_goal + 1, data: 0, bss: 0 });
+    assert!(over.len() == 1 && over[0].contains("goal"), "{over:?}");
+}
+
+#[test]
+fn sizes_are_summed_as_llvm_size_does() {
+    // data counts in both flash (its initial values) and static RAM.
+    let s = Sizes { text: 100, data: 10, bss: 1 };
+    assert_eq!((s.flash(), s.static_ram()), (110, 11));
+    assert!(sizes(b"not an ELF").is_err());
+}
