@@ -6,6 +6,7 @@
 //! fits its budget, goal and spread ([`timing_mcu`]). One test binary, one module per rig.
 
 mod firmware_qemu;
+mod firmware_sizes;
 mod fixed_firmware;
 // Its file stays at tests/tests/, where the core's documentation cites it.
 #[path = "../timing_mcu.rs"]
