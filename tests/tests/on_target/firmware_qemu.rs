@@ -144,7 +144,7 @@ const WORST_TASK_BUDGET_COUNTS: u64 = 529;
 const MEAN_TASK_BUDGET_COUNTS: u64 = 426;
 const STACK_BUDGET_BYTES: u64 = 9_703;
 /// The stack's absolute goal: 16 KiB, so that with the static RAM's goal (48 KiB,
-/// tests/tests/firmware_sizes.rs) the template fits 64 KiB of SRAM.
+/// tests/tests/on_target/firmware_sizes.rs) the template fits 64 KiB of SRAM.
 const STACK_GOAL_BYTES: u64 = 16 * 1024;
 
 /// The deadline check, from the firmware's `period_counts`, `timer_hz` and `max_tick_counts`: its

@@ -49,11 +49,11 @@ struct Image {
 ///
 /// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
 /// | --- | ---: | ---: | ---: | ---: | ---: | --- |
-/// | firmware-template, default features (`log`) | 122 908 | 4 000 | 432 | 126 908 | 4 432 | 256 KiB / 48 KiB |
+/// | firmware-template, default features (`log`) | 117 660 | 4 000 | 432 | 121 660 | 4 432 | 256 KiB / 48 KiB |
 /// | the timing rig | 138 064 | 0 | 6 520 | 138 064 | 6 520 | 256 KiB / 64 KiB |
-/// | the fixed-point rig, Cortex-M0 | 175 916 | 0 | 260 | 175 916 | 260 | 256 KiB / 16 KiB |
-/// | the fixed-point rig, Cortex-M3 | 133 000 | 0 | 260 | 133 000 | 260 | 256 KiB / 64 KiB |
-/// | board example STM32F429I-DISC1 | 106 828 | 56 | 2 544 | 106 884 | 2 600 | 1 792 KiB / 192 KiB |
+/// | the fixed-point rig, Cortex-M0 | 175 900 | 0 | 260 | 175 900 | 260 | 256 KiB / 16 KiB |
+/// | the fixed-point rig, Cortex-M3 | 133 020 | 0 | 260 | 133 020 | 260 | 256 KiB / 64 KiB |
+/// | board example STM32F429I-DISC1 | 102 796 | 56 | 2 544 | 102 852 | 2 600 | 1 792 KiB / 192 KiB |
 ///
 /// Goals: the template fits a small STM32F4 (256 KiB of flash, 64 KiB of SRAM, of which
 /// `firmware_qemu.rs` allows the stack 16 KiB); the timing firmware the same part; the
@@ -67,7 +67,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-firmware",
-        flash_budget: 129_447,
+        flash_budget: 124_094,
         flash_goal: 256 * KIB,
         ram_budget: 4_521,
         ram_goal: 48 * KIB,
@@ -89,7 +89,7 @@ const IMAGES: [Image; 5] = [
         profile: "release-small",
         target: "thumbv6m-none-eabi",
         binary: "adaptrack-fixed",
-        flash_budget: 179_435,
+        flash_budget: 179_418,
         flash_goal: 256 * KIB,
         ram_budget: 266,
         ram_goal: 16 * KIB,
@@ -100,7 +100,7 @@ const IMAGES: [Image; 5] = [
         profile: "release-small",
         target: "thumbv7m-none-eabi",
         binary: "adaptrack-fixed",
-        flash_budget: 135_660,
+        flash_budget: 135_681,
         flash_goal: 256 * KIB,
         ram_budget: 266,
         ram_goal: 64 * KIB,
@@ -111,7 +111,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-stm32f429i-disc",
-        flash_budget: 109_022,
+        flash_budget: 104_910,
         flash_goal: (2048 - 256) * KIB,
         ram_budget: 2_652,
         ram_goal: 192 * KIB,
