@@ -582,10 +582,37 @@ mod tests {
         assert_eq!(c.tracker().critic_matrix(), before.critic_matrix());
     }
 
+    /// Algorithm 2 (difference-of-bases regressor) on an 8 x 8 critic, written out on its own
+    /// from the update law (eq. `critic2`), not through critic.rs: with
+    /// `phi_ij = (z_i z_j - gamma z'_i z'_j)` (doubled off the diagonal, i <= j), the TD error
+    /// `delta = 1/2 sum h_ij phi_ij - cost`, and `eta = rate / (1 + |phi|^2)` when normalised,
+    /// `h_ij <- h_ij - eta delta phi_ij` (both triangles).
+    fn algorithm2_by_hand(
+        h: &SMatrix<f64, 8, 8>,
+        z: &SVector<f64, 8>,
+        z_next: &SVector<f64, 8>,
+        cost: f64,
+        settings: &crate::critic::CriticSettings<f64>,
+    ) -> SMatrix<f64, 8, 8> {
+        let phi = |i: usize, j: usize| {
+            let p = z[i] * z[j] - settings.discount * z_next[i] * z_next[j];
+            if i == j { p } else { 2.0 * p }
+        };
+        let (mut delta, mut norm2) = (-cost, 0.0);
+        for j in 0..8 {
+            for i in 0..=j {
+                delta += 0.5 * h[(i, j)] * phi(i, j);
+                norm2 += phi(i, j) * phi(i, j);
+            }
+        }
+        let eta = settings.rate / if settings.normalized { 1.0 + norm2 } else { 1.0 };
+        SMatrix::from_fn(|i, j| h[(i, j)] - eta * delta * phi(i.min(j), i.max(j)))
+    }
+
     fn eight_by_eight<const N: usize, const M: usize>() {
         // A generic chain of integrators with M inputs, both loops learning.
-        type Cfg<const N: usize, const M: usize> = ControllerConfig<f32, N, M, 8, 3, 0, 3, 4>;
-        let base = robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        type Cfg<const N: usize, const M: usize> = ControllerConfig<f64, N, M, 8, 3, 0, 3, 4>;
+        let base = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         let config: Cfg<N, M> = ControllerConfig {
             mode: Mode::TrackerAndOptimizer,
             tracker: TrackerConfig { tracked_state: 0, ..base.tracker },
@@ -593,7 +620,9 @@ mod tests {
                 state_weight: SMatrix::identity(),
                 control_weight: SMatrix::identity(),
                 learning: base.optimizer.learning,
-                critic_action: base.optimizer.critic_action,
+                // The whole applied command (the tracker's), so that the command's rows and
+                // columns of the 8 x 8 critic are not zero.
+                critic_action: CriticAction::AppliedCommand,
                 initial_critic: SMatrix::identity(),
                 initial_gain: SMatrix::zeros(),
                 probing: None,
@@ -602,30 +631,62 @@ mod tests {
             actuator: crate::safety::ActuatorConfig::unlimited(),
             safety: crate::safety::SafetyConfig::finite_only(),
         };
-        let mut c: Controller<f32, N, M, 8, 3, 0, 3, 4> = Controller::try_new(config).unwrap();
-        let mut x = SVector::<f32, N>::repeat(0.1);
-        for k in 0..200 {
-            let r = c.tick(&x, 0.05 * (k as f32 * 0.01).sin());
+        let settings = config.optimizer.learning.critic;
+        assert_eq!(settings.regressor, crate::critic::Regressor::DifferenceOfBases);
+        let mut c: Controller<f64, N, M, 8, 3, 0, 3, 4> = Controller::try_new(config).unwrap();
+        let mut x = SVector::<f64, N>::from_fn(|i, _| 1.0 - 0.2 * i as f64);
+        let mut checked = 0;
+        let mut largest_step = 0.0_f64;
+        for k in 0..100 {
+            // What the state critic learns from at this tick: the transition remembered last tick,
+            // and the next state with the actor's action as the gain stands before the tick.
+            let pair = &c.optimizer().pair;
+            let (h, z, cost) = (*pair.critic().matrix(), *pair.last_state_action(), pair.last_cost());
+            let z_next: SVector<f64, 8> =
+                SVector::from_fn(|i, _| if i < N { x[i] } else { (c.optimizer_gain() * x)[i - N] });
+            let r = c.tick(&x, (k as f64 * 0.05).sin());
             assert!(r.command.iter().all(|v| v.is_finite()));
+            assert!(!r.status.intersects(Status::FAULTS), "tick {k}: {:?}", r.status);
+            let learned = *c.optimizer().critic_matrix();
+            if k > 0 {
+                // From the second tick on every transition is learned from (no fault, no limit).
+                let expected = algorithm2_by_hand(&h, &z, &z_next, cost, &settings);
+                let error = (learned - expected).abs().max();
+                assert!(error <= 1e-12 * h.abs().max().max(1.0), "tick {k}: critic off the law by {error}");
+                largest_step = largest_step.max((learned - h).abs().max());
+                checked += 1;
+            } else {
+                assert_eq!(learned, h, "the first tick learns nothing");
+            }
+            // What it remembers for the next tick: [x_k; the command] and its stage cost.
+            let action: SVector<f64, M> = match c.config().optimizer.critic_action {
+                CriticAction::OwnCommand => r.optimizer_command,
+                CriticAction::AppliedCommand => r.command,
+            };
+            let remembered = c.optimizer().pair.last_state_action();
+            assert!((0..8).all(|i| remembered[i] == if i < N { x[i] } else { action[i - N] }));
+            let stage = 0.5 * (x.norm_squared() + action.norm_squared());
+            assert!((c.optimizer().pair.last_cost() - stage).abs() <= 1e-15 * stage.max(1.0));
             x = SVector::from_fn(|i, _| {
                 let next = if i + 1 < N { x[i + 1] } else { 0.0 };
-                x[i] + 0.001 * next + if i >= N - M { 0.001 * r.command[i + M - N] } else { 0.0 }
+                x[i] + 0.05 * next + if i >= N - M { 0.05 * r.command[i + M - N] } else { 0.0 }
             });
         }
-        assert_eq!(c.ticks(), 200);
-        assert!(c.optimizer().critic_matrix().iter().all(|v| v.is_finite()));
-        assert_ne!(*c.optimizer().critic_matrix(), SMatrix::<f32, 8, 8>::identity());
+        assert_eq!((c.ticks(), checked), (100, 99));
+        // The law moved the critic (a check of a frozen critic against itself would pass too).
+        // Measured: 0.20 (one control) and 0.16 (two), against the 1e-12 tolerance above.
+        assert!(largest_step > 0.08, "the critic hardly moved: {largest_step}");
     }
 
     use crate::tracker::TrackerConfig;
 
     #[test]
-    fn builds_and_ticks_an_8x8_state_critic_with_one_control() {
+    fn an_8x8_state_critic_with_one_control_follows_algorithm_2_tick_by_tick() {
         eight_by_eight::<7, 1>();
     }
 
     #[test]
-    fn builds_and_ticks_an_8x8_state_critic_with_two_controls() {
+    fn an_8x8_state_critic_with_two_controls_follows_algorithm_2_tick_by_tick() {
         eight_by_eight::<6, 2>();
     }
 }
