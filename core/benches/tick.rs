@@ -14,7 +14,7 @@
 use std::hint::black_box;
 use std::time::Duration;
 
-use adaptrack::{Algorithm, Controller, ControllerConfig, Mode};
+use adaptrack::{Algorithm, ControllerConfig, Mode, TickReport};
 use criterion::{Criterion, criterion_group, criterion_main};
 use flexwing::presets::{self, WingController, WingRlsController};
 use nalgebra::{RealField, SMatrix, SVector};
@@ -27,29 +27,35 @@ fn reference(k: usize) -> f64 {
     flexwing::reference::nominal_deg(k as f64 * flexwing::TS_PAPER) * flexwing::RAD_PER_DEG
 }
 
-/// The measurements and references `c` (a fresh controller, consumed) sees in closed loop with the
-/// wing.
-fn wing_trajectory<
-    T: RealField + Copy,
-    const NE: usize,
-    const NC: usize,
-    const NS: usize,
-    const DE: usize,
-    const WX: usize,
-    const WE: usize,
->(
-    mut c: Controller<T, 5, 1, 6, NE, NC, NS, DE, WX, WE>,
+/// The measurements and references a fresh controller, ticked by `tick`, sees in closed loop with
+/// the wing.
+fn wing_trajectory<T: RealField + Copy>(
+    mut tick: impl FnMut(&SVector<T, 5>, T) -> TickReport<T, 1>,
 ) -> Vec<(SVector<T, 5>, T)> {
     let mut wing = flexwing::Wing::nominal();
     (0..SAMPLES)
         .map(|k| {
             let xs = SVector::<T, 5>::from_fn(|i, _| nalgebra::convert(wing.state()[i]));
             let r: T = nalgebra::convert(reference(k));
-            let u: f64 = nalgebra::try_convert(c.tick(&xs, r).command[0]).unwrap_or(0.0);
+            let u: f64 = nalgebra::try_convert(tick(&xs, r).command[0]).unwrap_or(0.0);
             wing.step(u);
             (xs, r)
         })
         .collect()
+}
+
+/// Benchmarks one tick of a wing controller (`tick` is its `tick`): a copy of it records the
+/// trajectory, the other is measured on it.
+fn bench_wing<T: RealField + Copy, C: Clone>(
+    c: &mut Criterion,
+    name: &str,
+    controller: C,
+    tick: fn(&mut C, &SVector<T, 5>, T) -> TickReport<T, 1>,
+) {
+    let mut measured = controller.clone();
+    let mut recorder = controller;
+    let inputs = wing_trajectory(|x, r| tick(&mut recorder, x, r));
+    bench_ticks(c, name, &inputs, |x, r| tick(&mut measured, x, r));
 }
 
 /// The 8 x 8 instance: 7 states, 1 control, the wing's tracker on state 5 of a damped chain of
@@ -100,29 +106,19 @@ fn chain_trajectory<T: RealField + Copy>() -> Vec<(SVector<T, 7>, T)> {
         .collect()
 }
 
-/// Benchmarks one tick of `controller`, replaying `inputs` cyclically.
-fn bench_ticks<
-    T: RealField + Copy,
-    const N: usize,
-    const D: usize,
-    const NE: usize,
-    const NC: usize,
-    const NS: usize,
-    const DE: usize,
-    const WX: usize,
-    const WE: usize,
->(
+/// Benchmarks one call of `tick`, replaying `inputs` cyclically.
+fn bench_ticks<T: Copy, const N: usize, R>(
     c: &mut Criterion,
     name: &str,
-    mut controller: Controller<T, N, 1, D, NE, NC, NS, DE, WX, WE>,
     inputs: &[(SVector<T, N>, T)],
+    mut tick: impl FnMut(&SVector<T, N>, T) -> R,
 ) {
     let mut k = 0;
     c.bench_function(name, |b| {
         b.iter(|| {
             let (x, r) = &inputs[k];
             k = (k + 1) % inputs.len();
-            black_box(controller.tick(black_box(x), black_box(*r)))
+            black_box(tick(black_box(x), black_box(*r)))
         })
     });
 }
@@ -138,10 +134,10 @@ fn wing_ticks(c: &mut Criterion) {
     for (name, mode, algorithm) in MODES {
         let controller =
             WingController::<f32>::try_new(presets::wing_robust(mode, algorithm)).expect("preset");
-        bench_ticks(c, &format!("tick/{name}/f32"), controller.clone(), &wing_trajectory(controller));
+        bench_wing(c, &format!("tick/{name}/f32"), controller, WingController::<f32>::tick);
         let controller =
             WingController::<f64>::try_new(presets::wing_robust(mode, algorithm)).expect("preset");
-        bench_ticks(c, &format!("tick/{name}/f64"), controller.clone(), &wing_trajectory(controller));
+        bench_wing(c, &format!("tick/{name}/f64"), controller, WingController::<f64>::tick);
     }
 }
 
@@ -149,17 +145,17 @@ fn wing_ticks(c: &mut Criterion) {
 fn rls_ticks(c: &mut Criterion) {
     for (name, mode) in [("rls-sta", Mode::TrackerOnly), ("rls-ota", Mode::TrackerAndOptimizer)] {
         let controller = WingRlsController::<f32>::try_new(presets::wing_rls(mode)).expect("preset");
-        bench_ticks(c, &format!("tick/{name}/f32"), controller.clone(), &wing_trajectory(controller));
+        bench_wing(c, &format!("tick/{name}/f32"), controller, WingRlsController::<f32>::tick);
         let controller = WingRlsController::<f64>::try_new(presets::wing_rls(mode)).expect("preset");
-        bench_ticks(c, &format!("tick/{name}/f64"), controller.clone(), &wing_trajectory(controller));
+        bench_wing(c, &format!("tick/{name}/f64"), controller, WingRlsController::<f64>::tick);
     }
 }
 
 fn critic8x8_ticks(c: &mut Criterion) {
-    let controller = ChainController::<f32>::try_new(chain_config::<f32>()).expect("valid config");
-    bench_ticks(c, "tick/critic8x8/f32", controller, &chain_trajectory::<f32>());
-    let controller = ChainController::<f64>::try_new(chain_config::<f64>()).expect("valid config");
-    bench_ticks(c, "tick/critic8x8/f64", controller, &chain_trajectory::<f64>());
+    let mut controller = ChainController::<f32>::try_new(chain_config::<f32>()).expect("valid config");
+    bench_ticks(c, "tick/critic8x8/f32", &chain_trajectory::<f32>(), |x, r| controller.tick(x, r));
+    let mut controller = ChainController::<f64>::try_new(chain_config::<f64>()).expect("valid config");
+    bench_ticks(c, "tick/critic8x8/f64", &chain_trajectory::<f64>(), |x, r| controller.tick(x, r));
 }
 
 /// The Q-learning LQT learner on the wing (an 8 x 8 critic, 36 weights; the settings of
@@ -180,16 +176,10 @@ fn qlqt_ticks(c: &mut Criterion) {
     }
     fn bench<T: RealField + Copy + adaptrack::Scalar>(c: &mut Criterion, name: &str) {
         let ota2 = presets::wing_robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
-        let inputs = wing_trajectory(WingController::<T>::try_new(ota2).expect("preset"));
+        let mut ota2 = WingController::<T>::try_new(ota2).expect("preset");
+        let inputs = wing_trajectory(|x, r| ota2.tick(x, r));
         let mut learner = <adaptrack::learner_type!(T, 5, 2, 0)>::try_new(config::<T>()).expect("valid");
-        let mut k = 0;
-        c.bench_function(name, |b| {
-            b.iter(|| {
-                let (x, r) = &inputs[k];
-                k = (k + 1) % inputs.len();
-                black_box(learner.tick(black_box(x), black_box(*r)))
-            })
-        });
+        bench_ticks(c, name, &inputs, |x, r| learner.tick(x, r));
     }
     bench::<f32>(c, "tick/qlqt/f32");
     bench::<f64>(c, "tick/qlqt/f64");

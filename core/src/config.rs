@@ -9,11 +9,13 @@ use core::fmt;
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
+use crate::critic::{GradientSettings, RlsSettings, UpdateSettings};
 use crate::learner::LearningSettings;
 use crate::linalg::{all_finite, is_spd, is_symmetric};
 use crate::optimizer::OptimizerConfig;
 use crate::probing::ProbingConfig;
 use crate::safety::{ActuatorConfig, SafetyConfig};
+use crate::snapshot::{ImageVisitor, SnapshotScalar};
 use crate::tracker::TrackerConfig;
 
 /// Which loops run (the paper's operating modes).
@@ -31,12 +33,21 @@ pub enum Mode {
 
 /// The whole configuration of a controller with N states, M controls, a D = N + M state critic,
 /// NE error samples, NC past tracker commands, NS = NE + NC tracker inputs and a DE = NS + 1
-/// tracker critic.
+/// tracker critic; CX and CE are the settings of the state and tracker critics' updates
+/// ([`GradientSettings`] or [`RlsSettings`]). Name its type with
+/// [`controller_config_type!`](crate::controller_config_type).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: crate::config_serde::ConfigScalar, CX: serde::Serialize, CE: serde::Serialize",
+            deserialize = "T: crate::config_serde::ConfigScalar, CX: serde::de::DeserializeOwned, \
+                           CE: serde::de::DeserializeOwned"
+        )
+    )
 )]
 pub struct ControllerConfig<
     T,
@@ -47,13 +58,15 @@ pub struct ControllerConfig<
     const NC: usize,
     const NS: usize,
     const DE: usize,
+    CX = GradientSettings<T>,
+    CE = GradientSettings<T>,
 > {
     /// Tracker only or tracker plus optimizer.
     pub mode: Mode,
     /// The tracker loop.
-    pub tracker: TrackerConfig<T, NE, NC, NS, DE>,
+    pub tracker: TrackerConfig<T, NE, NC, NS, DE, CE>,
     /// The optimizer loop (unused in [`Mode::TrackerOnly`], but still validated).
-    pub optimizer: OptimizerConfig<T, N, M, D>,
+    pub optimizer: OptimizerConfig<T, N, M, D, CX>,
     /// How the scalar tracker command C enters the M controls: `U_T = U + allocation C`.
     #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub tracker_allocation: SVector<T, M>,
@@ -81,9 +94,6 @@ pub enum ConfigError {
     NotPositive(&'static str),
     /// The neutral command lies outside the actuator limits (it could never be applied).
     NeutralOutsideLimits(&'static str),
-    /// A loop learns by recursive least squares but the controller's weight count for it (WX or
-    /// WE) is not D (D + 1) / 2 of its critic.
-    StorageMismatch(&'static str),
 }
 
 impl fmt::Display for ConfigError {
@@ -99,12 +109,6 @@ impl fmt::Display for ConfigError {
             ConfigError::NotPositive(field) => write!(f, "{field}: value must be positive"),
             ConfigError::NeutralOutsideLimits(field) => {
                 write!(f, "{field}: neutral command outside the actuator limits")
-            }
-            ConfigError::StorageMismatch(field) => {
-                write!(
-                    f,
-                    "{field}: recursive least squares needs the weight count D (D + 1) / 2 as a const generic"
-                )
             }
         }
     }
@@ -133,26 +137,36 @@ fn rate<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
     if x > T::zero() && x < T::one() { Ok(()) } else { Err(ConfigError::RateOutOfRange(field)) }
 }
 
-/// Field names of one loop, so errors say which loop they are about.
-struct LoopFields {
-    critic_rate: &'static str,
-    actor_rate: &'static str,
-    discount: &'static str,
-    guard: &'static str,
-    critic_limit: &'static str,
-    gain_limit: &'static str,
-    initial_critic: &'static str,
-    initial_gain: &'static str,
-    rls: &'static str,
+mod fields {
+    /// Field names of one loop, so errors say which loop they are about.
+    pub struct LoopFields {
+        pub(crate) critic_rate: &'static str,
+        pub(crate) actor_rate: &'static str,
+        pub(crate) discount: &'static str,
+        pub(crate) guard: &'static str,
+        pub(crate) critic_limit: &'static str,
+        pub(crate) gain_limit: &'static str,
+        pub(crate) initial_critic: &'static str,
+        pub(crate) initial_gain: &'static str,
+        pub(crate) forgetting: &'static str,
+        pub(crate) initial_covariance: &'static str,
+        pub(crate) max_covariance_trace: &'static str,
+    }
+}
+pub(crate) use fields::LoopFields;
+
+/// The discount `gamma` of either update: finite, in (0, 1].
+fn discount<T: Scalar>(gamma: T, f: &LoopFields) -> Result<(), ConfigError> {
+    finite_scalar(gamma, f.discount)?;
+    if gamma > T::zero() && gamma <= T::one() { Ok(()) } else { Err(ConfigError::OutOfRange(f.discount)) }
 }
 
-fn learning<T: Scalar>(s: &LearningSettings<T>, f: &LoopFields) -> Result<(), ConfigError> {
-    rate(s.critic.rate, f.critic_rate)?;
+fn learning<T: Scalar, C: UpdateSettings<T>>(
+    s: &LearningSettings<T, C>,
+    f: &LoopFields,
+) -> Result<(), ConfigError> {
+    s.critic.validate(f)?;
     rate(s.actor_rate, f.actor_rate)?;
-    finite_scalar(s.critic.discount, f.discount)?;
-    if !(s.critic.discount > T::zero() && s.critic.discount <= T::one()) {
-        return Err(ConfigError::OutOfRange(f.discount));
-    }
     finite_scalar(s.control_guard, f.guard)?;
     if s.control_guard < T::zero() {
         return Err(ConfigError::OutOfRange(f.guard));
@@ -165,17 +179,70 @@ fn learning<T: Scalar>(s: &LearningSettings<T>, f: &LoopFields) -> Result<(), Co
     if s.gain_limit <= T::zero() {
         return Err(ConfigError::OutOfRange(f.gain_limit));
     }
-    let rls = &s.critic.rls;
-    finite_scalar(rls.forgetting, f.rls)?;
-    finite_scalar(rls.initial_covariance, f.rls)?;
-    finite_scalar(rls.max_covariance_trace, f.rls)?;
-    if !(rls.forgetting > T::zero() && rls.forgetting <= T::one())
-        || rls.initial_covariance <= T::zero()
-        || rls.max_covariance_trace <= rls.initial_covariance
-    {
-        return Err(ConfigError::OutOfRange(f.rls));
-    }
     Ok(())
+}
+
+impl<T: Scalar> UpdateSettings<T> for GradientSettings<T> {
+    type Cast<U: Scalar> = GradientSettings<U>;
+
+    fn cast<U: Scalar>(&self) -> GradientSettings<U> {
+        GradientSettings {
+            algorithm: self.algorithm,
+            regressor: self.regressor,
+            rate: cast_scalar(self.rate),
+            normalized: self.normalized,
+            discount: cast_scalar(self.discount),
+        }
+    }
+
+    fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
+        rate(self.rate, f.critic_rate)?;
+        discount(self.discount, f)
+    }
+
+    fn walk(&self, v: &mut impl ImageVisitor<T>)
+    where
+        T: SnapshotScalar,
+    {
+        crate::snapshot::walk_gradient(self, v);
+    }
+}
+
+impl<T: Scalar> UpdateSettings<T> for RlsSettings<T> {
+    type Cast<U: Scalar> = RlsSettings<U>;
+
+    fn cast<U: Scalar>(&self) -> RlsSettings<U> {
+        RlsSettings {
+            discount: cast_scalar(self.discount),
+            forgetting: cast_scalar(self.forgetting),
+            initial_covariance: cast_scalar(self.initial_covariance),
+            max_covariance_trace: cast_scalar(self.max_covariance_trace),
+        }
+    }
+
+    fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
+        discount(self.discount, f)?;
+        finite_scalar(self.forgetting, f.forgetting)?;
+        if !(self.forgetting > T::zero() && self.forgetting <= T::one()) {
+            return Err(ConfigError::OutOfRange(f.forgetting));
+        }
+        finite_scalar(self.initial_covariance, f.initial_covariance)?;
+        if self.initial_covariance <= T::zero() {
+            return Err(ConfigError::NotPositive(f.initial_covariance));
+        }
+        finite_scalar(self.max_covariance_trace, f.max_covariance_trace)?;
+        if self.max_covariance_trace <= self.initial_covariance {
+            return Err(ConfigError::OutOfRange(f.max_covariance_trace));
+        }
+        Ok(())
+    }
+
+    fn walk(&self, v: &mut impl ImageVisitor<T>)
+    where
+        T: SnapshotScalar,
+    {
+        crate::snapshot::walk_rls(self, v);
+    }
 }
 
 fn probing<T: Scalar>(p: &Option<ProbingConfig<T>>, field: &'static str) -> Result<(), ConfigError> {
@@ -189,9 +256,9 @@ fn probing<T: Scalar>(p: &Option<ProbingConfig<T>>, field: &'static str) -> Resu
     Ok(())
 }
 
-fn initial_critic<T: Scalar, const D: usize, const S: usize, const M: usize>(
+fn initial_critic<T: Scalar, const D: usize, const S: usize, const M: usize, C>(
     h: &SMatrix<T, D, D>,
-    s: &LearningSettings<T>,
+    s: &LearningSettings<T, C>,
     f: &LoopFields,
 ) -> Result<(), ConfigError> {
     spd(h, f.initial_critic)?;
@@ -204,9 +271,9 @@ fn initial_critic<T: Scalar, const D: usize, const S: usize, const M: usize>(
     Ok(())
 }
 
-fn initial_gain<T: Scalar, const R: usize, const C: usize>(
+fn initial_gain<T: Scalar, const R: usize, const C: usize, S>(
     k: &SMatrix<T, R, C>,
-    s: &LearningSettings<T>,
+    s: &LearningSettings<T, S>,
     f: &LoopFields,
 ) -> Result<(), ConfigError> {
     finite(k, f.initial_gain)?;
@@ -225,7 +292,9 @@ const TRACKER_FIELDS: LoopFields = LoopFields {
     gain_limit: "tracker.learning.gain_limit",
     initial_critic: "tracker.initial_critic",
     initial_gain: "tracker.initial_gain",
-    rls: "tracker.learning.critic.rls",
+    forgetting: "tracker.learning.critic.forgetting",
+    initial_covariance: "tracker.learning.critic.initial_covariance",
+    max_covariance_trace: "tracker.learning.critic.max_covariance_trace",
 };
 
 const OPTIMIZER_FIELDS: LoopFields = LoopFields {
@@ -237,7 +306,9 @@ const OPTIMIZER_FIELDS: LoopFields = LoopFields {
     gain_limit: "optimizer.learning.gain_limit",
     initial_critic: "optimizer.initial_critic",
     initial_gain: "optimizer.initial_gain",
-    rls: "optimizer.learning.critic.rls",
+    forgetting: "optimizer.learning.critic.forgetting",
+    initial_covariance: "optimizer.learning.critic.initial_covariance",
+    max_covariance_trace: "optimizer.learning.critic.max_covariance_trace",
 };
 
 impl<
@@ -249,7 +320,9 @@ impl<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-> ControllerConfig<T, N, M, D, NE, NC, NS, DE>
+    CX: UpdateSettings<T>,
+    CE: UpdateSettings<T>,
+> ControllerConfig<T, N, M, D, NE, NC, NS, DE, CX, CE>
 {
     /// Checks every value once. The first problem found is returned, naming its field.
     ///
@@ -284,7 +357,7 @@ impl<
             return Err(ConfigError::NotPositive("tracker.command_weight (M)"));
         }
         learning(&t.learning, &TRACKER_FIELDS)?;
-        initial_critic::<T, DE, NS, 1>(&t.initial_critic, &t.learning, &TRACKER_FIELDS)?;
+        initial_critic::<T, DE, NS, 1, _>(&t.initial_critic, &t.learning, &TRACKER_FIELDS)?;
         initial_gain(&t.initial_gain, &t.learning, &TRACKER_FIELDS)?;
         probing(&t.probing, "tracker.probing")?;
 
@@ -292,7 +365,7 @@ impl<
         spd(&o.state_weight, "optimizer.state_weight (Q)")?;
         spd(&o.control_weight, "optimizer.control_weight (R)")?;
         learning(&o.learning, &OPTIMIZER_FIELDS)?;
-        initial_critic::<T, D, N, M>(&o.initial_critic, &o.learning, &OPTIMIZER_FIELDS)?;
+        initial_critic::<T, D, N, M, _>(&o.initial_critic, &o.learning, &OPTIMIZER_FIELDS)?;
         initial_gain(&o.initial_gain, &o.learning, &OPTIMIZER_FIELDS)?;
         probing(&o.probing, "optimizer.probing")?;
 
@@ -339,31 +412,65 @@ impl<
         }
         Ok(())
     }
-}
 
-impl<
-    T: Scalar,
-    const N: usize,
-    const M: usize,
-    const D: usize,
-    const NE: usize,
-    const NC: usize,
-    const NS: usize,
-    const DE: usize,
-> ControllerConfig<T, N, M, D, NE, NC, NS, DE>
-{
-    /// Checks that a loop that learns by recursive least squares has its covariance storage: WX
-    /// must be D (D + 1) / 2 and WE must be DE (DE + 1) / 2 for such a loop.
-    pub fn validate_storage<const WX: usize, const WE: usize>(&self) -> Result<(), ConfigError> {
-        let rls =
-            |s: &LearningSettings<T>| s.critic.algorithm == crate::critic::Algorithm::RecursiveLeastSquares;
-        if rls(&self.tracker.learning) && WE != DE * (DE + 1) / 2 {
-            return Err(ConfigError::StorageMismatch("tracker.learning.critic.algorithm"));
+    /// The same configuration in another scalar type, each value converted through `f64` (rounded
+    /// to nearest; for fixed point, values beyond the format's range saturate to it, so a limit of
+    /// 1e12 means "no limit"). Validate the result: a value that is representable in `T` may round
+    /// to zero in `U`.
+    ///
+    /// ```
+    /// use adaptrack::fixed_point::Fix64;
+    /// use adaptrack::presets::PlantSpec;
+    /// use adaptrack::{Algorithm, Mode};
+    /// let plant = PlantSpec::<f64, 2, 1, 3>::unit(0);
+    /// let config = plant.robust(Mode::TrackerOnly, Algorithm::Modified).cast::<Fix64>();
+    /// assert!(<adaptrack::controller_type!(Fix64, 2, 1, 3, 0)>::try_new(config).is_ok());
+    /// ```
+    pub fn cast<U: Scalar>(&self) -> ControllerConfig<U, N, M, D, NE, NC, NS, DE, CX::Cast<U>, CE::Cast<U>> {
+        ControllerConfig {
+            mode: self.mode,
+            tracker: self.tracker.cast(),
+            optimizer: self.optimizer.cast(),
+            tracker_allocation: cast_matrix(&self.tracker_allocation),
+            actuator: self.actuator.cast(),
+            safety: self.safety.cast(),
         }
-        if rls(&self.optimizer.learning) && WX != D * (D + 1) / 2 {
-            return Err(ConfigError::StorageMismatch("optimizer.learning.critic.algorithm"));
+    }
+
+    /// The same configuration with other learning settings for the tracker and the optimizer, and
+    /// so possibly another critic update: from the `robust` preset, say, a configuration whose
+    /// critics learn by recursive least squares ([`crate::presets::rls_learning`]).
+    pub fn with_learning<CX2, CE2>(
+        self,
+        tracker: LearningSettings<T, CE2>,
+        optimizer: LearningSettings<T, CX2>,
+    ) -> ControllerConfig<T, N, M, D, NE, NC, NS, DE, CX2, CE2> {
+        let (t, o) = (self.tracker, self.optimizer);
+        ControllerConfig {
+            mode: self.mode,
+            tracker: TrackerConfig {
+                tracked_state: t.tracked_state,
+                error_scale: t.error_scale,
+                error_weight: t.error_weight,
+                command_weight: t.command_weight,
+                learning: tracker,
+                initial_critic: t.initial_critic,
+                initial_gain: t.initial_gain,
+                probing: t.probing,
+            },
+            optimizer: OptimizerConfig {
+                state_weight: o.state_weight,
+                control_weight: o.control_weight,
+                learning: optimizer,
+                critic_action: o.critic_action,
+                initial_critic: o.initial_critic,
+                initial_gain: o.initial_gain,
+                probing: o.probing,
+            },
+            tracker_allocation: self.tracker_allocation,
+            actuator: self.actuator,
+            safety: self.safety,
         }
-        Ok(())
     }
 }
 
@@ -391,27 +498,9 @@ pub(crate) fn cast_matrix<T: Scalar, U: Scalar, const R: usize, const C: usize>(
     m.map(cast_scalar)
 }
 
-impl<T: Scalar> crate::critic::CriticSettings<T> {
+impl<T: Scalar, C: UpdateSettings<T>> LearningSettings<T, C> {
     /// The same settings in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> crate::critic::CriticSettings<U> {
-        crate::critic::CriticSettings {
-            algorithm: self.algorithm,
-            regressor: self.regressor,
-            rate: cast_scalar(self.rate),
-            normalized: self.normalized,
-            discount: cast_scalar(self.discount),
-            rls: crate::critic::RlsSettings {
-                forgetting: cast_scalar(self.rls.forgetting),
-                initial_covariance: cast_scalar(self.rls.initial_covariance),
-                max_covariance_trace: cast_scalar(self.rls.max_covariance_trace),
-            },
-        }
-    }
-}
-
-impl<T: Scalar> LearningSettings<T> {
-    /// The same settings in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> LearningSettings<U> {
+    pub fn cast<U: Scalar>(&self) -> LearningSettings<U, C::Cast<U>> {
         LearningSettings {
             critic: self.critic.cast(),
             actor_rate: cast_scalar(self.actor_rate),
@@ -449,42 +538,6 @@ impl<T: Scalar, const N: usize, const M: usize> SafetyConfig<T, N, M> {
             reference_upper: cast_scalar(self.reference_upper),
             hold_ticks: self.hold_ticks,
             neutral_command: cast_matrix(&self.neutral_command),
-        }
-    }
-}
-
-impl<
-    T: Scalar,
-    const N: usize,
-    const M: usize,
-    const D: usize,
-    const NE: usize,
-    const NC: usize,
-    const NS: usize,
-    const DE: usize,
-> ControllerConfig<T, N, M, D, NE, NC, NS, DE>
-{
-    /// The same configuration in another scalar type, each value converted through `f64` (rounded
-    /// to nearest; for fixed point, values beyond the format's range saturate to it, so a limit of
-    /// 1e12 means "no limit"). Validate the result: a value that is representable in `T` may round
-    /// to zero in `U`.
-    ///
-    /// ```
-    /// use adaptrack::fixed_point::Fix64;
-    /// use adaptrack::presets::PlantSpec;
-    /// use adaptrack::{Algorithm, Mode};
-    /// let plant = PlantSpec::<f64, 2, 1, 3>::unit(0);
-    /// let config = plant.robust(Mode::TrackerOnly, Algorithm::Modified).cast::<Fix64>();
-    /// assert!(<adaptrack::controller_type!(Fix64, 2, 1, 3, 0)>::try_new(config).is_ok());
-    /// ```
-    pub fn cast<U: Scalar>(&self) -> ControllerConfig<U, N, M, D, NE, NC, NS, DE> {
-        ControllerConfig {
-            mode: self.mode,
-            tracker: self.tracker.cast(),
-            optimizer: self.optimizer.cast(),
-            tracker_allocation: cast_matrix(&self.tracker_allocation),
-            actuator: self.actuator.cast(),
-            safety: self.safety.cast(),
         }
     }
 }
@@ -635,19 +688,44 @@ mod tests {
     }
 
     #[test]
-    fn rls_needs_its_storage_and_valid_settings() {
+    fn rls_settings_are_validated_by_field() {
         let config = rls(Mode::TrackerAndOptimizer);
         assert!(TestRlsController::try_new(config).is_ok());
-        // The same configuration without covariance storage (WX = WE = 1) is refused.
-        let plain = <crate::controller_type!(f64, 2, 1, 2, 1)>::try_new(config);
-        assert_eq!(plain.err(), Some(ConfigError::StorageMismatch("tracker.learning.critic.algorithm")));
+        let refused = |edit: fn(&mut crate::critic::RlsSettings<f64>), expected: ConfigError| {
+            let mut bad = config;
+            edit(&mut bad.optimizer.learning.critic);
+            assert_eq!(bad.validate(), Err(expected));
+            assert!(TestRlsController::try_new(bad).is_err());
+        };
+        refused(|s| s.forgetting = 1.5, ConfigError::OutOfRange("optimizer.learning.critic.forgetting"));
+        refused(|s| s.forgetting = 0.0, ConfigError::OutOfRange("optimizer.learning.critic.forgetting"));
+        refused(|s| s.discount = f64::NAN, ConfigError::NonFinite("optimizer.learning.critic.discount"));
+        refused(
+            |s| s.initial_covariance = 0.0,
+            ConfigError::NotPositive("optimizer.learning.critic.initial_covariance"),
+        );
+        refused(
+            |s| s.max_covariance_trace = s.initial_covariance,
+            ConfigError::OutOfRange("optimizer.learning.critic.max_covariance_trace"),
+        );
         let mut bad = config;
-        bad.optimizer.learning.critic.rls.forgetting = 1.5;
-        assert_eq!(bad.validate(), Err(ConfigError::OutOfRange("optimizer.learning.critic.rls")));
+        bad.tracker.learning.critic.forgetting = f64::INFINITY;
+        assert_eq!(bad.validate(), Err(ConfigError::NonFinite("tracker.learning.critic.forgetting")));
         let mut bad = config;
         bad.optimizer.probing =
             Some(crate::probing::ProbingConfig { amplitude: 1.0, decay: 2.0, duration_ticks: 1, seed: 1 });
         assert_eq!(bad.validate(), Err(ConfigError::OutOfRange("optimizer.probing")));
+    }
+
+    #[test]
+    fn with_learning_keeps_everything_else() {
+        let base = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let learning = crate::presets::rls_learning::<f64>(0.99, 1.0, 0.9, 0.1);
+        let config = base.with_learning(learning, learning);
+        assert_eq!(config.tracker.learning, learning);
+        assert_eq!(config.optimizer.learning, learning);
+        // Back to the gradient settings: the same configuration as before.
+        assert_eq!(config.with_learning(base.tracker.learning, base.optimizer.learning), base);
     }
 
     #[test]

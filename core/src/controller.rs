@@ -18,6 +18,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::{ConfigError, ControllerConfig, Mode};
+use crate::critic::{CriticUpdate, Gradient};
 use crate::learner::{LearnOutcome, LoopFlags};
 use crate::linalg::{all_finite, any_nar, el, pick};
 use crate::optimizer::{CriticAction, Optimizer};
@@ -107,7 +108,53 @@ const OPTIMIZER_FLAGS: LoopFlags = LoopFlags {
 #[macro_export]
 macro_rules! controller_type {
     ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr, rls) => {
-        $crate::Controller<
+        $crate::__sized_type!(
+            Controller,
+            $t,
+            $n,
+            $m,
+            $ne,
+            $nc,
+            $crate::critic::Rls<{ ($n + $m) * ($n + $m + 1) / 2 }>,
+            $crate::critic::Rls<{ ($ne + $nc + 1) * ($ne + $nc + 2) / 2 }>
+        )
+    };
+    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr) => {
+        $crate::__sized_type!(Controller, $t, $n, $m, $ne, $nc)
+    };
+}
+
+/// The configuration's type of [`controller_type!`](crate::controller_type) for the same sizes:
+/// `controller_config_type!(f32, 5, 1, 3, 0)` configures `controller_type!(f32, 5, 1, 3, 0)`,
+/// `controller_config_type!(f32, 5, 1, 2, 1, rls)` (both loops'
+/// [`RlsSettings`](crate::critic::RlsSettings)) `controller_type!(f32, 5, 1, 2, 1, rls)`.
+#[macro_export]
+macro_rules! controller_config_type {
+    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr, rls) => {
+        $crate::__sized_type!(
+            ControllerConfig,
+            $t,
+            $n,
+            $m,
+            $ne,
+            $nc,
+            $crate::critic::RlsSettings<$t>,
+            $crate::critic::RlsSettings<$t>
+        )
+    };
+    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr) => {
+        $crate::__sized_type!(ControllerConfig, $t, $n, $m, $ne, $nc)
+    };
+}
+
+/// The sizes' expansion shared by [`controller_type!`](crate::controller_type) and
+/// [`controller_config_type!`](crate::controller_config_type): the crate's type `$name` for N, M,
+/// NE, NC with D = N + M, NS = NE + NC, DE = NS + 1, then the update types or settings given.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __sized_type {
+    ($name:ident, $t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr $(, $update:ty)*) => {
+        $crate::$name<
             $t,
             { $n },
             { $m },
@@ -115,22 +162,9 @@ macro_rules! controller_type {
             { $ne },
             { $nc },
             { $ne + $nc },
-            { $ne + $nc + 1 },
-            { ($n + $m) * ($n + $m + 1) / 2 },
-            { ($ne + $nc + 1) * ($ne + $nc + 2) / 2 },
+            { $ne + $nc + 1 }
+            $(, $update)*
         >
-    };
-    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr) => {
-        $crate::Controller<$t, { $n }, { $m }, { $n + $m }, { $ne }, { $nc }, { $ne + $nc }, { $ne + $nc + 1 }>
-    };
-}
-
-/// The configuration's type of [`controller_type!`](crate::controller_type) for the same sizes:
-/// `controller_config_type!(f32, 5, 1, 3, 0)` configures `controller_type!(f32, 5, 1, 3, 0)`.
-#[macro_export]
-macro_rules! controller_config_type {
-    ($t:ty, $n:expr, $m:expr, $ne:expr, $nc:expr) => {
-        $crate::ControllerConfig<$t, { $n }, { $m }, { $n + $m }, { $ne }, { $nc }, { $ne + $nc }, { $ne + $nc + 1 }>
     };
 }
 
@@ -138,13 +172,13 @@ macro_rules! controller_config_type {
 /// [`controller_type!`](crate::controller_type), which computes the derived sizes.
 ///
 /// Const generics: N states, M controls, D = N + M (state critic), NE error samples, NC past
-/// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic); WX and WE are
-/// the weight counts D (D + 1) / 2 and DE (DE + 1) / 2 of a critic that learns by recursive least
-/// squares (they size its covariance), 1 when neither does. The relations are checked at compile
-/// time (and WX, WE when the configuration is validated).
+/// tracker commands, NS = NE + NC (tracker inputs), DE = NS + 1 (tracker critic); UX and UE are
+/// how the state and tracker critics learn ([`Gradient`], the default, or
+/// [`Rls`](crate::critic::Rls), which owns its covariance), and the configuration holds their
+/// settings. The relations are checked at compile time.
 #[derive(Clone, Debug)]
 pub struct Controller<
-    T,
+    T: Scalar,
     const N: usize,
     const M: usize,
     const D: usize,
@@ -152,12 +186,12 @@ pub struct Controller<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-    const WX: usize = 1,
-    const WE: usize = 1,
+    UX: CriticUpdate = Gradient,
+    UE: CriticUpdate = Gradient,
 > {
-    pub(crate) config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
-    pub(crate) tracker: Tracker<T, NE, NC, NS, DE, WE>,
-    pub(crate) optimizer: Optimizer<T, N, M, D, WX>,
+    pub(crate) config: ControllerConfig<T, N, M, D, NE, NC, NS, DE, UX::Settings<T>, UE::Settings<T>>,
+    pub(crate) tracker: Tracker<T, NE, NC, NS, DE, UE>,
+    pub(crate) optimizer: Optimizer<T, N, M, D, UX>,
     pub(crate) run: RunState<T, N, M>,
     ticks: u64,
 }
@@ -206,14 +240,15 @@ impl<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-    const WX: usize,
-    const WE: usize,
-> Controller<T, N, M, D, NE, NC, NS, DE, WX, WE>
+    UX: CriticUpdate,
+    UE: CriticUpdate,
+> Controller<T, N, M, D, NE, NC, NS, DE, UX, UE>
 {
     /// Validates the configuration and builds a controller at its initial weights.
-    pub fn try_new(config: ControllerConfig<T, N, M, D, NE, NC, NS, DE>) -> Result<Self, ConfigError> {
+    pub fn try_new(
+        config: ControllerConfig<T, N, M, D, NE, NC, NS, DE, UX::Settings<T>, UE::Settings<T>>,
+    ) -> Result<Self, ConfigError> {
         config.validate()?;
-        config.validate_storage::<WX, WE>()?;
         Ok(Self {
             tracker: Tracker::new(&config.tracker),
             optimizer: Optimizer::new(&config.optimizer),
@@ -224,17 +259,17 @@ impl<
     }
 
     /// The validated configuration.
-    pub fn config(&self) -> &ControllerConfig<T, N, M, D, NE, NC, NS, DE> {
+    pub fn config(&self) -> &ControllerConfig<T, N, M, D, NE, NC, NS, DE, UX::Settings<T>, UE::Settings<T>> {
         &self.config
     }
 
     /// The tracker loop (gain `Omega_a`, critic `Omega_c`, error memory).
-    pub fn tracker(&self) -> &Tracker<T, NE, NC, NS, DE, WE> {
+    pub fn tracker(&self) -> &Tracker<T, NE, NC, NS, DE, UE> {
         &self.tracker
     }
 
     /// The optimizer loop (gain `Upsilon_a`, critic `Upsilon_c`).
-    pub fn optimizer(&self) -> &Optimizer<T, N, M, D, WX> {
+    pub fn optimizer(&self) -> &Optimizer<T, N, M, D, UX> {
         &self.optimizer
     }
 
@@ -592,7 +627,7 @@ mod tests {
         z: &SVector<f64, 8>,
         z_next: &SVector<f64, 8>,
         cost: f64,
-        settings: &crate::critic::CriticSettings<f64>,
+        settings: &crate::critic::GradientSettings<f64>,
     ) -> SMatrix<f64, 8, 8> {
         let phi = |i: usize, j: usize| {
             let p = z[i] * z[j] - settings.discount * z_next[i] * z_next[j];

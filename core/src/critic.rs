@@ -18,19 +18,31 @@
 //! Normalisation divides the step by `1 + |phi|^2` (for Algorithm 1, `|phi|^2 = |z|^4`).
 //!
 //! # Recursive least squares (beyond the paper)
-//! [`Algorithm::RecursiveLeastSquares`] fits the same Bellman equation as Algorithm 2 with the
-//! difference-of-bases regressor, `1/2 w . phi = D_k`, `phi = basis(z) - gamma basis(z')`, by
-//! recursive least squares with forgetting factor lambda over the W = D (D + 1) / 2 weights:
+//! [`Rls`] fits the same Bellman equation as Algorithm 2 with the difference-of-bases regressor,
+//! `1/2 w . phi = D_k`, `phi = basis(z) - gamma basis(z')`, by recursive least squares with
+//! forgetting factor lambda over the W = D (D + 1) / 2 weights:
 //! `k = P phi / (lambda + phi^T P phi)`, `w <- w + k (2 D_k - w . phi)`,
 //! `P <- (P - k phi^T P) / lambda`, with P symmetrised and reset to `p0 I` whenever its trace
 //! leaves `(0, max_trace]` (covariance resetting), so it can neither blow up nor collapse.
+//!
+//! # The update as a type
+//! Each loop's update is a type parameter, [`CriticUpdate`]: [`Gradient`] (Algorithm 1 or 2, as
+//! its [`GradientSettings`] say; nothing to remember between steps) or [`Rls<W>`](Rls) (its
+//! [`RlsSettings`] and the W x W covariance it owns). A loop's configuration takes the settings of
+//! its update type, so a loop configured for recursive least squares always has its covariance,
+//! and W is checked against the critic's D when the step is compiled.
+
+use core::fmt::Debug;
 
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
-use crate::linalg::{at, control_blocks, el, guarded_solve};
+use crate::config::{ConfigError, LoopFields};
+use crate::linalg::{at, commit_if_opaque, control_blocks, el, guarded_solve, reset_to_identity_if_opaque};
+use crate::snapshot::{ImageVisitor, SnapshotScalar};
 
-/// Which temporal-difference form trains the critic.
+/// Which gradient form trains the critic (recursive least squares is an update type of its own,
+/// [`Rls`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
@@ -40,37 +52,6 @@ pub enum Algorithm {
     /// Algorithm 2, modified value iteration on `Gamma(z_k) - Gamma(z_{k+1}) = O_k`
     /// (eq. `val_bell2`, critic update eq. `critic2`).
     Modified,
-    /// Beyond the paper: the Bellman equation of Algorithm 2 solved by recursive least squares
-    /// with forgetting (see the [module docs](self)); needs the loop's weight count W as a const
-    /// generic of the controller.
-    RecursiveLeastSquares,
-}
-
-/// Settings of the recursive-least-squares critic (unused by Algorithms 1 and 2).
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
-)]
-pub struct RlsSettings<T> {
-    /// Forgetting factor lambda in (0, 1] (1: no forgetting).
-    pub forgetting: T,
-    /// Initial (and reset) covariance `P_0 = p0 I`, p0 > 0.
-    pub initial_covariance: T,
-    /// Bound on trace(P); beyond it (or when not positive or not finite) P is reset to `P_0`.
-    pub max_covariance_trace: T,
-}
-
-impl<T: Scalar> RlsSettings<T> {
-    /// Settings that are valid but unused (for the gradient algorithms).
-    pub fn unused() -> Self {
-        Self {
-            forgetting: T::one(),
-            initial_covariance: T::one(),
-            max_covariance_trace: crate::linalg::c(1e12),
-        }
-    }
 }
 
 /// The regressor of Algorithm 2 (docs/DESIGN.md decision 2).
@@ -87,14 +68,14 @@ pub enum Regressor {
     BasisOfDifference,
 }
 
-/// How a critic is trained: the algorithm and its step.
+/// Settings of the gradient updates ([`Gradient`]): the algorithm and its step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
 )]
-pub struct CriticSettings<T> {
+pub struct GradientSettings<T> {
     /// Algorithm 1 or 2.
     pub algorithm: Algorithm,
     /// The regressor used by Algorithm 2 (ignored by Algorithm 1).
@@ -105,11 +86,9 @@ pub struct CriticSettings<T> {
     pub normalized: bool,
     /// Discount `gamma` in (0, 1] on the next-state value of the Bellman target; 1 in the paper.
     pub discount: T,
-    /// Recursive least squares (only with [`Algorithm::RecursiveLeastSquares`]).
-    pub rls: RlsSettings<T>,
 }
 
-impl<T: Scalar> CriticSettings<T> {
+impl<T: Scalar> GradientSettings<T> {
     /// The factor `eta delta` of a gradient step (module docs), computed as
     /// `rate * rate_scale * delta`, divided by `1 + norm2` when normalised (`norm2` is `|phi|^2`,
     /// or `|z|^4` for Algorithm 1), so that `eta = rate * rate_scale / (1 + norm2)`.
@@ -132,15 +111,230 @@ impl<T: Scalar> CriticSettings<T> {
     }
 }
 
-/// The result of one recursive-least-squares step, not yet committed.
+/// Settings of the recursive-least-squares update ([`Rls`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RlsStep<T, const D: usize, const W: usize> {
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+)]
+pub struct RlsSettings<T> {
+    /// Discount `gamma` in (0, 1] on the next state's basis, `phi = basis(z) - gamma basis(z')`.
+    pub discount: T,
+    /// Forgetting factor lambda in (0, 1] (1: no forgetting).
+    pub forgetting: T,
+    /// Initial (and reset) covariance `P_0 = p0 I`, p0 > 0.
+    pub initial_covariance: T,
+    /// Bound on trace(P), above p0; beyond it (or when not positive or not finite) P is reset to
+    /// `P_0`.
+    pub max_covariance_trace: T,
+}
+
+mod sealed {
+    /// Only the crate's update and settings types implement [`super::CriticUpdate`] and
+    /// [`super::UpdateSettings`].
+    pub trait Sealed {}
+}
+
+/// The settings of a [`CriticUpdate`] ([`GradientSettings`] or [`RlsSettings`]): what a loop's
+/// configuration holds in `learning.critic`.
+pub trait UpdateSettings<T: Scalar>: Copy + Debug + PartialEq + sealed::Sealed {
+    /// The same settings in another scalar type.
+    type Cast<U: Scalar>: UpdateSettings<U>;
+
+    /// The same settings in another scalar type (each value through `f64`, see
+    /// [`crate::ControllerConfig::cast`]).
+    fn cast<U: Scalar>(&self) -> Self::Cast<U>;
+
+    /// Checks every value, naming the field of the loop `fields` describes.
+    #[doc(hidden)]
+    fn validate(&self, fields: &LoopFields) -> Result<(), ConfigError>;
+
+    /// Walks every value, as the configuration hash of a snapshot takes them.
+    #[doc(hidden)]
+    fn walk(&self, v: &mut impl ImageVisitor<T>)
+    where
+        T: SnapshotScalar;
+}
+
+/// How a loop's critic learns, as a type (see the [module docs](self)): [`Gradient`] or
+/// [`Rls<W>`](Rls).
+pub trait CriticUpdate: Copy + Debug + PartialEq + sealed::Sealed {
+    /// The settings it takes, in the loop's `learning.critic`.
+    type Settings<T: Scalar>: UpdateSettings<T>;
+    /// What it remembers from one step to the next (nothing, or the covariance).
+    type State<T: Scalar>: Copy + Debug + PartialEq;
+    /// The number of scalars of [`Self::State`] (in a snapshot).
+    const STATE_SCALARS: usize;
+
+    /// The state before the first step.
+    fn start<T: Scalar>(settings: &Self::Settings<T>) -> Self::State<T>;
+
+    /// One step of `critic` from the transition `z -> z_next` with stage cost `cost`, the learning
+    /// rate scaled by `rate_scale` (1 in the nominal case); nothing is committed.
+    fn step<T: Scalar, const D: usize>(
+        critic: &QuadraticCritic<T, D>,
+        settings: &Self::Settings<T>,
+        state: &Self::State<T>,
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> UpdateStep<T, D, Self::State<T>>;
+
+    /// Overwrites `state` with `candidate` if `commit`, at the same cost either way.
+    fn commit_if<T: Scalar>(commit: bool, state: &mut Self::State<T>, candidate: &Self::State<T>);
+
+    /// The state's scalars (column-major; empty for [`Gradient`]).
+    fn scalars<T: Scalar>(state: &Self::State<T>) -> &[T];
+
+    /// A state from its scalars in the order of [`Self::scalars`], each from `next`.
+    fn from_scalars<T: Scalar>(next: impl FnMut() -> T) -> Self::State<T>;
+
+    /// True if every scalar of the state is finite (all are visited; no early exit).
+    fn state_finite<T: Scalar>(state: &Self::State<T>) -> bool {
+        Self::scalars(state).iter().fold(true, |ok, x| ok & x.is_finite())
+    }
+
+    /// True if any scalar of the state is a fixed-point NaR.
+    fn state_nar<T: Scalar>(state: &Self::State<T>) -> bool {
+        Self::scalars(state).iter().fold(false, |any, x| any | x.is_nar())
+    }
+}
+
+/// The gradient updates, Algorithm 1 or 2 ([`GradientSettings`]): nothing to remember.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub struct Gradient;
+
+/// Recursive least squares over the critic's W = D (D + 1) / 2 weights ([`RlsSettings`]), with its
+/// W x W covariance; a W that does not fit the critic's D fails to compile.
+///
+/// [`controller_type!`](crate::controller_type) with `rls` computes both loops' W; spelled out,
+/// with only the state critic (3 x 3, 6 weights) learning by recursive least squares:
+///
+/// ```
+/// use adaptrack::critic::{Gradient, Rls};
+/// use adaptrack::presets::{PlantSpec, rls_learning};
+/// use adaptrack::{Algorithm, Controller, Mode};
+/// let robust: adaptrack::controller_config_type!(f64, 2, 1, 3, 0) =
+///     PlantSpec::unit(0).robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+/// let config = robust.with_learning(robust.tracker.learning, rls_learning(0.99, 1.0, 0.9, 0.1));
+/// let mut c = Controller::<f64, 2, 1, 3, 3, 0, 3, 4, Rls<6>, Gradient>::try_new(config).unwrap();
+/// c.tick(&nalgebra::SVector::from([0.5, 0.0]), 0.0);
+/// ```
+///
+/// The same with a covariance of another size does not compile,
+///
+/// ```compile_fail
+/// # use adaptrack::critic::{Gradient, Rls};
+/// # use adaptrack::presets::{PlantSpec, rls_learning};
+/// # use adaptrack::{Algorithm, Controller, Mode};
+/// # let robust: adaptrack::controller_config_type!(f64, 2, 1, 3, 0) =
+/// #     PlantSpec::unit(0).robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+/// # let config = robust.with_learning(robust.tracker.learning, rls_learning(0.99, 1.0, 0.9, 0.1));
+/// let mut c = Controller::<f64, 2, 1, 3, 3, 0, 3, 4, Rls<5>, Gradient>::try_new(config).unwrap();
+/// c.tick(&nalgebra::SVector::from([0.5, 0.0]), 0.0);
+/// ```
+///
+/// nor does a controller without the covariance for a loop configured for recursive least
+/// squares:
+///
+/// ```compile_fail
+/// # use adaptrack::critic::{Gradient, Rls};
+/// # use adaptrack::presets::{PlantSpec, rls_learning};
+/// # use adaptrack::{Algorithm, Controller, Mode};
+/// # let robust: adaptrack::controller_config_type!(f64, 2, 1, 3, 0) =
+/// #     PlantSpec::unit(0).robust(Mode::TrackerAndOptimizer, Algorithm::Modified);
+/// # let config = robust.with_learning(robust.tracker.learning, rls_learning(0.99, 1.0, 0.9, 0.1));
+/// let c = Controller::<f64, 2, 1, 3, 3, 0, 3, 4>::try_new(config);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub struct Rls<const W: usize>;
+
+impl sealed::Sealed for Gradient {}
+impl<const W: usize> sealed::Sealed for Rls<W> {}
+impl<T> sealed::Sealed for GradientSettings<T> {}
+impl<T> sealed::Sealed for RlsSettings<T> {}
+
+impl CriticUpdate for Gradient {
+    type Settings<T: Scalar> = GradientSettings<T>;
+    type State<T: Scalar> = ();
+    const STATE_SCALARS: usize = 0;
+
+    fn start<T: Scalar>(_settings: &GradientSettings<T>) {}
+
+    #[inline]
+    fn step<T: Scalar, const D: usize>(
+        critic: &QuadraticCritic<T, D>,
+        settings: &GradientSettings<T>,
+        _state: &(),
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> UpdateStep<T, D, ()> {
+        UpdateStep { critic: critic.step(settings, rate_scale, z, z_next, cost), state: (), reset: false }
+    }
+
+    #[inline]
+    fn commit_if<T: Scalar>(_commit: bool, _state: &mut (), _candidate: &()) {}
+
+    fn scalars<T: Scalar>(_state: &()) -> &[T] {
+        &[]
+    }
+
+    fn from_scalars<T: Scalar>(_next: impl FnMut() -> T) {}
+}
+
+impl<const W: usize> CriticUpdate for Rls<W> {
+    type Settings<T: Scalar> = RlsSettings<T>;
+    type State<T: Scalar> = SMatrix<T, W, W>;
+    const STATE_SCALARS: usize = W * W;
+
+    fn start<T: Scalar>(settings: &RlsSettings<T>) -> SMatrix<T, W, W> {
+        SMatrix::identity() * settings.initial_covariance
+    }
+
+    #[inline]
+    fn step<T: Scalar, const D: usize>(
+        critic: &QuadraticCritic<T, D>,
+        settings: &RlsSettings<T>,
+        covariance: &SMatrix<T, W, W>,
+        rate_scale: T,
+        z: &SVector<T, D>,
+        z_next: &SVector<T, D>,
+        cost: T,
+    ) -> UpdateStep<T, D, SMatrix<T, W, W>> {
+        critic.rls_step(settings, rate_scale, covariance, z, z_next, cost)
+    }
+
+    #[inline]
+    fn commit_if<T: Scalar>(commit: bool, state: &mut SMatrix<T, W, W>, candidate: &SMatrix<T, W, W>) {
+        commit_if_opaque(commit, state, candidate);
+    }
+
+    fn scalars<T: Scalar>(state: &SMatrix<T, W, W>) -> &[T] {
+        state.as_slice()
+    }
+
+    fn from_scalars<T: Scalar>(mut next: impl FnMut() -> T) -> SMatrix<T, W, W> {
+        let mut covariance = SMatrix::<T, W, W>::zeros();
+        for v in covariance.iter_mut() {
+            *v = next();
+        }
+        covariance
+    }
+}
+
+/// The result of one step of a [`CriticUpdate`], not yet committed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateStep<T, const D: usize, S> {
     /// The updated critic matrix and the TD error (before the update).
     pub critic: CriticStep<T, D>,
-    /// The updated covariance.
-    pub covariance: SMatrix<T, W, W>,
-    /// The covariance was reset to `P_0`.
-    pub covariance_reset: bool,
+    /// The update's new state (the covariance of [`Rls`]).
+    pub state: S,
+    /// The covariance was reset to `P_0` (never for [`Gradient`]).
+    pub reset: bool,
 }
 
 /// The result of one critic step, not yet committed: the caller checks it before keeping it.
@@ -186,8 +380,7 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
         half::<T>() * z.dot(&(self.matrix * z))
     }
 
-    /// One temporal-difference step of Algorithm 1 or 2 (use [`Self::rls_step`] for recursive
-    /// least squares; given that algorithm, this falls back to Algorithm 2's gradient step) from the
+    /// One temporal-difference step of Algorithm 1 or 2 (the [`Gradient`] update) from the
     /// transition `z -> z_next` with stage cost `cost`, the learning rate scaled by `rate_scale`
     /// (1 in the nominal case).
     ///
@@ -195,7 +388,7 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
     /// they were. Returns the candidate matrix and the TD error; nothing is committed.
     pub fn step(
         &self,
-        settings: &CriticSettings<T>,
+        settings: &GradientSettings<T>,
         rate_scale: T,
         z: &SVector<T, D>,
         z_next: &SVector<T, D>,
@@ -203,10 +396,10 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
     ) -> CriticStep<T, D> {
         match (settings.algorithm, settings.regressor) {
             (Algorithm::Direct, _) => self.step_direct(settings, rate_scale, z, z_next, cost),
-            (_, Regressor::DifferenceOfBases) => {
+            (Algorithm::Modified, Regressor::DifferenceOfBases) => {
                 self.step_difference_of_bases(settings, rate_scale, z, z_next, cost)
             }
-            (_, Regressor::BasisOfDifference) => {
+            (Algorithm::Modified, Regressor::BasisOfDifference) => {
                 self.step_basis_of_difference(settings, rate_scale, z, z_next, cost)
             }
         }
@@ -246,7 +439,7 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
     /// Algorithm 1: `H <- H - eta delta z z^T`, target from the current H.
     fn step_direct(
         &self,
-        settings: &CriticSettings<T>,
+        settings: &GradientSettings<T>,
         rate_scale: T,
         z: &SVector<T, D>,
         z_next: &SVector<T, D>,
@@ -264,7 +457,7 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
     /// (TD error and `|phi|^2`, then the update) with no temporary matrix.
     fn step_difference_of_bases(
         &self,
-        settings: &CriticSettings<T>,
+        settings: &GradientSettings<T>,
         rate_scale: T,
         z: &SVector<T, D>,
         z_next: &SVector<T, D>,
@@ -295,7 +488,7 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
     /// Algorithm 2 with the paper's literal regressor `basis(z - sqrt(gamma) z')`.
     fn step_basis_of_difference(
         &self,
-        settings: &CriticSettings<T>,
+        settings: &GradientSettings<T>,
         rate_scale: T,
         z: &SVector<T, D>,
         z_next: &SVector<T, D>,
@@ -316,42 +509,39 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
 
     /// One recursive-least-squares step (see the [module docs](self)) with covariance `p` over the
     /// W weights. `rate_scale` in [0, 1] blends between no update (0) and the full one (1); larger
-    /// values count as 1. W must be D (D + 1) / 2 (the configuration checks it); nothing is
-    /// committed.
+    /// values count as 1. W must be D (D + 1) / 2 (checked at compile time); nothing is committed.
     pub fn rls_step<const W: usize>(
         &self,
-        settings: &CriticSettings<T>,
+        settings: &RlsSettings<T>,
         rate_scale: T,
         p: &SMatrix<T, W, W>,
         z: &SVector<T, D>,
         z_next: &SVector<T, D>,
         cost: T,
-    ) -> RlsStep<T, D, W> {
+    ) -> UpdateStep<T, D, SMatrix<T, W, W>> {
         let half = half::<T>();
-        let rls = &settings.rls;
-        let phi = basis_unchecked::<T, D, W>(z) - basis_unchecked::<T, D, W>(z_next) * settings.discount;
-        let w = weights_unchecked::<T, D, W>(&self.matrix);
+        let phi = quadratic_basis::<T, D, W>(z) - quadratic_basis::<T, D, W>(z_next) * settings.discount;
+        let w = weights::<T, D, W>(&self.matrix);
         let predicted = w.dot(&phi);
         let td_error = half * predicted - cost;
         let p_phi = p * phi;
-        let denominator = rls.forgetting + phi.dot(&p_phi);
+        let denominator = settings.forgetting + phi.dot(&p_phi);
         let safe = denominator > T::zero();
         let gain = p_phi / crate::linalg::pick(safe, denominator, T::one());
         let s = crate::linalg::clamp(rate_scale, T::zero(), T::one());
         let w_next = w + gain * ((cost + cost - predicted) * s);
-        let inflate = T::one() + s * (T::one() / rls.forgetting - T::one());
+        let inflate = T::one() + s * (T::one() / settings.forgetting - T::one());
         let updated = (p - gain * p_phi.transpose() * s) * inflate;
         let symmetric = (updated + updated.transpose()) * half;
         let trace = symmetric.trace();
-        let in_bounds = (trace > T::zero()) & (trace <= rls.max_covariance_trace);
+        let in_bounds = (trace > T::zero()) & (trace <= settings.max_covariance_trace);
         let reset = !in_bounds | !safe;
-        let p0 = SMatrix::<T, W, W>::identity() * rls.initial_covariance;
         let mut covariance = symmetric;
-        crate::linalg::commit_if_opaque(reset, &mut covariance, &p0);
-        RlsStep {
-            critic: CriticStep { matrix: from_weights_unchecked::<T, D, W>(&w_next), td_error },
-            covariance,
-            covariance_reset: reset,
+        reset_to_identity_if_opaque(reset, &mut covariance, settings.initial_covariance);
+        UpdateStep {
+            critic: CriticStep { matrix: from_weights::<T, D, W>(&w_next), td_error },
+            state: covariance,
+            reset,
         }
     }
 
@@ -404,8 +594,17 @@ impl<T: Scalar, const D: usize> QuadraticCritic<T, D> {
 /// assert_eq!(w.dot(&phi), (z.transpose() * h * z)[(0, 0)]);
 /// ```
 pub fn quadratic_basis<T: Scalar, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
-    const { assert!(W == D * (D + 1) / 2, "quadratic_basis: W must be D (D + 1) / 2") };
-    basis_unchecked(z)
+    assert_weight_count::<D, W>();
+    let outer = z * z.transpose();
+    let mut phi = SVector::<T, W>::zeros();
+    let mut entries = phi.iter_mut();
+    for_each_upper::<D>(|i, j| {
+        if let Some(slot) = entries.next() {
+            let v = at(&outer, i, j);
+            *slot = if i == j { v } else { v + v };
+        }
+    });
+    phi
 }
 
 /// Visits the index pairs `(i, j)`, `i <= j`, of a D x D symmetric matrix's upper triangle in
@@ -426,28 +625,15 @@ pub fn for_each_upper<const D: usize>(mut visit: impl FnMut(usize, usize)) {
     }
 }
 
-/// [`quadratic_basis`] without the compile-time size check (entries beyond W are dropped, missing
-/// ones are zero): the RLS path is compiled for every controller, also those without RLS storage.
-fn basis_unchecked<T: Scalar, const D: usize, const W: usize>(z: &SVector<T, D>) -> SVector<T, W> {
-    let outer = z * z.transpose();
-    let mut phi = SVector::<T, W>::zeros();
-    let mut entries = phi.iter_mut();
-    for_each_upper::<D>(|i, j| {
-        if let Some(slot) = entries.next() {
-            let v = at(&outer, i, j);
-            *slot = if i == j { v } else { v + v };
-        }
-    });
-    phi
+/// The compile-time check that W = D (D + 1) / 2 counts the upper triangle of a D x D matrix.
+#[inline(always)]
+fn assert_weight_count<const D: usize, const W: usize>() {
+    const { assert!(W == D * (D + 1) / 2, "the weight count W must be D (D + 1) / 2") };
 }
 
 /// The weight vector of a symmetric matrix: its upper triangle, row-major (length D (D + 1) / 2).
 pub fn weights<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
-    const { assert!(W == D * (D + 1) / 2, "weights: W must be D (D + 1) / 2") };
-    weights_unchecked(h)
-}
-
-fn weights_unchecked<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D, D>) -> SVector<T, W> {
+    assert_weight_count::<D, W>();
     let mut w = SVector::<T, W>::zeros();
     let mut entries = w.iter_mut();
     for_each_upper::<D>(|i, j| {
@@ -460,11 +646,7 @@ fn weights_unchecked<T: Scalar, const D: usize, const W: usize>(h: &SMatrix<T, D
 
 /// The symmetric matrix whose row-major upper triangle is `w` (the inverse of [`weights`]).
 pub fn from_weights<T: Scalar, const D: usize, const W: usize>(w: &SVector<T, W>) -> SMatrix<T, D, D> {
-    const { assert!(W == D * (D + 1) / 2, "from_weights: W must be D (D + 1) / 2") };
-    from_weights_unchecked(w)
-}
-
-fn from_weights_unchecked<T: Scalar, const D: usize, const W: usize>(w: &SVector<T, W>) -> SMatrix<T, D, D> {
+    assert_weight_count::<D, W>();
     let mut h = SMatrix::<T, D, D>::zeros();
     let mut entries = w.iter();
     for_each_upper::<D>(|i, j| {
@@ -498,15 +680,8 @@ mod tests {
     use proptest::prelude::*;
     use proptest::test_runner::RngSeed;
 
-    fn settings(algorithm: Algorithm, regressor: Regressor, normalized: bool) -> CriticSettings<f64> {
-        CriticSettings {
-            algorithm,
-            regressor,
-            rate: 0.1,
-            normalized,
-            discount: 1.0,
-            rls: RlsSettings::unused(),
-        }
+    fn settings(algorithm: Algorithm, regressor: Regressor, normalized: bool) -> GradientSettings<f64> {
+        GradientSettings { algorithm, regressor, rate: 0.1, normalized, discount: 1.0 }
     }
 
     #[test]
@@ -615,8 +790,12 @@ mod tests {
         // D = 2 (W = 3), P = diag(2, 1, 0.5), H = [[2, 0.5], [0.5, 1]], z = [1, 2], z' = [0.5, 1],
         // gamma = 1, lambda = 0.9, cost 1: phi = [0.75, 3, 3] (as in the Algorithm 2 test).
         let critic = QuadraticCritic::new(Matrix2::new(2.0, 0.5, 0.5, 1.0));
-        let mut s = settings(Algorithm::RecursiveLeastSquares, Regressor::DifferenceOfBases, false);
-        s.rls = RlsSettings { forgetting: 0.9, initial_covariance: 1.0, max_covariance_trace: 1e6 };
+        let mut s = RlsSettings {
+            discount: 1.0,
+            forgetting: 0.9,
+            initial_covariance: 1.0,
+            max_covariance_trace: 1e6,
+        };
         let p = SMatrix::<f64, 3, 3>::from_diagonal(&nalgebra::Vector3::new(2.0, 1.0, 0.5));
         let step = critic.rls_step(&s, 1.0, &p, &Vector2::new(1.0, 2.0), &Vector2::new(0.5, 1.0), 1.0);
         // By hand with arrays: w = [2, 0.5, 1], w.phi = 6, e = 2 * 1 - 6 = -4;
@@ -637,15 +816,15 @@ mod tests {
             for (j, pj) in pphi.iter().enumerate() {
                 let pij = if i == j { [2.0, 1.0, 0.5][i] } else { 0.0 };
                 let want = (pij - ki * pj) / 0.9;
-                assert!((step.covariance[(i, j)] - want).abs() < 1e-14, "P[{i}][{j}]");
+                assert!((step.state[(i, j)] - want).abs() < 1e-14, "P[{i}][{j}]");
             }
         }
-        assert!(!step.covariance_reset);
+        assert!(!step.reset);
         // A covariance beyond its bound is reset to p0 I.
-        s.rls.max_covariance_trace = 1.0;
+        s.max_covariance_trace = 1.0;
         let reset = critic.rls_step(&s, 1.0, &p, &Vector2::new(1.0, 2.0), &Vector2::new(0.5, 1.0), 1.0);
-        assert!(reset.covariance_reset);
-        assert_eq!(reset.covariance, SMatrix::<f64, 3, 3>::identity());
+        assert!(reset.reset);
+        assert_eq!(reset.state, SMatrix::<f64, 3, 3>::identity());
     }
 
     proptest! {

@@ -17,10 +17,8 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::actor::LinearActor;
-use crate::critic::{Algorithm, CriticSettings, QuadraticCritic};
-use crate::linalg::{
-    all_finite, all_within, any_nar, commit_if, commit_if_opaque, pick, stack, upper_within,
-};
+use crate::critic::{CriticUpdate, Gradient, GradientSettings, QuadraticCritic};
+use crate::linalg::{all_within, any_nar, commit_if, pick, stack, upper_within};
 use crate::status::Status;
 
 /// How the actor moves toward the critic's greedy gain G.
@@ -36,16 +34,25 @@ pub enum ActorStep {
     TowardGreedy,
 }
 
-/// How one loop learns: its critic update, its actor rate and the guards on both.
+/// How one loop learns: its critic update's settings (C: [`GradientSettings`] for Algorithms 1
+/// and 2, [`crate::critic::RlsSettings`] for recursive least squares), its actor rate and the
+/// guards on both.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: crate::config_serde::ConfigScalar, C: serde::Serialize",
+            deserialize = "T: crate::config_serde::ConfigScalar, C: serde::de::DeserializeOwned"
+        )
+    )
 )]
-pub struct LearningSettings<T> {
-    /// The critic update (algorithm, regressor, rate, normalisation, discount).
-    pub critic: CriticSettings<T>,
+pub struct LearningSettings<T, C = GradientSettings<T>> {
+    /// The critic update's settings (for the gradient updates: algorithm, regressor, rate,
+    /// normalisation, discount).
+    pub critic: C,
     /// The actor learning rate `alpha_a` / `eta_a`, in (0, 1).
     pub actor_rate: T,
     /// The form of the actor step.
@@ -80,39 +87,42 @@ pub struct LearnOutcome<T> {
     pub status: Status,
 }
 
-/// A quadratic critic of dimension D over `[s; a]` and a linear actor `a = K s` (M x S), with the
-/// state–action vector and cost of the previous tick, and (for recursive least squares) the
-/// covariance over the critic's W = D (D + 1) / 2 weights (W = 1, unused, otherwise).
+/// A quadratic critic of dimension D over `[s; a]` that learns by the update U, and a linear
+/// actor `a = K s` (M x S), with the state–action vector and cost of the previous tick and the
+/// update's state (for recursive least squares, the covariance over the critic's weights).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ActorCritic<T, const S: usize, const M: usize, const D: usize, const W: usize = 1> {
+pub struct ActorCritic<T: Scalar, const S: usize, const M: usize, const D: usize, U: CriticUpdate = Gradient>
+{
     critic: QuadraticCritic<T, D>,
     actor: LinearActor<T, M, S>,
-    covariance: SMatrix<T, W, W>,
+    update: U::State<T>,
     last_z: SVector<T, D>,
     last_cost: T,
 }
 
-impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> ActorCritic<T, S, M, D, W> {
-    /// A pair with the given initial critic matrix, actor gain and RLS covariance `p0 I`.
-    pub fn new(critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>, p0: T) -> Self {
+impl<T: Scalar, const S: usize, const M: usize, const D: usize, U: CriticUpdate> ActorCritic<T, S, M, D, U> {
+    /// A pair with the given initial critic matrix and actor gain, its update as `settings` start it
+    /// (for recursive least squares, the covariance `p0 I`).
+    pub fn new(critic: SMatrix<T, D, D>, gain: SMatrix<T, M, S>, settings: &U::Settings<T>) -> Self {
         const { assert!(D == S + M, "ActorCritic: D must equal S + M") };
         Self {
             critic: QuadraticCritic::new(critic),
             actor: LinearActor::new(gain),
-            covariance: SMatrix::identity() * p0,
+            update: U::start(settings),
             last_z: SVector::zeros(),
             last_cost: T::zero(),
         }
     }
 
-    /// The recursive-least-squares covariance P (W x W; unused unless the critic is RLS).
-    pub fn covariance(&self) -> &SMatrix<T, W, W> {
-        &self.covariance
+    /// The update's state: the recursive-least-squares covariance P (nothing for the gradient
+    /// updates).
+    pub fn update_state(&self) -> &U::State<T> {
+        &self.update
     }
 
-    /// Overwrites the covariance (used by snapshot restore, after its checks).
-    pub(crate) fn set_covariance(&mut self, p: SMatrix<T, W, W>) {
-        self.covariance = p;
+    /// Overwrites the update's state (used by snapshot restore, after its checks).
+    pub(crate) fn set_update_state(&mut self, state: U::State<T>) {
+        self.update = state;
     }
 
     /// The critic.
@@ -154,7 +164,7 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> 
     /// multiply the configured rates (1 nominally).
     pub(crate) fn learn(
         &mut self,
-        settings: &LearningSettings<T>,
+        settings: &LearningSettings<T, U::Settings<T>>,
         flags: LoopFlags,
         s: &SVector<T, S>,
         enabled: bool,
@@ -163,36 +173,28 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> 
     ) -> LearnOutcome<T> {
         let next_action = self.actor.act(s);
         let z_next: SVector<T, D> = stack(s, &next_action);
-        let (step, covariance, covariance_reset) = match settings.critic.algorithm {
-            Algorithm::Direct | Algorithm::Modified => (
-                self.critic.step(&settings.critic, critic_scale, &self.last_z, &z_next, self.last_cost),
-                self.covariance,
-                false,
-            ),
-            Algorithm::RecursiveLeastSquares => {
-                let r = self.critic.rls_step(
-                    &settings.critic,
-                    critic_scale,
-                    &self.covariance,
-                    &self.last_z,
-                    &z_next,
-                    self.last_cost,
-                );
-                (r.critic, r.covariance, r.covariance_reset)
-            }
-        };
+        let update = U::step(
+            &self.critic,
+            &settings.critic,
+            &self.update,
+            critic_scale,
+            &self.last_z,
+            &z_next,
+            self.last_cost,
+        );
+        let step = update.critic;
 
         let candidate = QuadraticCritic::new(step.matrix);
         let guard_holds = candidate.control_block_ok::<S, M>(settings.control_guard);
         // |x| <= limit is false for NaN and, the limit being finite, for infinities.
         let critic_healthy = upper_within(&step.matrix, settings.critic_limit)
-            & all_finite(&covariance)
+            & U::state_finite(&update.state)
             & (guard_holds | !settings.reject_guard_failure);
         let commit_critic = enabled & critic_healthy;
         let mut critic = *self.critic.matrix();
         commit_if(commit_critic, &mut critic, &step.matrix);
         self.critic.set_matrix(critic);
-        commit_if_opaque(commit_critic, &mut self.covariance, &covariance);
+        U::commit_if(commit_critic, &mut self.update, &update.state);
 
         let (target, guard_ok) = self.critic.greedy_gain::<S, M>(settings.control_guard);
         let rate = settings.actor_rate * actor_scale;
@@ -213,12 +215,12 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, const W: usize> 
         status.set_if(flags.critic_rejected, enabled & !critic_healthy);
         status.set_if(flags.guard, enabled & !guard_ok);
         status.set_if(flags.actor_rejected, enabled & guard_ok & !actor_healthy);
-        status.set_if(flags.covariance_reset, commit_critic & covariance_reset);
+        status.set_if(flags.covariance_reset, commit_critic & update.reset);
         // Fixed point: a NaR anywhere in this step's candidates (they were refused above).
         if T::CAN_BE_NAR {
             let nar = step.td_error.is_nar()
                 | any_nar(&step.matrix)
-                | any_nar(&covariance)
+                | U::state_nar(&update.state)
                 | any_nar(&target)
                 | any_nar(&new_gain);
             status.set_if(Status::FIXED_NAR, nar);
@@ -253,13 +255,12 @@ mod tests {
 
     fn settings() -> LearningSettings<f64> {
         LearningSettings {
-            critic: CriticSettings {
+            critic: GradientSettings {
                 algorithm: Algorithm::Direct,
                 regressor: Regressor::DifferenceOfBases,
                 rate: 0.1,
                 normalized: false,
                 discount: 1.0,
-                rls: crate::critic::RlsSettings::unused(),
             },
             actor_rate: 0.5,
             actor_step: ActorStep::Gradient,
@@ -276,8 +277,11 @@ mod tests {
         // z' = [2, 0]: V(z) = 1/2 (1 + 1 + 1) = 1.5, V(z') = 2, target = 2.5, delta = -1.
         // H' = H + 0.1 [[1, 1], [1, 1]] = [[1.1, 0.6], [0.6, 1.1]]; G = -0.6 / 1.1.
         // K' = 0 - 0.5 (0 - G) 2 * 2 = 2 G.
-        let mut pair =
-            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.5, 0.5, 1.0), RowVector1::new(0.0), 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(
+            Matrix2::new(1.0, 0.5, 0.5, 1.0),
+            RowVector1::new(0.0),
+            &settings().critic,
+        );
         pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
         assert!((out.td_error + 1.0).abs() < 1e-15);
@@ -290,8 +294,11 @@ mod tests {
     #[test]
     fn toward_greedy_actor_step_by_hand() {
         // Same transition as above: G = -0.6 / 1.1; K' = 0 + 0.5 (G - 0) = G / 2.
-        let mut pair =
-            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.5, 0.5, 1.0), RowVector1::new(0.0), 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(
+            Matrix2::new(1.0, 0.5, 0.5, 1.0),
+            RowVector1::new(0.0),
+            &settings().critic,
+        );
         pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
         let mut s = settings();
         s.actor_step = ActorStep::TowardGreedy;
@@ -302,8 +309,11 @@ mod tests {
     #[test]
     fn guard_skips_the_actor_step() {
         // H_cc = 1e-9 <= guard: the critic still moves (no rejection), the actor does not.
-        let mut pair =
-            ActorCritic::<f64, 1, 1, 2>::new(Matrix2::new(1.0, 0.0, 0.0, 1e-9), RowVector1::new(0.25), 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(
+            Matrix2::new(1.0, 0.0, 0.0, 1e-9),
+            RowVector1::new(0.25),
+            &settings().critic,
+        );
         pair.remember(&Vector1::new(0.0), &Vector1::new(0.0), 0.0);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(1.0), true, 1.0, 1.0);
         assert!(out.status.contains(Status::TRACKER_GUARD));
@@ -313,7 +323,7 @@ mod tests {
     #[test]
     fn disabled_learning_commits_nothing() {
         let h = Matrix2::new(1.0, 0.5, 0.5, 1.0);
-        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1), 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1), &settings().critic);
         pair.remember(&Vector1::new(1.0), &Vector1::new(1.0), 0.5);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), false, 1.0, 1.0);
         assert_eq!(out.td_error, 0.0);
@@ -324,7 +334,7 @@ mod tests {
     #[test]
     fn non_finite_update_is_rejected_and_weights_kept() {
         let h = Matrix2::new(1.0, 0.5, 0.5, 1.0);
-        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1), 1.0);
+        let mut pair = ActorCritic::<f64, 1, 1, 2>::new(h, RowVector1::new(0.1), &settings().critic);
         pair.remember(&Vector1::new(1e200), &Vector1::new(1e200), 0.5);
         let out = pair.learn(&settings(), FLAGS, &Vector1::new(2.0), true, 1.0, 1.0);
         assert!(out.status.contains(Status::TRACKER_CRITIC_REJECTED));

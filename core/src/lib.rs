@@ -73,7 +73,7 @@ mod test_plant;
 
 pub use config::{ConfigError, ControllerConfig, Mode};
 pub use controller::{Controller, RateScale, TickReport};
-pub use critic::{Algorithm, Regressor};
+pub use critic::{Algorithm, CriticUpdate, Gradient, GradientSettings, Regressor, Rls, RlsSettings};
 pub use learner::{ActorStep, LearningSettings};
 pub use scalar::Scalar;
 pub use snapshot::{SnapshotError, SnapshotScalar};

@@ -72,10 +72,8 @@ pub(crate) fn commit_if<T: Scalar, const R: usize, const C: usize>(
     }
 }
 
-/// Size up to which [`commit_if_opaque`] uses the plain select of [`commit_if`].
-const SMALL_COMMIT: usize = 16;
-
-/// [`commit_if`] for the RLS covariances (the learner's commit and `rls_step`'s reset). There
+/// [`commit_if`] for the RLS covariances (the learner's commit; `rls_step`'s reset is
+/// [`reset_to_identity_if_opaque`]). There
 /// LLVM unswitches the loop on the loop-invariant condition into a branch around the copy, however
 /// the select is written (`core::hint::select_unpredictable` compiles to the same): measured on
 /// the Cortex-M4F, a tick that kept its weights ran 381 instructions fewer than one that committed
@@ -83,26 +81,35 @@ const SMALL_COMMIT: usize = 16;
 /// 21 x 21 ones (rls-ota, 30 764 at most), whose ticks spread by 12 and 13 % in all. Here the
 /// table index goes through `core::hint::black_box` once, so the optimiser can neither branch on
 /// it nor fold the table into a select: every entry costs the same six instructions either way.
-///
-/// Matrices of at most [`SMALL_COMMIT`] (16) entries, such as the 1 x 1 placeholders of the loops
-/// without RLS, use [`commit_if`].
 #[inline]
 pub(crate) fn commit_if_opaque<T: Scalar, const R: usize, const C: usize>(
     cond: bool,
     dst: &mut SMatrix<T, R, C>,
     src: &SMatrix<T, R, C>,
 ) {
-    if const { R * C <= SMALL_COMMIT } {
-        // A compile-time choice: the 1 x 1 placeholders of the loops without RLS, and any
-        // covariance of at most 16 entries.
-        commit_if(cond, dst, src);
-        return;
-    }
     // The index is 0 or 1, but the optimiser cannot tell (nor that it came from a bool).
     let index = core::hint::black_box(usize::from(cond)) & 1;
     for (d, s) in dst.as_mut_slice().iter_mut().zip(entries(src)) {
         let choices = [*d, *s];
         *d = choices.get(index).copied().unwrap_or(*d);
+    }
+}
+
+/// [`commit_if_opaque`] from `value I` (the RLS covariance's reset to `P_0 = p0 I`), without
+/// building that matrix: the same selection, entry by entry, with `value` on the diagonal and zero
+/// off it.
+#[inline]
+pub(crate) fn reset_to_identity_if_opaque<T: Scalar, const W: usize>(
+    cond: bool,
+    dst: &mut SMatrix<T, W, W>,
+    value: T,
+) {
+    let index = core::hint::black_box(usize::from(cond)) & 1;
+    for (j, column) in dst.as_mut_slice().chunks_exact_mut(W.max(1)).enumerate() {
+        for (i, d) in column.iter_mut().enumerate() {
+            let choices = [*d, pick(i == j, value, T::zero())];
+            *d = choices.get(index).copied().unwrap_or(*d);
+        }
     }
 }
 

@@ -9,6 +9,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::cast_matrix;
+use crate::critic::{CriticUpdate, Gradient, GradientSettings, UpdateSettings};
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::c;
 use crate::probing::{Probe, ProbingConfig};
@@ -31,14 +32,20 @@ pub enum CriticAction {
     AppliedCommand,
 }
 
-/// Configuration of the optimizer loop.
+/// Configuration of the optimizer loop (C: its critic update's settings).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: crate::config_serde::ConfigScalar, C: serde::Serialize",
+            deserialize = "T: crate::config_serde::ConfigScalar, C: serde::de::DeserializeOwned"
+        )
+    )
 )]
-pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize> {
+pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize, C = GradientSettings<T>> {
     /// The state weight Q (N x N, symmetric positive definite).
     #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub state_weight: SMatrix<T, N, N>,
@@ -46,7 +53,7 @@ pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize> {
     #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub control_weight: SMatrix<T, M, M>,
     /// How the critic and actor learn.
-    pub learning: LearningSettings<T>,
+    pub learning: LearningSettings<T, C>,
     /// The action the critic sees (the optimizer's own command or the whole applied command).
     pub critic_action: CriticAction,
     /// The initial critic matrix `Upsilon_c^0` (D x D, symmetric positive definite).
@@ -59,33 +66,28 @@ pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize> {
     pub probing: Option<ProbingConfig<T>>,
 }
 
-/// The optimizer loop's learned and remembered state (WX: the critic's weight count when it
-/// learns by recursive least squares, else 1).
+/// The optimizer loop's learned and remembered state (U: how its critic learns).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Optimizer<T, const N: usize, const M: usize, const D: usize, const WX: usize = 1> {
-    pub(crate) pair: ActorCritic<T, N, M, D, WX>,
+pub struct Optimizer<T: Scalar, const N: usize, const M: usize, const D: usize, U: CriticUpdate = Gradient> {
+    pub(crate) pair: ActorCritic<T, N, M, D, U>,
     pub(crate) probe: Probe<T>,
 }
 
-impl<T: Scalar, const N: usize, const M: usize, const D: usize, const WX: usize> Optimizer<T, N, M, D, WX> {
+impl<T: Scalar, const N: usize, const M: usize, const D: usize, U: CriticUpdate> Optimizer<T, N, M, D, U> {
     /// An optimizer at its initial weights.
-    pub fn new(config: &OptimizerConfig<T, N, M, D>) -> Self {
+    pub fn new(config: &OptimizerConfig<T, N, M, D, U::Settings<T>>) -> Self {
         const {
             assert!(N >= 1 && M >= 1, "Optimizer: at least one state and one control");
             assert!(D == N + M, "Optimizer: D must equal N + M");
         };
         Self {
-            pair: ActorCritic::new(
-                config.initial_critic,
-                config.initial_gain,
-                config.learning.critic.rls.initial_covariance,
-            ),
+            pair: ActorCritic::new(config.initial_critic, config.initial_gain, &config.learning.critic),
             probe: Probe::new(&config.probing),
         }
     }
 
     /// The actor–critic pair (`Upsilon_a`, `Upsilon_c`).
-    pub fn actor_critic(&self) -> &ActorCritic<T, N, M, D, WX> {
+    pub fn actor_critic(&self) -> &ActorCritic<T, N, M, D, U> {
         &self.pair
     }
 
@@ -101,7 +103,9 @@ impl<T: Scalar, const N: usize, const M: usize, const D: usize, const WX: usize>
     }
 }
 
-impl<T: Scalar, const N: usize, const M: usize, const D: usize> OptimizerConfig<T, N, M, D> {
+impl<T: Scalar, const N: usize, const M: usize, const D: usize, C: UpdateSettings<T>>
+    OptimizerConfig<T, N, M, D, C>
+{
     /// The stage cost `O(X_k, U_k) = 1/2 (X_k^T Q X_k + U_k^T R U_k)`.
     pub fn stage_cost(&self, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
         let half: T = c(0.5);
@@ -109,7 +113,7 @@ impl<T: Scalar, const N: usize, const M: usize, const D: usize> OptimizerConfig<
     }
 
     /// The same configuration in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> OptimizerConfig<U, N, M, D> {
+    pub fn cast<U: Scalar>(&self) -> OptimizerConfig<U, N, M, D, C::Cast<U>> {
         OptimizerConfig {
             state_weight: cast_matrix(&self.state_weight),
             control_weight: cast_matrix(&self.control_weight),

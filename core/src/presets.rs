@@ -34,7 +34,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::{ControllerConfig, Mode};
-use crate::critic::{Algorithm, CriticSettings, Regressor, RlsSettings};
+use crate::critic::{Algorithm, GradientSettings, Regressor, RlsSettings};
 use crate::learner::{ActorStep, LearningSettings};
 use crate::linalg::c;
 use crate::optimizer::{CriticAction, OptimizerConfig};
@@ -138,19 +138,30 @@ impl<T: Scalar, const N: usize, const M: usize, const NE: usize> PlantSpec<T, N,
 /// Learning settings of the `paper()` preset: rate 1e-4 for critic and actor, not normalised,
 /// the literal Algorithm 2 regressor, guard 1e-8.
 pub fn paper_learning<T: Scalar>(algorithm: Algorithm) -> LearningSettings<T> {
+    let critic = GradientSettings {
+        algorithm,
+        regressor: Regressor::BasisOfDifference,
+        rate: c(1e-4),
+        normalized: false,
+        discount: T::one(),
+    };
+    guarded(critic, c(1e-4), ActorStep::Gradient, false)
+}
+
+/// Learning settings with the presets' guards (control entry 1e-8, critic entries up to 1e12,
+/// gain entries up to 1e6) around a critic update's settings and an actor.
+fn guarded<T: Scalar, C>(
+    critic: C,
+    actor_rate: T,
+    actor_step: ActorStep,
+    reject_guard_failure: bool,
+) -> LearningSettings<T, C> {
     LearningSettings {
-        critic: CriticSettings {
-            algorithm,
-            regressor: Regressor::BasisOfDifference,
-            rate: c(1e-4),
-            normalized: false,
-            discount: T::one(),
-            rls: RlsSettings::unused(),
-        },
-        actor_rate: c(1e-4),
-        actor_step: ActorStep::Gradient,
+        critic,
+        actor_rate,
+        actor_step,
         control_guard: c(1e-8),
-        reject_guard_failure: false,
+        reject_guard_failure,
         critic_limit: c(1e12),
         gain_limit: c(1e6),
     }
@@ -160,18 +171,14 @@ pub fn paper_learning<T: Scalar>(algorithm: Algorithm) -> LearningSettings<T> {
 /// difference-of-bases regressor, actor rate 1e-4, guard 1e-8 (also refusing critic updates that
 /// would fail it).
 pub fn robust_learning<T: Scalar>(algorithm: Algorithm) -> LearningSettings<T> {
-    LearningSettings {
-        critic: CriticSettings {
-            algorithm,
-            regressor: Regressor::DifferenceOfBases,
-            rate: c(0.1),
-            normalized: true,
-            discount: T::one(),
-            rls: RlsSettings::unused(),
-        },
-        reject_guard_failure: true,
-        ..paper_learning(algorithm)
-    }
+    let critic = GradientSettings {
+        algorithm,
+        regressor: Regressor::DifferenceOfBases,
+        rate: c(0.1),
+        normalized: true,
+        discount: T::one(),
+    };
+    guarded(critic, c(1e-4), ActorStep::Gradient, true)
 }
 
 /// The tracker critic `[[I + g g^T, -g^T], [-g, 1]]`, symmetric positive definite (its Schur
@@ -193,30 +200,20 @@ pub fn robust_tracker_critic<T: Scalar, const NS: usize, const DE: usize>(
 }
 
 /// Learning settings of one loop of the `rls` preset (docs/DESIGN.md): recursive least squares with forgetting
-/// factor `forgetting`, initial covariance `p0 I`, discount `discount`, and the actor moving
-/// toward the greedy gain with time constant 1/`actor_rate` ticks.
+/// factor `forgetting`, initial covariance `p0 I` (its trace bounded by 1e6 p0), discount
+/// `discount`, and the actor moving toward the greedy gain with time constant 1/`actor_rate`
+/// ticks. A loop with these settings learns by [`crate::critic::Rls`].
 pub fn rls_learning<T: Scalar>(
     forgetting: f64,
     p0: f64,
     discount: f64,
     actor_rate: f64,
-) -> LearningSettings<T> {
-    LearningSettings {
-        critic: CriticSettings {
-            algorithm: Algorithm::RecursiveLeastSquares,
-            regressor: Regressor::DifferenceOfBases,
-            rate: c(0.5),
-            normalized: false,
-            discount: c(discount),
-            rls: RlsSettings {
-                forgetting: c(forgetting),
-                initial_covariance: c(p0),
-                max_covariance_trace: c(p0 * 1e6),
-            },
-        },
-        actor_rate: c(actor_rate),
-        actor_step: ActorStep::TowardGreedy,
-        reject_guard_failure: true,
-        ..paper_learning(Algorithm::RecursiveLeastSquares)
-    }
+) -> LearningSettings<T, RlsSettings<T>> {
+    let critic = RlsSettings {
+        discount: c(discount),
+        forgetting: c(forgetting),
+        initial_covariance: c(p0),
+        max_covariance_trace: c(p0 * 1e6),
+    };
+    guarded(critic, c(actor_rate), ActorStep::TowardGreedy, true)
 }

@@ -55,11 +55,10 @@ use core::fmt;
 use core::marker::PhantomData;
 
 use crate::Scalar;
-use nalgebra::SMatrix;
 
 use crate::config::{ControllerConfig, Mode};
 use crate::controller::{Controller, RunState};
-use crate::critic::{Algorithm, Regressor};
+use crate::critic::{Algorithm, CriticUpdate, GradientSettings, Regressor, RlsSettings, UpdateSettings};
 use crate::learner::{ActorCritic, ActorStep, LearningSettings};
 use crate::optimizer::{CriticAction, Optimizer};
 use crate::probing::ProbingConfig;
@@ -67,7 +66,11 @@ use crate::safety::LimitedLearning;
 use crate::tracker::Tracker;
 
 /// The snapshot format version this crate writes and reads.
-pub const SNAPSHOT_VERSION: u16 = 1;
+///
+/// Version 2: the critic updates are types; a loop that learns by a gradient update stores no
+/// covariance (version 1 stored a 1 x 1 placeholder), and the configuration hash covers the
+/// settings of each loop's update.
+pub const SNAPSHOT_VERSION: u16 = 2;
 
 const MAGIC: [u8; 4] = *b"ADTK";
 /// Magic number and format version, the start of every image (the learner's too).
@@ -232,60 +235,68 @@ pub(crate) fn seal_image(out: &mut [u8]) {
     }
 }
 
-/// What a restore requires of a value of an image.
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum Check<T> {
-    /// Finite.
-    Finite,
-    /// Finite and at most this in magnitude.
-    Within(T),
-    /// From the first to the second, both included (so not NaN).
-    Between(T, T),
-}
+mod visit {
+    //! The walk's visitor and checks, nominally public in this private module: they are reachable
+    //! through [`crate::critic::UpdateSettings`], which walks each update's settings.
+    use super::{Scalar, SnapshotScalar};
+    use nalgebra::SMatrix;
 
-impl<T: Scalar> Check<T> {
-    fn passes(self, v: T) -> bool {
-        match self {
-            Check::Finite => v.is_finite(),
-            Check::Within(limit) => v.is_finite() & (v.abs() <= limit),
-            Check::Between(low, high) => (v >= low) & (v <= high),
+    /// What a restore requires of a value of an image.
+    #[derive(Clone, Copy, Debug)]
+    pub enum Check<T> {
+        /// Finite.
+        Finite,
+        /// Finite and at most this in magnitude.
+        Within(T),
+        /// From the first to the second, both included (so not NaN).
+        Between(T, T),
+    }
+
+    impl<T: Scalar> Check<T> {
+        pub(crate) fn passes(self, v: T) -> bool {
+            match self {
+                Check::Finite => v.is_finite(),
+                Check::Within(limit) => v.is_finite() & (v.abs() <= limit),
+                Check::Between(low, high) => (v >= low) & (v <= high),
+            }
+        }
+    }
+
+    /// One walk over the fields of an image in their order, after the magic number and the version
+    /// (or over a configuration's fields, for its hash): each value goes through the visitor, which
+    /// writes it ([`Writer`]), reads the image's value in its place and checks it ([`Reader`]), or
+    /// hashes it ([`ConfigHasher`]), and gives back the value to keep. A layout is written once, as
+    /// its walk; snapshot, restore and hash cannot disagree on it.
+    pub trait ImageVisitor<T: SnapshotScalar + Scalar> {
+        /// Bytes the image must hold as they are (scalar tag, sizes, configuration hash; in a
+        /// configuration, an enum's or an option's tag): a restore refuses other bytes as written
+        /// under another configuration.
+        fn fixed(&mut self, bytes: &[u8]);
+        /// A byte of flags: a restore refuses bits outside `allowed`.
+        fn flags(&mut self, v: u8, allowed: u8) -> u8;
+        /// A count or a generator's state: a restore refuses 0 where `nonzero`.
+        fn word(&mut self, v: u32, nonzero: bool) -> u32;
+        /// A scalar: a restore refuses one that fails `check`.
+        fn scalar(&mut self, v: T, check: Check<T>) -> T;
+        /// A matrix, entry by entry, column by column.
+        fn matrix<const R: usize, const C: usize>(
+            &mut self,
+            m: &SMatrix<T, R, C>,
+            check: Check<T>,
+        ) -> SMatrix<T, R, C> {
+            m.map(|x| self.scalar(x, check))
+        }
+        /// A finite scalar.
+        fn value(&mut self, v: T) -> T {
+            self.scalar(v, Check::Finite)
+        }
+        /// A matrix of finite entries.
+        fn values<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>) -> SMatrix<T, R, C> {
+            self.matrix(m, Check::Finite)
         }
     }
 }
-
-/// One walk over the fields of an image in their order, after the magic number and the version
-/// (or over a configuration's fields, for its hash): each value goes through the visitor, which
-/// writes it ([`Writer`]), reads the image's value in its place and checks it ([`Reader`]), or
-/// hashes it ([`ConfigHasher`]), and gives back the value to keep. A layout is written once, as
-/// its walk; snapshot, restore and hash cannot disagree on it.
-pub(crate) trait ImageVisitor<T: SnapshotScalar + Scalar> {
-    /// Bytes the image must hold as they are (scalar tag, sizes, configuration hash; in a
-    /// configuration, an enum's or an option's tag): a restore refuses other bytes as written
-    /// under another configuration.
-    fn fixed(&mut self, bytes: &[u8]);
-    /// A byte of flags: a restore refuses bits outside `allowed`.
-    fn flags(&mut self, v: u8, allowed: u8) -> u8;
-    /// A count or a generator's state: a restore refuses 0 where `nonzero`.
-    fn word(&mut self, v: u32, nonzero: bool) -> u32;
-    /// A scalar: a restore refuses one that fails `check`.
-    fn scalar(&mut self, v: T, check: Check<T>) -> T;
-    /// A matrix, entry by entry, column by column.
-    fn matrix<const R: usize, const C: usize>(
-        &mut self,
-        m: &SMatrix<T, R, C>,
-        check: Check<T>,
-    ) -> SMatrix<T, R, C> {
-        m.map(|x| self.scalar(x, check))
-    }
-    /// A finite scalar.
-    fn value(&mut self, v: T) -> T {
-        self.scalar(v, Check::Finite)
-    }
-    /// A matrix of finite entries.
-    fn values<const R: usize, const C: usize>(&mut self, m: &SMatrix<T, R, C>) -> SMatrix<T, R, C> {
-        self.matrix(m, Check::Finite)
-    }
-}
+pub(crate) use visit::{Check, ImageVisitor};
 
 /// Writes each value walked as its image holds it, to a [`ByteSink`].
 pub(crate) struct Writer<S, T> {
@@ -451,18 +462,34 @@ impl<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-    const WX: usize,
-    const WE: usize,
-> Controller<T, N, M, D, NE, NC, NS, DE, WX, WE>
+    UX: CriticUpdate,
+    UE: CriticUpdate,
+> Controller<T, N, M, D, NE, NC, NS, DE, UX, UE>
 {
-    /// Number of scalars in a snapshot: tracker critic, gain, covariance, errors, past commands,
-    /// last z and cost, probing amplitude; state critic, gain, covariance, last z and cost, probing
+    /// Number of scalars in a snapshot: tracker critic, gain, update state (the covariance of
+    /// recursive least squares, nothing for the gradient updates), errors, past commands, last z
+    /// and cost, probing amplitude; state critic, gain, update state, last z and cost, probing
     /// amplitude; last command, held command parts, last good measurement and reference.
-    pub const SNAPSHOT_SCALARS: usize =
-        DE * DE + NS + WE * WE + NE + NC + DE + 2 + D * D + M * N + WX * WX + D + 2 + M + M + 1 + N + 1;
+    pub const SNAPSHOT_SCALARS: usize = DE * DE
+        + NS
+        + UE::STATE_SCALARS
+        + NE
+        + NC
+        + DE
+        + 2
+        + D * D
+        + M * N
+        + UX::STATE_SCALARS
+        + D
+        + 2
+        + M
+        + M
+        + 1
+        + N
+        + 1;
 
     /// Length of a snapshot in bytes: a 36-byte header, the scalars and a 4-byte CRC (for 5
-    /// states, 1 command, 3 errors in f32: 36 + 88 * 4 + 4 = 392 bytes).
+    /// states, 1 command, 3 errors in f32: 36 + 86 * 4 + 4 = 384 bytes).
     pub const SNAPSHOT_LEN: usize = HEADER_LEN + Self::SNAPSHOT_SCALARS * T::BYTES + CRC_LEN;
 
     /// The FNV-1a hash of the configuration (sizes, scalar type and every field) that a snapshot
@@ -479,7 +506,7 @@ impl<
     fn walk_image(
         &self,
         v: &mut impl ImageVisitor<T>,
-    ) -> (Tracker<T, NE, NC, NS, DE, WE>, Optimizer<T, N, M, D, WX>, RunState<T, N, M>) {
+    ) -> (Tracker<T, NE, NC, NS, DE, UE>, Optimizer<T, N, M, D, UX>, RunState<T, N, M>) {
         let (mut tracker, mut optimizer, mut run) = (self.tracker, self.optimizer, self.run);
         v.fixed(&[T::TAG]);
         v.fixed(&sizes::<N, M, NE, NC>());
@@ -491,13 +518,13 @@ impl<
             probe.rng = v.word(probe.rng, true);
             probe.ticks = v.word(probe.ticks, false);
         }
-        walk_weights(&mut tracker.pair, &self.config.tracker.learning, v);
+        tracker.pair.walk_weights(&self.config.tracker.learning, v);
         tracker.set_errors(v.values(tracker.errors()));
         tracker.set_past_commands(v.values(tracker.past_commands()));
-        walk_memory(&mut tracker.pair, v);
+        tracker.pair.walk_memory(v);
         tracker.probe.amplitude = v.value(tracker.probe.amplitude);
-        walk_weights(&mut optimizer.pair, &self.config.optimizer.learning, v);
-        walk_memory(&mut optimizer.pair, v);
+        optimizer.pair.walk_weights(&self.config.optimizer.learning, v);
+        optimizer.pair.walk_memory(v);
         optimizer.probe.amplitude = v.value(optimizer.probe.amplitude);
         run.last_command = v.values(&run.last_command);
         run.held_optimizer_command = v.values(&run.held_optimizer_command);
@@ -527,32 +554,31 @@ impl<
     }
 }
 
-/// A loop's critic (within its limit), actor gain (within its limit) and covariance.
-fn walk_weights<
-    T: Scalar + SnapshotScalar,
-    const S: usize,
-    const M: usize,
-    const D: usize,
-    const W: usize,
->(
-    pair: &mut ActorCritic<T, S, M, D, W>,
-    learning: &LearningSettings<T>,
-    v: &mut impl ImageVisitor<T>,
-) {
-    let critic = v.matrix(pair.critic().matrix(), Check::Within(learning.critic_limit));
-    let gain = v.matrix(pair.actor().gain(), Check::Within(learning.gain_limit));
-    pair.set_weights(critic, gain);
-    pair.set_covariance(v.values(pair.covariance()));
-}
+impl<T: Scalar + SnapshotScalar, const S: usize, const M: usize, const D: usize, U: CriticUpdate>
+    ActorCritic<T, S, M, D, U>
+{
+    /// The loop's critic (within its limit), actor gain (within its limit) and its update's state
+    /// (the covariance of recursive least squares; nothing for the gradient updates).
+    fn walk_weights<C>(&mut self, learning: &LearningSettings<T, C>, v: &mut impl ImageVisitor<T>) {
+        let critic = v.matrix(self.critic().matrix(), Check::Within(learning.critic_limit));
+        let gain = v.matrix(self.actor().gain(), Check::Within(learning.gain_limit));
+        self.set_weights(critic, gain);
+        let old = U::scalars(self.update_state());
+        let mut at = 0;
+        let state = U::from_scalars(|| {
+            let x = old.get(at).copied().unwrap_or_else(T::zero);
+            at += 1;
+            v.value(x)
+        });
+        self.set_update_state(state);
+    }
 
-/// A loop's remembered state-action vector and cost.
-fn walk_memory<T: Scalar + SnapshotScalar, const S: usize, const M: usize, const D: usize, const W: usize>(
-    pair: &mut ActorCritic<T, S, M, D, W>,
-    v: &mut impl ImageVisitor<T>,
-) {
-    let z = v.values(pair.last_state_action());
-    let cost = v.value(pair.last_cost());
-    pair.set_memory(z, cost);
+    /// The loop's remembered state-action vector and cost.
+    fn walk_memory(&mut self, v: &mut impl ImageVisitor<T>) {
+        let z = v.values(self.last_state_action());
+        let cost = v.value(self.last_cost());
+        self.set_memory(z, cost);
+    }
 }
 
 fn sizes<const N: usize, const M: usize, const NE: usize, const NC: usize>() -> [u8; 4] {
@@ -585,8 +611,10 @@ fn walk_config<
     const NC: usize,
     const NS: usize,
     const DE: usize,
+    CX: UpdateSettings<T>,
+    CE: UpdateSettings<T>,
 >(
-    c: &ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
+    c: &ControllerConfig<T, N, M, D, NE, NC, NS, DE, CX, CE>,
     v: &mut impl ImageVisitor<T>,
 ) {
     v.fixed(&[T::TAG]);
@@ -637,31 +665,48 @@ fn walk_config<
     v.values(&s.neutral_command);
 }
 
-fn walk_learning<T: Scalar + SnapshotScalar>(s: &LearningSettings<T>, v: &mut impl ImageVisitor<T>) {
-    v.fixed(&[match s.critic.algorithm {
-        Algorithm::Direct => 1,
-        Algorithm::Modified => 2,
-        Algorithm::RecursiveLeastSquares => 3,
-    }]);
-    v.fixed(&[match s.critic.regressor {
-        Regressor::DifferenceOfBases => 1,
-        Regressor::BasisOfDifference => 2,
-    }]);
-    v.value(s.critic.rate);
-    v.fixed(&[u8::from(s.critic.normalized)]);
-    v.value(s.critic.discount);
+/// A loop's learning settings: its update's ([`UpdateSettings`]), then the actor's and the guards.
+fn walk_learning<T: Scalar + SnapshotScalar, C: UpdateSettings<T>>(
+    s: &LearningSettings<T, C>,
+    v: &mut impl ImageVisitor<T>,
+) {
+    s.critic.walk(v);
     v.value(s.actor_rate);
     v.value(s.control_guard);
     v.fixed(&[u8::from(s.reject_guard_failure)]);
     v.value(s.critic_limit);
     v.value(s.gain_limit);
-    v.value(s.critic.rls.forgetting);
-    v.value(s.critic.rls.initial_covariance);
-    v.value(s.critic.rls.max_covariance_trace);
     v.fixed(&[match s.actor_step {
         ActorStep::Gradient => 1,
         ActorStep::TowardGreedy => 2,
     }]);
+}
+
+/// The settings of a gradient update: algorithm (1, 2), regressor, rate, normalisation, discount.
+pub(crate) fn walk_gradient<T: Scalar + SnapshotScalar>(
+    s: &GradientSettings<T>,
+    v: &mut impl ImageVisitor<T>,
+) {
+    v.fixed(&[match s.algorithm {
+        Algorithm::Direct => 1,
+        Algorithm::Modified => 2,
+    }]);
+    v.fixed(&[match s.regressor {
+        Regressor::DifferenceOfBases => 1,
+        Regressor::BasisOfDifference => 2,
+    }]);
+    v.value(s.rate);
+    v.fixed(&[u8::from(s.normalized)]);
+    v.value(s.discount);
+}
+
+/// The settings of recursive least squares: tag 3, discount, forgetting, p0, trace bound.
+pub(crate) fn walk_rls<T: Scalar + SnapshotScalar>(s: &RlsSettings<T>, v: &mut impl ImageVisitor<T>) {
+    v.fixed(&[3]);
+    v.value(s.discount);
+    v.value(s.forgetting);
+    v.value(s.initial_covariance);
+    v.value(s.max_covariance_trace);
 }
 
 fn walk_probing<T: Scalar + SnapshotScalar>(p: &ProbingConfig<T>, v: &mut impl ImageVisitor<T>) {
@@ -790,7 +835,8 @@ mod tests {
         a.snapshot(&mut image).unwrap();
         let mut b = TestRlsController::<f64>::try_new(*a.config()).unwrap();
         b.restore(&image).unwrap();
-        assert_eq!(b.optimizer().actor_critic().covariance(), a.optimizer().actor_critic().covariance());
+        assert_eq!(b.optimizer().actor_critic().update_state(), a.optimizer().actor_critic().update_state());
+        assert_eq!(b.tracker().actor_critic().update_state(), a.tracker().actor_critic().update_state());
         for k in 0..50 {
             assert_eq!(a.tick(&x, 0.01 * k as f64), b.tick(&x, 0.01 * k as f64));
         }
@@ -813,11 +859,11 @@ mod tests {
         assert_ne!(hash(fix(1.0)), hash(fix(-1.0)));
     }
 
-    /// The image and the configuration hash of a trained controller, as the format's first
-    /// implementation wrote them (its checksums, taken before the layout became one walk): the
-    /// format has not moved by a bit.
+    /// The image and the configuration hash of a trained controller, as format version 2 writes
+    /// them (its checksums): the format does not move by a bit without a new version. (Version 1's
+    /// were 0xe3f2_2e15, 0x3347_82cb and 0x531c_8672, 0x83fa_2890.)
     #[test]
-    fn the_image_and_the_hash_are_those_of_format_version_1() {
+    fn the_image_and_the_hash_are_those_of_format_version_2() {
         let a = trained();
         let mut image = [0u8; TestController::<f64>::SNAPSHOT_LEN];
         a.snapshot(&mut image).unwrap();
@@ -826,8 +872,9 @@ mod tests {
         let mut rls_image = [0u8; TestRlsController::<f32>::SNAPSHOT_LEN];
         r.snapshot(&mut rls_image).unwrap();
         let body_crc = |image: &[u8]| crc32(&image[..image.len() - CRC_LEN]);
-        assert_eq!((body_crc(&image), a.config_hash()), (0xe3f2_2e15, 0x3347_82cb));
-        assert_eq!((body_crc(&rls_image), r.config_hash()), (0x531c_8672, 0x83fa_2890));
+        assert_eq!(SNAPSHOT_VERSION, 2);
+        assert_eq!((body_crc(&image), a.config_hash()), (0xaa34_5cb7, 0x5601_aa73));
+        assert_eq!((body_crc(&rls_image), r.config_hash()), (0xcdc2_f6c3, 0x0b54_5c92));
     }
 
     /// The walk fills the image exactly: the header and the scalar count of the layout table
@@ -874,10 +921,14 @@ mod tests {
 
     #[test]
     fn snapshot_length_by_hand() {
-        // Tracker: critic 16, gain 3, covariance 1, errors 3, last z 4, cost and amplitude 2;
-        // optimizer: critic 9, gain 2, covariance 1, last z 3, cost and amplitude 2; last command,
-        // held parts 2, reference 1, measurement 2.
-        assert_eq!(TestController::<f32>::SNAPSHOT_SCALARS, 29 + 17 + 1 + 2 + 1 + 2);
-        assert_eq!(TestController::<f32>::SNAPSHOT_LEN, 36 + 52 * 4 + 4);
+        // Tracker: critic 16, gain 3, errors 3, last z 4, cost and amplitude 2; optimizer: critic
+        // 9, gain 2, last z 3, cost and amplitude 2; last command, held parts 2, reference 1,
+        // measurement 2 (no covariance: both loops learn by a gradient update).
+        assert_eq!(TestController::<f32>::SNAPSHOT_SCALARS, 28 + 16 + 1 + 2 + 1 + 2);
+        assert_eq!(TestController::<f32>::SNAPSHOT_LEN, 36 + 50 * 4 + 4);
+        // Recursive least squares stores the covariances: the tracker (state [e_k, e_{k-1},
+        // C_{k-1}]) critic 16, gain 3, covariance 10 x 10, errors 2, past command 1, last z 4, cost
+        // and amplitude 2; the optimizer 9, 2, covariance 6 x 6, 3, 2; the same 6 of the run.
+        assert_eq!(TestRlsController::<f32>::SNAPSHOT_SCALARS, 128 + 52 + 6);
     }
 }

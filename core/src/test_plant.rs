@@ -21,7 +21,7 @@ pub(crate) type TestController<T> = crate::controller_type!(T, 2, 1, 3, 0);
 pub(crate) type TestRlsController<T> = crate::controller_type!(T, 2, 1, 2, 1, rls);
 
 /// The configuration of [`TestRlsController`].
-pub(crate) type TestRlsConfig<T> = crate::controller_config_type!(T, 2, 1, 2, 1);
+pub(crate) type TestRlsConfig<T> = crate::controller_config_type!(T, 2, 1, 2, 1, rls);
 
 /// Tracking-error units per unit of position.
 pub(crate) const ERROR_SCALE: f64 = 10.0;
@@ -63,9 +63,11 @@ pub(crate) fn paper<T: Scalar>(mode: Mode, algorithm: Algorithm) -> TestConfig<T
 /// Both critics by recursive least squares on the test plant, tracker state
 /// `[e_k, e_{k-1}, C_{k-1}]`, with probing on the optimizer (so that its state is exercised).
 pub(crate) fn rls(mode: Mode) -> TestRlsConfig<f64> {
-    let mut config: TestRlsConfig<f64> = spec().robust(mode, Algorithm::Modified);
-    config.tracker.learning = presets::rls_learning(0.9995, 0.1, 0.999, 0.1);
-    config.optimizer.learning = presets::rls_learning(0.9999, 10.0, 0.995, 0.005);
+    let robust: crate::controller_config_type!(f64, 2, 1, 2, 1) = spec().robust(mode, Algorithm::Modified);
+    let mut config: TestRlsConfig<f64> = robust.with_learning(
+        presets::rls_learning(0.9995, 0.1, 0.999, 0.1),
+        presets::rls_learning(0.9999, 10.0, 0.995, 0.005),
+    );
     config.optimizer.critic_action = crate::optimizer::CriticAction::AppliedCommand;
     config.optimizer.probing =
         Some(crate::probing::ProbingConfig { amplitude: 0.1, decay: 0.999, duration_ticks: 100, seed: 7 });

@@ -11,18 +11,32 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::{cast_matrix, cast_scalar};
+use crate::critic::{CriticUpdate, Gradient, GradientSettings, UpdateSettings};
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::{c, el, pick};
 use crate::probing::{Probe, ProbingConfig};
 
-/// Configuration of the tracker loop.
+/// Configuration of the tracker loop (C: its critic update's settings).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields, bound = "T: crate::config_serde::ConfigScalar")
+    serde(
+        deny_unknown_fields,
+        bound(
+            serialize = "T: crate::config_serde::ConfigScalar, C: serde::Serialize",
+            deserialize = "T: crate::config_serde::ConfigScalar, C: serde::de::DeserializeOwned"
+        )
+    )
 )]
-pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize> {
+pub struct TrackerConfig<
+    T,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+    C = GradientSettings<T>,
+> {
     /// Index i of the tracked entry of the measurement X.
     pub tracked_state: usize,
     /// Scale on the tracking error, `e_k = scale (T_k - X_k[i])`: the tracking-error units per
@@ -34,7 +48,7 @@ pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, c
     /// The tracker command weight M (> 0).
     pub command_weight: T,
     /// How the critic and actor learn.
-    pub learning: LearningSettings<T>,
+    pub learning: LearningSettings<T, C>,
     /// The initial critic matrix `Omega_c^0` (DE x DE, symmetric positive definite).
     #[cfg_attr(feature = "serde", serde(with = "crate::config_serde::matrix"))]
     pub initial_critic: SMatrix<T, DE, DE>,
@@ -45,33 +59,34 @@ pub struct TrackerConfig<T, const NE: usize, const NC: usize, const NS: usize, c
     pub probing: Option<ProbingConfig<T>>,
 }
 
-/// The tracker loop's learned and remembered state (WE: the critic's weight count when it learns
-/// by recursive least squares, else 1).
+/// The tracker loop's learned and remembered state (U: how its critic learns).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Tracker<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WE: usize = 1>
-{
-    pub(crate) pair: ActorCritic<T, NS, 1, DE, WE>,
+pub struct Tracker<
+    T: Scalar,
+    const NE: usize,
+    const NC: usize,
+    const NS: usize,
+    const DE: usize,
+    U: CriticUpdate = Gradient,
+> {
+    pub(crate) pair: ActorCritic<T, NS, 1, DE, U>,
     errors: SVector<T, NE>,
     commands: SVector<T, NC>,
     pub(crate) probe: Probe<T>,
 }
 
-impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WE: usize>
-    Tracker<T, NE, NC, NS, DE, WE>
+impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize, U: CriticUpdate>
+    Tracker<T, NE, NC, NS, DE, U>
 {
     /// A tracker at its initial weights with empty (zero) memories.
-    pub fn new(config: &TrackerConfig<T, NE, NC, NS, DE>) -> Self {
+    pub fn new(config: &TrackerConfig<T, NE, NC, NS, DE, U::Settings<T>>) -> Self {
         const {
             assert!(NE >= 1, "Tracker: at least one error sample");
             assert!(NS == NE + NC, "Tracker: NS must equal NE + NC");
             assert!(DE == NS + 1, "Tracker: DE must equal NS + 1");
         };
         Self {
-            pair: ActorCritic::new(
-                config.initial_critic,
-                config.initial_gain,
-                config.learning.critic.rls.initial_covariance,
-            ),
+            pair: ActorCritic::new(config.initial_critic, config.initial_gain, &config.learning.critic),
             errors: SVector::zeros(),
             commands: SVector::zeros(),
             probe: Probe::new(&config.probing),
@@ -79,7 +94,7 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
     }
 
     /// The actor–critic pair (`Omega_a`, `Omega_c`).
-    pub fn actor_critic(&self) -> &ActorCritic<T, NS, 1, DE, WE> {
+    pub fn actor_critic(&self) -> &ActorCritic<T, NS, 1, DE, U> {
         &self.pair
     }
 
@@ -132,8 +147,8 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
     }
 }
 
-impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
-    TrackerConfig<T, NE, NC, NS, DE>
+impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize, C: UpdateSettings<T>>
+    TrackerConfig<T, NE, NC, NS, DE, C>
 {
     /// The stage cost `D(E_k, C_k) = 1/2 (E_k^T S E_k + C_k M C_k)`.
     pub fn stage_cost(&self, errors: &SVector<T, NE>, command: T) -> T {
@@ -142,7 +157,7 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
     }
 
     /// The same configuration in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> TrackerConfig<U, NE, NC, NS, DE> {
+    pub fn cast<U: Scalar>(&self) -> TrackerConfig<U, NE, NC, NS, DE, C::Cast<U>> {
         TrackerConfig {
             tracked_state: self.tracked_state,
             error_scale: cast_scalar(self.error_scale),

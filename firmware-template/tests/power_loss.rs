@@ -125,7 +125,7 @@ fn every_cut_point<const S: usize, const W: usize, const E: usize>(torn: Torn, s
     cuts
 }
 
-// Flash geometries: two pages of four slots (412-byte slots: 16 header + 4 commit + 392 image)
+// Flash geometries: two pages of five slots (404-byte slots: 16 header + 4 commit + 384 image)
 // with 4-byte words; an STM32F4-like byte-programmed flash with 1 KiB units (two slots a page);
 // double-word (8-byte) programming as on an STM32L4/G4. `saves` covers the first save, saves
 // within a page, the switch to the second page (erase) and the wrap-around to the first (erase).
@@ -133,9 +133,9 @@ fn every_cut_point<const S: usize, const W: usize, const E: usize>(torn: Torn, s
 fn every_cut_point_of_every_save_keeps_the_previous_or_the_new_image() {
     let mut total = 0;
     for torn in [Torn::Partial, Torn::Arbitrary] {
-        let w4 = every_cut_point::<4096, 4, 2048>(torn, 10);
+        let w4 = every_cut_point::<4096, 4, 2048>(torn, 12);
         let w1 = every_cut_point::<3072, 1, 1024>(torn, 7);
-        let w8 = every_cut_point::<4096, 8, 2048>(torn, 10);
+        let w8 = every_cut_point::<4096, 8, 2048>(torn, 12);
         println!("cut points tried ({torn:?} torn words): write size 4: {w4}, 1: {w1}, 8: {w8}");
         total += w4 + w1 + w8;
     }
@@ -196,20 +196,20 @@ fn two_cuts_in_a_row_lose_nothing() {
 
 #[test]
 fn a_full_log_wraps_and_keeps_the_newest() {
-    let imgs = images(30);
+    let imgs = images(31);
     let mut flash = SimFlash::<{ 3 * 2048 }, 4, 2048>::new();
     {
         let store = FlashStore::new(&mut flash, LEN).unwrap();
-        assert_eq!((store.pages(), store.slots_per_page()), (3, 4));
+        assert_eq!((store.pages(), store.slots_per_page()), (3, 5));
     }
-    // 30 saves: the 12 slots fill up and the ring wraps twice; every page erase only hits old
+    // 31 saves: the 15 slots fill up and the ring wraps twice; every page erase only hits old
     // records.
     for (n, image) in imgs.iter().enumerate() {
         save(&mut flash, image).unwrap();
         assert_eq!(load(&mut flash).unwrap().as_ref(), Some(image), "save {n}");
     }
     let mut store = FlashStore::new(&mut flash, LEN).unwrap();
-    assert_eq!(store.newest_sequence(), Ok(Some(30)));
+    assert_eq!(store.newest_sequence(), Ok(Some(31)));
 }
 
 #[test]
@@ -278,9 +278,9 @@ fn a_flipped_bit_anywhere_in_the_newest_record_falls_back_to_the_previous_one() 
     let mut flash = Flash::new();
     save(&mut flash, &imgs[0]).unwrap();
     save(&mut flash, &imgs[1]).unwrap();
-    // The second record is slot 1 of page 0: bytes 412 .. 824 (header, commit, image).
+    // The second record is slot 1 of page 0: bytes 404 .. 808 (header, commit, image).
     let mut rng = Rng(0xF11F);
-    for byte in 412..824 {
+    for byte in 404..808 {
         let mut f = flash.clone();
         f.contents_mut()[byte] ^= 1 << rng.below(8);
         assert_eq!(load(&mut f).unwrap(), Some(imgs[0]), "bit flipped in byte {byte}");

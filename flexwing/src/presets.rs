@@ -44,7 +44,7 @@
 
 use adaptrack::presets::{PlantSpec, rls_learning, robust_tracker_critic};
 use adaptrack::probing::ProbingConfig;
-use adaptrack::{Algorithm, ControllerConfig, LearningSettings, Mode, Scalar};
+use adaptrack::{Algorithm, ControllerConfig, LearningSettings, Mode, RlsSettings, Scalar};
 use nalgebra::{SMatrix, SVector};
 
 use crate::{DEG_PER_RAD, ROLL, STATES};
@@ -60,7 +60,7 @@ pub type WingController<T> = adaptrack::controller_type!(T, STATES, 1, 3, 0);
 /// Configuration of the wing for the `rls` preset: the tracker's state is
 /// `s_k = [e_k, e_{k-1}, C_{k-1}]` (two errors and the last command: the smallest window from which
 /// the roll channel's state, roll angle and rate, can be reconstructed), a 4 x 4 tracker critic.
-pub type WingRlsConfig<T> = adaptrack::controller_config_type!(T, STATES, 1, 2, 1);
+pub type WingRlsConfig<T> = adaptrack::controller_config_type!(T, STATES, 1, 2, 1, rls);
 
 /// The controller of the `rls` preset (both critics by recursive least squares: 21 weights for the
 /// state critic, 10 for the tracker critic).
@@ -119,7 +119,7 @@ pub fn wing_rls<T: Scalar>(mode: Mode) -> WingRlsConfig<T> {
 /// that `E^T S E` weighs a steady error as in the paper's 3-sample tracker).
 pub fn wing_rls_sized<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
     mode: Mode,
-) -> ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE> {
+) -> ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE, RlsSettings<T>, RlsSettings<T>> {
     let c = T::from_f64;
     let base = wing_robust::<T>(mode, Algorithm::Modified);
     let g = SMatrix::<T, 1, NS>::from_fn(|_, j| if j == 0 { T::one() } else { T::zero() });
@@ -127,6 +127,7 @@ pub fn wing_rls_sized<T: Scalar, const NE: usize, const NC: usize, const NS: usi
     let optimizer_learning =
         LearningSettings { gain_limit: c(0.1), ..rls_learning(0.9999, 1e10, 0.995, 0.005) };
     let gamma = optimizer_learning.critic.discount;
+    let o = base.optimizer;
     let q = base.optimizer.state_weight / (T::one() - gamma);
     let r = base.optimizer.control_weight;
     ControllerConfig {
@@ -142,6 +143,8 @@ pub fn wing_rls_sized<T: Scalar, const NE: usize, const NC: usize, const NS: usi
             probing: None,
         },
         optimizer: adaptrack::optimizer::OptimizerConfig {
+            state_weight: o.state_weight,
+            control_weight: o.control_weight,
             learning: optimizer_learning,
             critic_action: adaptrack::optimizer::CriticAction::AppliedCommand,
             // A prior from the design weights alone (no model): Q / (1 - gamma) on the states, R on
@@ -151,13 +154,13 @@ pub fn wing_rls_sized<T: Scalar, const NE: usize, const NC: usize, const NS: usi
                 (false, false) => r.get((0, 0)).copied().unwrap_or_else(T::zero),
                 _ => T::zero(),
             }),
+            initial_gain: o.initial_gain,
             probing: Some(ProbingConfig {
                 amplitude: c(1.0),
                 decay: c(0.9995),
                 duration_ticks: 4000,
                 seed: 0x5EED_0002,
             }),
-            ..base.optimizer
         },
         tracker_allocation: base.tracker_allocation,
         actuator: base.actuator,
@@ -190,7 +193,7 @@ mod tests {
 
     #[test]
     fn wing_f32_snapshot_length() {
-        assert_eq!(WingController::<f32>::SNAPSHOT_SCALARS, 88);
-        assert_eq!(WingController::<f32>::SNAPSHOT_LEN, 392);
+        assert_eq!(WingController::<f32>::SNAPSHOT_SCALARS, 86);
+        assert_eq!(WingController::<f32>::SNAPSHOT_LEN, 384);
     }
 }

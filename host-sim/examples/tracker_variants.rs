@@ -8,7 +8,7 @@
 //! variables `APPLIED`, `OPT_AMP`, `OPT_LIMIT`, `OPT_ACTOR`, `OPT_LAMBDA` change the optimizer.
 //! Prints the jtrk, NACI and last-5 s RMS (medians over the seeds), the bounded count and the
 //! final gains.
-use adaptrack::{ControllerConfig, Mode};
+use adaptrack::{ControllerConfig, Mode, RlsSettings};
 use flexwing::presets;
 use host_sim::metrics::summarize;
 use host_sim::policy::Policy;
@@ -19,7 +19,7 @@ use host_sim::trace::{Record, simulate_with};
 fn tweak<const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
     mode: Mode,
     a: &[f64],
-) -> ControllerConfig<f64, 5, 1, 6, NE, NC, NS, DE> {
+) -> ControllerConfig<f64, 5, 1, 6, NE, NC, NS, DE, RlsSettings<f64>, RlsSettings<f64>> {
     let mut c = presets::wing_rls_sized::<f64, NE, NC, NS, DE>(mode);
     if std::env::var("APPLIED").is_ok() {
         c.optimizer.critic_action = adaptrack::optimizer::CriticAction::AppliedCommand;
@@ -39,13 +39,13 @@ fn tweak<const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
         c.optimizer.learning.actor_rate = v.parse().unwrap();
     }
     if let Ok(v) = std::env::var("OPT_LAMBDA") {
-        c.optimizer.learning.critic.rls.forgetting = v.parse().unwrap();
+        c.optimizer.learning.critic.forgetting = v.parse().unwrap();
     }
     let t = &mut c.tracker;
     t.learning.critic.discount = a[0];
-    t.learning.critic.rls.forgetting = a[1];
-    t.learning.critic.rls.initial_covariance = a[2];
-    t.learning.critic.rls.max_covariance_trace = a[2] * 1e8;
+    t.learning.critic.forgetting = a[1];
+    t.learning.critic.initial_covariance = a[2];
+    t.learning.critic.max_covariance_trace = a[2] * 1e8;
     t.learning.actor_rate = a[3];
     if let Some(p) = t.probing.as_mut() {
         p.amplitude = a[4];

@@ -28,16 +28,22 @@
 //! (`[tracker.learning.critic] rate = 0.05`, `[actuator.limits]`, `[optimizer.probing]`), plus the
 //! short forms of the file's first version: in a `learning` table, `critic_rate`, `regressor`,
 //! `normalized`, `discount` and `rls_forgetting`, `rls_initial_covariance`,
-//! `rls_max_covariance_trace` for the fields of its `critic` table (`rate`, ..., `rls.forgetting`,
-//! ...); in `[actuator]`, `lower` and `upper` for `limits.lower` and `limits.upper`. A `probing`
-//! table whose `amplitude` is not positive switches that loop's noise off. The mode and the
-//! critics' algorithm are chosen by `--mode`, not here.
+//! `rls_max_covariance_trace` for the fields of its `critic` table (`rate`, ..., `forgetting`,
+//! ...); in `[actuator]`, `lower` and `upper` for `limits.lower` and `limits.upper`. A `critic`
+//! table holds the settings of the loop's update: `algorithm`, `regressor`, `rate`, `normalized`
+//! and `discount` for the `paper` and `robust` presets' gradient updates, `discount`,
+//! `forgetting`, `initial_covariance` and `max_covariance_trace` for the `rls` preset's recursive
+//! least squares; a key of the other update is an unknown field there. A `probing` table whose
+//! `amplitude` is not positive switches that loop's noise off. The mode and the critics'
+//! algorithm are chosen by `--mode`, not here.
 
 use anyhow::{Context, Result, anyhow, bail};
 use serde::Deserialize;
 use toml::{Table, Value};
 
+use adaptrack::critic::UpdateSettings;
 use adaptrack::{Algorithm, ControllerConfig, Mode};
+use flexwing::presets::{WingConfig, WingRlsConfig};
 
 use crate::plant::State;
 
@@ -47,9 +53,9 @@ const LEARNING_SHORT_KEYS: [(&str, &[&str]); 7] = [
     ("regressor", &["critic", "regressor"]),
     ("normalized", &["critic", "normalized"]),
     ("discount", &["critic", "discount"]),
-    ("rls_forgetting", &["critic", "rls", "forgetting"]),
-    ("rls_initial_covariance", &["critic", "rls", "initial_covariance"]),
-    ("rls_max_covariance_trace", &["critic", "rls", "max_covariance_trace"]),
+    ("rls_forgetting", &["critic", "forgetting"]),
+    ("rls_initial_covariance", &["critic", "initial_covariance"]),
+    ("rls_max_covariance_trace", &["critic", "max_covariance_trace"]),
 ];
 
 /// The short keys of the `actuator` table.
@@ -65,6 +71,18 @@ const CHOSEN_BY_MODE: [&[&str]; 3] = [
 
 /// The loops, each with its own `learning` and `probing` tables.
 const LOOPS: [&str; 2] = ["tracker", "optimizer"];
+
+/// A critic update's settings in `f64`, as the override file's merge reads and writes them: back
+/// in `T` they are the settings `C` they came from.
+pub trait InF64<T: adaptrack::Scalar, C>:
+    UpdateSettings<f64, Cast<T> = C> + serde::Serialize + serde::de::DeserializeOwned
+{
+}
+
+impl<T: adaptrack::Scalar, C, W> InF64<T, C> for W where
+    W: UpdateSettings<f64, Cast<T> = C> + serde::Serialize + serde::de::DeserializeOwned
+{
+}
 
 /// The `[plant]` table.
 #[derive(Deserialize)]
@@ -203,13 +221,17 @@ impl Overrides {
                 bail!("{}: chosen by --mode, not by the file", path.join("."));
             }
         }
-        // Every key must name a field: checked against the robust preset (its sizes may not be
-        // the ones the overrides are applied to, so only an unknown key fails here).
-        let wing = flexwing::presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-        let checked: Result<ControllerConfig<f64, 5, 1, 6, 3, 0, 3, 4>, _> =
-            read(merged(&wing, &controller)?);
-        if let Err(e) = checked
-            && e.to_string().starts_with("unknown field")
+        // Every key must name a field: checked against the robust and the rls presets (their
+        // sizes may not be the ones the overrides are applied to, so only a key unknown to both
+        // fails here; one of the other critic update fails when the overrides are applied).
+        let robust = flexwing::presets::wing_robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        let rls = flexwing::presets::wing_rls::<f64>(Mode::TrackerAndOptimizer);
+        let checked: Result<WingConfig<f64>, _> = read(merged(&robust, &controller)?);
+        let checked_rls: Result<WingRlsConfig<f64>, _> = read(merged(&rls, &controller)?);
+        let unknown = |e: &toml::de::Error| e.to_string().starts_with("unknown field");
+        if let (Err(e), Err(e_rls)) = (checked, checked_rls)
+            && unknown(&e)
+            && unknown(&e_rls)
         {
             bail!("{}", one_line(e));
         }
@@ -222,8 +244,9 @@ impl Overrides {
     }
 
     /// Applies the overrides to a configuration (validation happens when the controller is
-    /// built). The merge runs in `f64`; values go back to `T` as [`ControllerConfig::cast`]
-    /// converts them (the preset's exactly).
+    /// built), whatever its sizes and its critics' updates (CX, CE: their settings). The merge
+    /// runs in `f64`; values go back to `T` as [`ControllerConfig::cast`] converts them (the
+    /// preset's exactly).
     pub fn apply<
         T: adaptrack::Scalar,
         const N: usize,
@@ -233,12 +256,14 @@ impl Overrides {
         const NC: usize,
         const NS: usize,
         const DE: usize,
+        CX: UpdateSettings<T, Cast<f64>: InF64<T, CX>>,
+        CE: UpdateSettings<T, Cast<f64>: InF64<T, CE>>,
     >(
         &self,
-        cfg: &mut ControllerConfig<T, N, M, D, NE, NC, NS, DE>,
+        cfg: &mut ControllerConfig<T, N, M, D, NE, NC, NS, DE, CX, CE>,
     ) -> Result<()> {
         if !self.controller.is_empty() {
-            let wide: ControllerConfig<f64, N, M, D, NE, NC, NS, DE> =
+            let wide: ControllerConfig<f64, N, M, D, NE, NC, NS, DE, CX::Cast<f64>, CE::Cast<f64>> =
                 read(merged(&cfg.cast::<f64>(), &self.controller)?)
                     .map_err(|e| anyhow!("{}", one_line(e)))?;
             *cfg = wide.cast();
@@ -265,8 +290,14 @@ mod tests {
         let mut cfg = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
         o.apply(&mut cfg).unwrap();
         assert_eq!(cfg.tracker.initial_gain[0], 2.0);
+        // The rls preset's critics learn by recursive least squares: no critic rate there.
         let mut rls = presets::wing_rls::<f64>(Mode::TrackerOnly);
-        o.apply(&mut rls).unwrap();
+        let err = o.apply(&mut rls).unwrap_err().to_string();
+        assert!(err.contains("unknown field `rate`") && err.contains("tracker.learning.critic"), "{err}");
+        let sized =
+            Overrides::from_toml("[tracker]\ninitial_gain = [2, 0, 0]\n[optimizer]\nstate_weight = 3.0\n");
+        sized.unwrap().apply(&mut rls).unwrap();
+        assert_eq!((rls.tracker.initial_gain[0], rls.optimizer.state_weight[(4, 4)]), (2.0, 3.0));
         let too_big = Overrides::from_toml("[tracker]\nerror_weight = [1, 2, 3]\n").unwrap();
         assert!(too_big.apply(&mut rls).is_err(), "a 3 x 3 S does not fit the rls tracker");
         assert_eq!(cfg.tracker.learning.critic.rate, 0.05);
@@ -307,9 +338,6 @@ mod tests {
         critic_limit = 1e3
         gain_limit = 1e2
         actor_step = 'toward-greedy'
-        rls_forgetting = 0.5
-        rls_initial_covariance = 2.0
-        rls_max_covariance_trace = 8.0
         [tracker.probing]
         amplitude = 0.5
         decay = 0.25
@@ -355,8 +383,6 @@ mod tests {
         assert_eq!((l.critic.rate, l.critic.normalized, l.critic.discount), (0.25, false, 0.75));
         assert_eq!((l.actor_rate, l.control_guard, l.reject_guard_failure), (0.125, 0.5, false));
         assert_eq!((l.critic_limit, l.gain_limit, l.actor_step), (1e3, 1e2, ActorStep::TowardGreedy));
-        let rls = &l.critic.rls;
-        assert_eq!((rls.forgetting, rls.initial_covariance, rls.max_covariance_trace), (0.5, 2.0, 8.0));
         let p = t.probing.unwrap();
         assert_eq!((p.amplitude, p.decay, p.duration_ticks, p.seed), (0.5, 0.25, 7, 3));
         let op = &c.optimizer;
@@ -402,16 +428,40 @@ mod tests {
     }
 
     #[test]
+    fn the_rls_short_keys_land_in_the_rls_presets_critic() {
+        let o = Overrides::from_toml(
+            "[tracker.learning]\ndiscount = 0.75\nrls_forgetting = 0.5\nrls_initial_covariance = 2.0\n\
+             rls_max_covariance_trace = 8.0\n",
+        )
+        .unwrap();
+        let mut c = presets::wing_rls::<f64>(Mode::TrackerAndOptimizer);
+        o.apply(&mut c).unwrap();
+        let rls = &c.tracker.learning.critic;
+        assert_eq!((rls.discount, rls.forgetting), (0.75, 0.5));
+        assert_eq!((rls.initial_covariance, rls.max_covariance_trace), (2.0, 8.0));
+        // The gradient updates have no covariance.
+        let mut robust = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
+        let err = o.apply(&mut robust).unwrap_err().to_string();
+        assert!(err.contains("unknown field `forgetting`"), "{err}");
+        // A key of neither update is refused when the file is read.
+        let err = Overrides::from_toml("[tracker.learning.critic]\nbogus = 1\n").unwrap_err().to_string();
+        assert!(err.contains("bogus"), "{err}");
+    }
+
+    #[test]
     fn full_field_names_work_and_a_key_given_twice_is_refused() {
         let o = Overrides::from_toml(
-            "[tracker.learning.critic]\nrate = 0.25\n[tracker.learning.critic.rls]\nforgetting = 0.5\n\
-             [actuator.limits]\nlower = [-1]\nupper = [1]\n",
+            "[tracker.learning.critic]\nrate = 0.25\n[actuator.limits]\nlower = [-1]\nupper = [1]\n",
         )
         .unwrap();
         let mut c = presets::wing_robust::<f64>(Mode::TrackerOnly, Algorithm::Modified);
         o.apply(&mut c).unwrap();
-        assert_eq!((c.tracker.learning.critic.rate, c.tracker.learning.critic.rls.forgetting), (0.25, 0.5));
+        assert_eq!(c.tracker.learning.critic.rate, 0.25);
         assert_eq!(c.actuator.limits.map(|r| (r.lower[0], r.upper[0])), Some((-1.0, 1.0)));
+        let mut rls = presets::wing_rls::<f64>(Mode::TrackerOnly);
+        let full = Overrides::from_toml("[tracker.learning.critic]\nforgetting = 0.5\n").unwrap();
+        full.apply(&mut rls).unwrap();
+        assert_eq!(rls.tracker.learning.critic.forgetting, 0.5);
         let twice = "[tracker.learning]\ncritic_rate = 0.25\n[tracker.learning.critic]\nrate = 0.5\n";
         let err = Overrides::from_toml(twice).unwrap_err().to_string();
         assert!(err.contains("tracker.learning.critic_rate: given twice"), "{err}");

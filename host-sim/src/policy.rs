@@ -1,7 +1,7 @@
 //! What the simulator drives: anything that turns a measurement and a reference into a command
 //! each tick. The learned controllers of the core and the baselines both implement [`Policy`].
 
-use adaptrack::{Controller, RateScale, Scalar};
+use adaptrack::{Controller, CriticUpdate, RateScale, Scalar};
 use nalgebra::SVector;
 
 use crate::plant::State;
@@ -74,10 +74,12 @@ fn upper_triangle<T: Scalar, const D: usize>(h: &nalgebra::SMatrix<T, D, D>) -> 
     w
 }
 
-impl<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize, const WX: usize, const WE: usize>
-    Policy for Controller<T, 5, 1, 6, NE, NC, NS, DE, WX, WE>
+impl<T, const NE: usize, const NC: usize, const NS: usize, const DE: usize, UX, UE> Policy
+    for Controller<T, 5, 1, 6, NE, NC, NS, DE, UX, UE>
 where
     T: Scalar,
+    UX: CriticUpdate,
+    UE: CriticUpdate,
 {
     fn tick(&mut self, x: &State, reference_rad: f64, rates: RateScale<f64>) -> Output {
         let xt = SVector::<T, 5>::from_fn(|i, _| T::from_f64(x[i]));

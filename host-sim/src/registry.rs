@@ -7,7 +7,6 @@
 use anyhow::{Result, bail};
 use nalgebra::RealField;
 
-use adaptrack::ControllerConfig;
 use flexwing::presets::{self, WingConfig, WingController};
 
 use crate::faults::{FaultKind, PLAUSIBLE_LOWER, PLAUSIBLE_REFERENCE, SATURATION_LIMIT};
@@ -17,25 +16,26 @@ use crate::run::{RunSpec, drive, timing};
 use crate::scenario::{ModeName, Precision, PresetName, Reference};
 use crate::trace::{Record, Trace, nominal_at, simulate_with};
 
-/// Applies the spec's fault settings and overrides to a learned controller's configuration.
-fn adjust<T: RealField + Copy, const NE: usize, const NC: usize, const NS: usize, const DE: usize>(
+/// Applies the spec's fault settings to a learned controller's input checks and actuator (the
+/// overrides come after them).
+fn apply_fault<T: RealField + Copy>(
     spec: &RunSpec,
-    cfg: &mut ControllerConfig<T, 5, 1, 6, NE, NC, NS, DE>,
-) -> Result<()> {
+    safety: &mut adaptrack::safety::SafetyConfig<T, 5, 1>,
+    actuator: &mut adaptrack::safety::ActuatorConfig<T, 1>,
+) {
     if let Some(fault) = spec.fault {
         let c = |v: f64| -> T { nalgebra::convert(v) };
-        cfg.safety.measurement_lower = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(PLAUSIBLE_LOWER[i]));
-        cfg.safety.measurement_upper = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(-PLAUSIBLE_LOWER[i]));
-        cfg.safety.reference_lower = c(-PLAUSIBLE_REFERENCE);
-        cfg.safety.reference_upper = c(PLAUSIBLE_REFERENCE);
+        safety.measurement_lower = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(PLAUSIBLE_LOWER[i]));
+        safety.measurement_upper = nalgebra::SVector::<T, 5>::from_fn(|i, _| c(-PLAUSIBLE_LOWER[i]));
+        safety.reference_lower = c(-PLAUSIBLE_REFERENCE);
+        safety.reference_upper = c(PLAUSIBLE_REFERENCE);
         if fault == FaultKind::Saturation {
-            cfg.actuator.limits = Some(adaptrack::safety::CommandRange {
+            actuator.limits = Some(adaptrack::safety::CommandRange {
                 lower: nalgebra::SVector::<T, 1>::new(c(-SATURATION_LIMIT)),
                 upper: nalgebra::SVector::<T, 1>::new(c(SATURATION_LIMIT)),
             });
         }
     }
-    spec.overrides.apply(cfg)
 }
 
 /// The core's mode and algorithm of the spec's learned mode.
@@ -53,7 +53,8 @@ pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<
         PresetName::Paper => presets::wing_paper::<T>(mode, algorithm),
         _ => presets::wing_robust::<T>(mode, algorithm),
     };
-    adjust(spec, &mut cfg)?;
+    apply_fault(spec, &mut cfg.safety, &mut cfg.actuator);
+    spec.overrides.apply(&mut cfg)?;
     Ok(cfg)
 }
 
@@ -62,7 +63,8 @@ pub fn learned_config<T: RealField + Copy>(spec: &RunSpec) -> Result<WingConfig<
 pub fn rls_config<T: RealField + Copy>(spec: &RunSpec) -> Result<presets::WingRlsConfig<T>> {
     let (mode, _) = learned_mode(spec)?;
     let mut cfg = presets::wing_rls::<T>(mode);
-    adjust(spec, &mut cfg)?;
+    apply_fault(spec, &mut cfg.safety, &mut cfg.actuator);
+    spec.overrides.apply(&mut cfg)?;
     Ok(cfg)
 }
 
@@ -70,27 +72,35 @@ fn invalid(e: adaptrack::ConfigError) -> anyhow::Error {
     anyhow::anyhow!("invalid configuration: {e}")
 }
 
-/// A learned controller in fixed point: the configuration is built (and overridden) in `f64`,
-/// then converted value by value ([`adaptrack::ControllerConfig::cast`]).
-fn build_fixed<T: adaptrack::Scalar>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+/// The learned controller of a spec's preset in `T`: the one place that chooses between the two
+/// controller types (gradient critics, [`WingController`]; recursive least squares,
+/// `WingRlsController`), from the configuration the preset's builder makes.
+fn build_learned<T: adaptrack::Scalar>(
+    spec: &RunSpec,
+    gradient: impl FnOnce() -> Result<WingConfig<T>>,
+    rls: impl FnOnce() -> Result<presets::WingRlsConfig<T>>,
+) -> Result<Box<dyn Policy>> {
     Ok(match spec.preset {
-        PresetName::Rls => Box::new(
-            presets::WingRlsController::<T>::try_new(rls_config::<f64>(spec)?.cast::<T>())
-                .map_err(invalid)?,
-        ),
-        _ => {
-            Box::new(WingController::<T>::try_new(learned_config::<f64>(spec)?.cast::<T>()).map_err(invalid)?)
+        PresetName::Rls => Box::new(presets::WingRlsController::<T>::try_new(rls()?).map_err(invalid)?),
+        PresetName::Paper | PresetName::Robust => {
+            Box::new(WingController::<T>::try_new(gradient()?).map_err(invalid)?)
         }
     })
 }
 
-fn build_learned<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
-    Ok(match spec.preset {
-        PresetName::Rls => {
-            Box::new(presets::WingRlsController::<T>::try_new(rls_config::<T>(spec)?).map_err(invalid)?)
-        }
-        _ => Box::new(WingController::<T>::try_new(learned_config::<T>(spec)?).map_err(invalid)?),
-    })
+/// [`build_learned`] from configurations built in `T`.
+fn build_native<T: RealField + Copy>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+    build_learned::<T>(spec, || learned_config(spec), || rls_config(spec))
+}
+
+/// [`build_learned`] in fixed point: the configuration is built (and overridden) in `f64`, then
+/// converted value by value ([`adaptrack::ControllerConfig::cast`]).
+fn build_fixed<T: adaptrack::Scalar>(spec: &RunSpec) -> Result<Box<dyn Policy>> {
+    build_learned::<T>(
+        spec,
+        || Ok(learned_config::<f64>(spec)?.cast()),
+        || Ok(rls_config::<f64>(spec)?.cast()),
+    )
 }
 
 fn build_qlqt<T: RealField + Copy + adaptrack::SnapshotScalar>(
@@ -118,8 +128,8 @@ pub fn build_policy(spec: &RunSpec) -> Result<Box<dyn Policy>> {
     }
     if spec.mode.learned().is_some() {
         return match spec.precision {
-            Precision::F64 => build_learned::<f64>(spec),
-            Precision::F32 => build_learned::<f32>(spec),
+            Precision::F64 => build_native::<f64>(spec),
+            Precision::F32 => build_native::<f32>(spec),
             Precision::I32F32 => build_fixed::<adaptrack::fixed_point::Fix64>(spec),
             Precision::I16F16 => build_fixed::<adaptrack::fixed_point::Fix32>(spec),
         };

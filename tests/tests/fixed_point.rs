@@ -304,8 +304,8 @@ fn an_rls_state_critic_overflows_i32f32_while_the_rls_tracker_fits() {
     // The rls preset with the state covariance scaled into I32F32's range (P_0 = 1e8 I instead of
     // 1e10, trace bound 2e9): phi^T P phi reaches 1e8 |phi|^2, so the RLS update overflows.
     let mut config = presets::wing_rls::<f64>(Mode::TrackerAndOptimizer);
-    config.optimizer.learning.critic.rls.initial_covariance = 1e8;
-    config.optimizer.learning.critic.rls.max_covariance_trace = 2e9;
+    config.optimizer.learning.critic.initial_covariance = 1e8;
+    config.optimizer.learning.critic.max_covariance_trace = 2e9;
     let count =
         |trace: &Trace, flag: Status| trace.out.iter().filter(|o| o.status & flag.bits() != 0).count();
     for mode in [Mode::TrackerOnly, Mode::TrackerAndOptimizer] {
@@ -346,9 +346,12 @@ fn the_rls_presets_state_covariance_does_not_fit_i32f32() {
     // P_0 = 1e10 I saturates to 2.1e9 and its trace bound (1e16) too, so the configuration is
     // refused rather than run with a wrong covariance.
     let config = presets::wing_rls::<f64>(Mode::TrackerAndOptimizer).cast::<Fix64>();
-    assert_eq!(config.validate(), Err(ConfigError::OutOfRange("optimizer.learning.critic.rls")));
+    assert_eq!(
+        config.validate(),
+        Err(ConfigError::OutOfRange("optimizer.learning.critic.max_covariance_trace"))
+    );
     assert!(
-        presets::wing_rls::<f64>(Mode::TrackerAndOptimizer).optimizer.learning.critic.rls.initial_covariance
+        presets::wing_rls::<f64>(Mode::TrackerAndOptimizer).optimizer.learning.critic.initial_covariance
             > Fix64::MAX.to_f64()
     );
 }

@@ -47,29 +47,36 @@ use std::time::Instant;
 /// goal is fixed (issue 17): [`OTA2_GOAL`] for OTA2, [`M4F_1MS`] for every run; a run over its goal
 /// fails however the budget is set. One row per run: `(run, budget, goal)`. Measured at opt-level 3
 /// on the core with the `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for
-/// the RLS covariances), the gradient step's factor divided last, all eight runs in one firmware:
+/// the RLS covariances), the gradient step's factor divided last, the critic updates as types (no
+/// covariance placeholder in the gradient loops; the RLS reset to `P_0` without building it), all
+/// eight runs in one firmware:
 ///
 /// | run | cheapest | worst measured | spread | budget | goal |
 /// | --- | ---: | ---: | ---: | ---: | ---: |
-/// | sta1 | 854 | 871 | 1.95 % | 889 | 168 000 |
-/// | sta2 | 853 | 870 | 1.95 % | 888 | 168 000 |
-/// | ota1 | 1 800 | 1 836 | 1.96 % | 1 873 | 168 000 |
-/// | ota2 | 1 799 | 1 835 | 1.96 % | 1 872 | 2 000 |
-/// | critic8x8 | 3 514 | 3 565 | 1.43 % | 3 637 | 168 000 |
-/// | rls-sta | 4 783 | 4 818 | 0.73 % | 4 915 | 168 000 |
-/// | rls-ota | 29 221 | 29 294 | 0.25 % | 29 880 | 168 000 |
+/// | sta1 | 774 | 792 | 2.27 % | 808 | 168 000 |
+/// | sta2 | 774 | 792 | 2.27 % | 808 | 168 000 |
+/// | ota1 | 1 664 | 1 672 | 0.48 % | 1 706 | 168 000 |
+/// | ota2 | 1 664 | 1 672 | 0.48 % | 1 706 | 2 000 |
+/// | critic8x8 | 3 398 | 3 406 | 0.23 % | 3 475 | 168 000 |
+/// | rls-sta | 3 609 | 3 628 | 0.52 % | 3 701 | 168 000 |
+/// | rls-ota | 28 689 | 28 717 | 0.10 % | 29 292 | 168 000 |
 /// | qlqt | 11 973 | 12 177 | 1.68 % | 12 374 | 15 000 |
+///
+/// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
+/// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
+/// that the others skip; the tick being 79 instructions cheaper, the same difference is 2.27 %
+/// of it instead of 1.95 %.)
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
 const BUDGETS: [(&str, u64, u64); 8] = [
-    ("sta1", 889, M4F_1MS),
-    ("sta2", 888, M4F_1MS),
-    ("ota1", 1_873, M4F_1MS),
-    ("ota2", 1_872, OTA2_GOAL),
-    ("critic8x8", 3_637, M4F_1MS),
-    ("rls-sta", 4_915, M4F_1MS),
-    ("rls-ota", 29_880, M4F_1MS),
+    ("sta1", 808, M4F_1MS),
+    ("sta2", 808, M4F_1MS),
+    ("ota1", 1_706, M4F_1MS),
+    ("ota2", 1_706, OTA2_GOAL),
+    ("critic8x8", 3_475, M4F_1MS),
+    ("rls-sta", 3_701, M4F_1MS),
+    ("rls-ota", 29_292, M4F_1MS),
     ("qlqt", 12_374, QLQT_GOAL),
 ];
 
@@ -92,11 +99,11 @@ const MAX_SPREAD: f64 = 0.05;
 const SPREAD_LIMITS: [(&str, f64); 8] = [
     ("sta1", 0.039),
     ("sta2", 0.039),
-    ("ota1", 0.039),
-    ("ota2", 0.039),
-    ("critic8x8", 0.029),
-    ("rls-sta", 0.015),
-    ("rls-ota", 0.005),
+    ("ota1", 0.010),
+    ("ota2", 0.010),
+    ("critic8x8", 0.005),
+    ("rls-sta", 0.011),
+    ("rls-ota", 0.002),
     ("qlqt", 0.034),
 ];
 

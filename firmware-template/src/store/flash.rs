@@ -600,12 +600,12 @@ mod tests {
 
     #[test]
     fn layout_of_an_stm32f4_sector_pair_and_of_the_qemu_flash() {
-        // STM32F4 (stm32f4xx-hal): write 1 byte, erase 128 KiB; the wing's 392-byte snapshot.
-        let f4 = Layout::new(1, 1, 128 * 1024, 256 * 1024, 392).unwrap();
-        assert_eq!((f4.slot, f4.page, f4.slots_per_page, f4.pages), (412, 131_072, 318, 2));
+        // STM32F4 (stm32f4xx-hal): write 1 byte, erase 128 KiB; the wing's 384-byte snapshot.
+        let f4 = Layout::new(1, 1, 128 * 1024, 256 * 1024, 384).unwrap();
+        assert_eq!((f4.slot, f4.page, f4.slots_per_page, f4.pages), (404, 131_072, 324, 2));
         // A flash programmed in 8-byte double words (STM32L4/G4), 2 KiB pages.
-        let l4 = Layout::new(8, 8, 2048, 8192, 392).unwrap();
-        assert_eq!((l4.header, l4.commit, l4.slot, l4.slots_per_page, l4.pages), (16, 8, 416, 4, 4));
+        let l4 = Layout::new(8, 8, 2048, 8192, 384).unwrap();
+        assert_eq!((l4.header, l4.commit, l4.slot, l4.slots_per_page, l4.pages), (16, 8, 408, 5, 4));
         // Slot larger than an erase unit: pages of several units.
         let big = Layout::new(1, 4, 256, 4096, 600).unwrap();
         assert_eq!((big.page, big.pages), (768, 5));

@@ -49,11 +49,15 @@ struct Image {
 ///
 /// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
 /// | --- | ---: | ---: | ---: | ---: | ---: | --- |
-/// | firmware-template, default features (`log`) | 117 660 | 4 000 | 432 | 121 660 | 4 432 | 256 KiB / 48 KiB |
-/// | the timing rig | 138 064 | 0 | 6 520 | 138 064 | 6 520 | 256 KiB / 64 KiB |
-/// | the fixed-point rig, Cortex-M0 | 175 900 | 0 | 260 | 175 900 | 260 | 256 KiB / 16 KiB |
-/// | the fixed-point rig, Cortex-M3 | 133 020 | 0 | 260 | 133 020 | 260 | 256 KiB / 64 KiB |
-/// | board example STM32F429I-DISC1 | 102 796 | 56 | 2 544 | 102 852 | 2 600 | 1 792 KiB / 192 KiB |
+/// | firmware-template, default features (`log`) | 116 908 | 3 960 | 424 | 120 868 | 4 384 | 256 KiB / 48 KiB |
+/// | the timing rig | 137 288 | 0 | 6 520 | 137 288 | 6 520 | 256 KiB / 64 KiB |
+/// | the fixed-point rig, Cortex-M0 | 158 996 | 0 | 260 | 158 996 | 260 | 256 KiB / 16 KiB |
+/// | the fixed-point rig, Cortex-M3 | 121 728 | 0 | 260 | 121 728 | 260 | 256 KiB / 64 KiB |
+/// | board example STM32F429I-DISC1 | 100 736 | 56 | 2 504 | 100 792 | 2 560 | 1 792 KiB / 192 KiB |
+///
+/// (Since the critic updates became types, a controller whose critics learn by a gradient update
+/// no longer compiles the recursive-least-squares step, nor stores a covariance placeholder in its
+/// snapshot: 17 KiB less on the Cortex-M0's fixed-point rig, 11 KiB on the M3's.)
 ///
 /// Goals: the template fits a small STM32F4 (256 KiB of flash, 64 KiB of SRAM, of which
 /// `firmware_qemu.rs` allows the stack 16 KiB); the timing firmware the same part; the
@@ -67,9 +71,9 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-firmware",
-        flash_budget: 124_094,
+        flash_budget: 123_286,
         flash_goal: 256 * KIB,
-        ram_budget: 4_521,
+        ram_budget: 4_472,
         ram_goal: 48 * KIB,
     },
     Image {
@@ -78,7 +82,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-timing",
-        flash_budget: 140_826,
+        flash_budget: 140_034,
         flash_goal: 256 * KIB,
         ram_budget: 6_651,
         ram_goal: 64 * KIB,
@@ -89,7 +93,7 @@ const IMAGES: [Image; 5] = [
         profile: "release-small",
         target: "thumbv6m-none-eabi",
         binary: "adaptrack-fixed",
-        flash_budget: 179_418,
+        flash_budget: 162_176,
         flash_goal: 256 * KIB,
         ram_budget: 266,
         ram_goal: 16 * KIB,
@@ -100,7 +104,7 @@ const IMAGES: [Image; 5] = [
         profile: "release-small",
         target: "thumbv7m-none-eabi",
         binary: "adaptrack-fixed",
-        flash_budget: 135_681,
+        flash_budget: 124_163,
         flash_goal: 256 * KIB,
         ram_budget: 266,
         ram_goal: 64 * KIB,
@@ -111,9 +115,9 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-stm32f429i-disc",
-        flash_budget: 104_910,
+        flash_budget: 102_808,
         flash_goal: (2048 - 256) * KIB,
-        ram_budget: 2_652,
+        ram_budget: 2_612,
         ram_goal: 192 * KIB,
     },
 ];

@@ -41,7 +41,9 @@
 pub use adaptrack_timing_scenario::markers;
 
 use adaptrack::safety::{ActuatorConfig, CommandRange, SafetyConfig};
-use adaptrack::{Algorithm, ConfigError, Controller, ControllerConfig, Mode, Status, TickReport};
+use adaptrack::{
+    Algorithm, ConfigError, Controller, ControllerConfig, CriticUpdate, Mode, Status, TickReport,
+};
 use flexwing::presets::{self, WingConfig, WingController, WingRlsConfig, WingRlsController};
 use nalgebra::{SMatrix, SVector};
 
@@ -123,17 +125,25 @@ impl Run {
         }
     }
 
-    /// The mode and algorithm of the run.
-    pub fn mode(self) -> (Mode, Algorithm) {
+    /// The mode of the run.
+    pub fn mode(self) -> Mode {
         match self {
-            Run::Sta1 => (Mode::TrackerOnly, Algorithm::Direct),
-            Run::Sta2 => (Mode::TrackerOnly, Algorithm::Modified),
-            Run::Ota1 => (Mode::TrackerAndOptimizer, Algorithm::Direct),
-            Run::Ota2 | Run::Critic8x8 => (Mode::TrackerAndOptimizer, Algorithm::Modified),
-            Run::RlsSta => (Mode::TrackerOnly, Algorithm::RecursiveLeastSquares),
-            Run::RlsOta => (Mode::TrackerAndOptimizer, Algorithm::RecursiveLeastSquares),
+            Run::Sta1 | Run::Sta2 | Run::RlsSta => Mode::TrackerOnly,
+            Run::Ota1 | Run::Ota2 | Run::Critic8x8 | Run::RlsOta => Mode::TrackerAndOptimizer,
             // Not a paper controller: reported as a learner without the paper's tracker.
-            Run::Qlqt => (Mode::OptimizerOnly, Algorithm::RecursiveLeastSquares),
+            Run::Qlqt => Mode::OptimizerOnly,
+        }
+    }
+
+    /// The gradient algorithm of the run's critics (Algorithm 1 or 2); the `rls` runs' critics
+    /// learn by recursive least squares, and the learner is no paper controller (Algorithm 2 for
+    /// both, never used).
+    pub fn algorithm(self) -> Algorithm {
+        match self {
+            Run::Sta1 | Run::Ota1 => Algorithm::Direct,
+            Run::Sta2 | Run::Ota2 | Run::Critic8x8 | Run::RlsSta | Run::RlsOta | Run::Qlqt => {
+                Algorithm::Modified
+            }
         }
     }
 
@@ -156,7 +166,7 @@ impl Run {
 
     /// True if the run's state critic learns (tracker and optimizer).
     pub fn has_optimizer(self) -> bool {
-        self.mode().0 == Mode::TrackerAndOptimizer
+        self.mode() == Mode::TrackerAndOptimizer
     }
 
     /// The flags one segment of this run must show on some ticks and not on others (so that the
@@ -211,11 +221,13 @@ fn for_segment<
     const NC: usize,
     const NS: usize,
     const DE: usize,
+    CX,
+    CE,
 >(
-    mut config: ControllerConfig<f32, N, 1, D, NE, NC, NS, DE>,
+    mut config: ControllerConfig<f32, N, 1, D, NE, NC, NS, DE, CX, CE>,
     run: Run,
     segment: Segment,
-) -> ControllerConfig<f32, N, 1, D, NE, NC, NS, DE> {
+) -> ControllerConfig<f32, N, 1, D, NE, NC, NS, DE, CX, CE> {
     config.actuator = limits(run.limit(segment));
     if segment == Segment::Guard {
         raise_guards(&mut config);
@@ -226,8 +238,7 @@ fn for_segment<
 /// The wing's configuration for one segment of a run (STA1 to OTA2): the robust preset, with the
 /// segment's limits and, in the guard segment, the raised guards (module docs).
 pub fn wing_config(run: Run, segment: Segment) -> WingConfig<f32> {
-    let (mode, algorithm) = run.mode();
-    for_segment(presets::wing_robust::<f32>(mode, algorithm), run, segment)
+    for_segment(presets::wing_robust::<f32>(run.mode(), run.algorithm()), run, segment)
 }
 
 /// The wing's configuration for one segment of an `rls` run ([`Run::RlsSta`], [`Run::RlsOta`]):
@@ -235,8 +246,8 @@ pub fn wing_config(run: Run, segment: Segment) -> WingConfig<f32> {
 /// covariance [`RLS_STATE_COVARIANCE`] and the state actor's gain bound [`RLS_STATE_GAIN_LIMIT`]
 /// (so that in `f32` its state critic learns at all), and the segment's limits and guards.
 pub fn rls_config(run: Run, segment: Segment) -> WingRlsConfig<f32> {
-    let mut config = presets::wing_rls::<f32>(run.mode().0);
-    let rls = &mut config.optimizer.learning.critic.rls;
+    let mut config = presets::wing_rls::<f32>(run.mode());
+    let rls = &mut config.optimizer.learning.critic;
     rls.initial_covariance = RLS_STATE_COVARIANCE;
     rls.max_covariance_trace = RLS_STATE_COVARIANCE * 1e6;
     config.optimizer.learning.gain_limit = RLS_STATE_GAIN_LIMIT;
@@ -257,8 +268,10 @@ fn raise_guards<
     const NC: usize,
     const NS: usize,
     const DE: usize,
+    CX,
+    CE,
 >(
-    config: &mut ControllerConfig<f32, N, 1, D, NE, NC, NS, DE>,
+    config: &mut ControllerConfig<f32, N, 1, D, NE, NC, NS, DE, CX, CE>,
 ) {
     config.tracker.learning.control_guard = TRACKER_GUARD as f32;
     config.tracker.learning.reject_guard_failure = false;
@@ -424,7 +437,7 @@ fn pick(c: bool, a: f32, b: f32) -> f32 {
 }
 
 /// A controller a run measures: every `Controller<f32, N, 1, ..>`, whatever its tracker's sizes
-/// (NE errors, NC past commands, NS, DE) and its critics' storage (WX, WE), so that [`drive`] and
+/// (NE errors, NC past commands, NS, DE) and its critics' updates (UX, UE), so that [`drive`] and
 /// the firmware's timed call are written once for all runs (each monomorphised for its controller
 /// type, so the compiled `tick` is the controller's own).
 pub trait RunController<const N: usize> {
@@ -446,9 +459,9 @@ impl<
     const NC: usize,
     const NS: usize,
     const DE: usize,
-    const WX: usize,
-    const WE: usize,
-> RunController<N> for Controller<f32, N, 1, D, NE, NC, NS, DE, WX, WE>
+    UX: CriticUpdate,
+    UE: CriticUpdate,
+> RunController<N> for Controller<f32, N, 1, D, NE, NC, NS, DE, UX, UE>
 {
     #[inline]
     fn tick(&mut self, measurement: &SVector<f32, N>, reference: f32) -> TickReport<f32, 1> {

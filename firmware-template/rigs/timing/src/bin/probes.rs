@@ -22,7 +22,7 @@ mod firmware {
     use core::panic::PanicInfo;
 
     use adaptrack::actor::LinearActor;
-    use adaptrack::critic::{CriticSettings, QuadraticCritic, quadratic_basis};
+    use adaptrack::critic::{GradientSettings, QuadraticCritic, RlsSettings, quadratic_basis};
     use adaptrack::presets::{rls_learning, robust_learning};
     use adaptrack::{Algorithm, Mode};
     use adaptrack_timing::Plant as _;
@@ -49,7 +49,7 @@ mod firmware {
 
     /// `QuadraticCritic::step` (Algorithm 1 or 2, as `settings` says) on a D x D critic.
     #[inline(never)]
-    fn critic_step<const D: usize>(settings: &CriticSettings<f32>, label: &str) {
+    fn critic_step<const D: usize>(settings: &GradientSettings<f32>, label: &str) {
         let critic = QuadraticCritic::new(spd::<D>());
         let (z, zn) = (vector::<D>(-0.7, 0.3), vector::<D>(0.5, -0.2));
         say(label);
@@ -58,7 +58,7 @@ mod firmware {
 
     /// `QuadraticCritic::rls_step` on a D x D critic with W = D (D + 1) / 2 weights.
     #[inline(never)]
-    fn rls_step<const D: usize, const W: usize>(settings: &CriticSettings<f32>, label: &str) {
+    fn rls_step<const D: usize, const W: usize>(settings: &RlsSettings<f32>, label: &str) {
         let critic = QuadraticCritic::new(spd::<D>());
         let p = SMatrix::<f32, W, W>::identity();
         let (z, zn) = (vector::<D>(-0.7, 0.3), vector::<D>(0.5, -0.2));
