@@ -778,7 +778,7 @@ fn ota_against_sta(
 
 /// docs/REPRODUCTION.md, "Beyond the paper", its targets: `host-sim regulator`, `compare` and
 /// `sweep --seeds 100` with the `rls` preset, beside `robust`, and `compare --config
-/// docs/configs/initial_gain_G.toml` for the sensitivity to the initial gain.
+/// docs/configs/initial_gain_*.toml` for the sensitivity to the initial gain.
 fn rls_targets(inp: &Inputs) -> Result<String> {
     let regulator = inp.json("regulator_rls.json")?;
     let errors =
