@@ -15,7 +15,8 @@
 # Usage: bash scripts/ci.sh            everything
 #        bash scripts/ci.sh PART...    only these parts of the inner half, each with the QEMU runs
 #                                      and tests that otherwise run with the host tests:
-#          firmware  the template: fmt, clippy (three feature sets), host tests, builds, QEMU runs
+#          firmware  the template and qemu/: fmt, clippy (three feature sets), host tests, builds,
+#                    QEMU runs
 #          rigs      the icount plugin, the timing rig and the fixed-point rig (Cortex-M0 and M3):
 #                    clippy, unit tests, builds; then their QEMU tests and the wall-clock test
 #          fuzz      the cargo-fuzz targets: fmt, build, a smoke run of each from a fixed seed
@@ -130,6 +131,9 @@ firmware() (
   cargo clippy --target "$host" --all-targets -- -D warnings
   cargo test --target "$host"
   RUSTDOCFLAGS="-D warnings" cargo doc --target "$host" --no-deps --lib
+
+  step "qemu/memory-map (shared with the rigs; a build-dependency, so on the host): clippy, doctests"
+  (cd qemu/memory-map && cargo clippy --target "$host" --all-targets -- -D warnings && cargo test --target "$host")
 
   step "firmware: release builds (defmt, no logging, default)"
   cargo build --release --no-default-features --features defmt
