@@ -132,8 +132,15 @@ firmware() (
   cargo test --target "$host"
   RUSTDOCFLAGS="-D warnings" cargo doc --target "$host" --no-deps --lib
 
-  step "qemu/memory-map (shared with the rigs; a build-dependency, so on the host): clippy, doctests"
+  step "qemu/ (shared with the rigs): clippy and doctests of the memory maps (a build-dependency: host) and of the semihosting exit and handlers (M4F, M0, host)"
   (cd qemu/memory-map && cargo clippy --target "$host" --all-targets -- -D warnings && cargo test --target "$host")
+  (
+    cd qemu/semihosting
+    cargo clippy --release -- -D warnings
+    cargo clippy --release --target thumbv6m-none-eabi -- -D warnings
+    cargo clippy --target "$host" --all-targets -- -D warnings
+    cargo test --target "$host"
+  )
 
   step "firmware: release builds (defmt, no logging, default)"
   cargo build --release --no-default-features --features defmt

@@ -24,9 +24,6 @@ fn main() {
 #[cfg(target_os = "none")]
 mod firmware {
     use core::cell::RefCell;
-    use core::fmt::Write as _;
-    use core::panic::PanicInfo;
-    use core::sync::atomic::{AtomicBool, Ordering};
 
     use adaptrack::{Algorithm, Mode};
     use adaptrack_firmware::sim::{DegreesProfile, SimulatedWing};
@@ -41,8 +38,8 @@ mod firmware {
     };
     use cortex_m::peripheral::syst::SystClkSource;
     use cortex_m::peripheral::{SCB, SYST};
-    use cortex_m_rt::{ExceptionFrame, entry, exception};
-    use cortex_m_semihosting::{debug, hio};
+    use cortex_m_rt::{entry, exception};
+    use cortex_m_semihosting::hio;
     use critical_section::Mutex;
     #[cfg(feature = "defmt")]
     use defmt_rtt as _;
@@ -220,7 +217,7 @@ mod firmware {
                     // The output is best effort: a lost line must not turn a good run into a failure.
                     let _ = summary.write(&mut out);
                 }
-                debug::exit(if restore_ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+                adaptrack_semihosting::exit(restore_ok);
             }
         }
     }
@@ -368,41 +365,17 @@ mod firmware {
         (top - p) as u32
     }
 
-    /// Set by the first call of [`fail`], so that a failure while reporting a failure exits at once.
-    static FAILING: AtomicBool = AtomicBool::new(false);
-
-    /// Reports `message` on the semihosting stderr (and through the log shim) and exits with failure.
+    /// Reports `message` on the semihosting stderr (after a line through the log shim) and exits
+    /// with failure; a failure while reporting exits at once (`adaptrack_semihosting::fail_after`).
     fn fail(message: core::fmt::Arguments<'_>) -> ! {
-        cortex_m::interrupt::disable();
-        if !FAILING.swap(true, Ordering::Relaxed) {
-            adaptrack::error!("fatal error; exiting with failure");
-            if let Ok(mut err) = hio::hstderr() {
-                let _ = writeln!(err, "adaptrack-firmware: {message}");
-            }
-        }
-        debug::exit(debug::EXIT_FAILURE);
-        loop {
-            cortex_m::asm::wfi();
-        }
+        adaptrack_semihosting::fail_after(
+            || adaptrack::error!("fatal error; exiting with failure"),
+            "adaptrack-firmware",
+            message,
+        )
     }
 
-    #[panic_handler]
-    fn panic(info: &PanicInfo<'_>) -> ! {
-        fail(format_args!("panic: {info}"))
-    }
-
-    // cortex-m-rt requires these two handlers to be `unsafe fn`; neither does anything unsafe.
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
-        fail(format_args!("HardFault at pc {:#010x}: {:?}", frame.pc(), frame))
-    }
-
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn DefaultHandler(irqn: i16) {
-        fail(format_args!("unexpected exception or interrupt {irqn}"))
-    }
+    adaptrack_semihosting::fault_handlers!(fail);
 
     /// The `log` back end of adaptrack's logging shim: each record becomes one semihosting line,
     /// readable under QEMU (or a debugger) without a decoder.

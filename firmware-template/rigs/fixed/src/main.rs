@@ -44,15 +44,13 @@ const TIMING_TICKS: u32 = 2_000;
 mod firmware {
     use core::fmt::Write as _;
     use core::hint::black_box;
-    use core::panic::PanicInfo;
 
     use adaptrack::fixed_point::Fix64;
     use adaptrack::{Mode, Scalar, TickReport};
     use adaptrack_fixed::markers::measured;
     use adaptrack_fixed::stress::{SEGMENT_TICKS, run_stress};
     use adaptrack_fixed::{NOMINAL_TICKS, RunResult, run};
-    use cortex_m_rt::{ExceptionFrame, entry, exception};
-    use cortex_m_semihosting::{debug, hio};
+    use cortex_m_rt::entry;
     use flexwing::presets::WingController;
     use nalgebra::SVector;
 
@@ -75,35 +73,8 @@ mod firmware {
         measured((x, r), |(x, r)| if x[0].is_nar() { x[1] } else { r })
     }
 
-    /// A line of output built in RAM and written with one semihosting call.
-    struct Line {
-        buf: [u8; 256],
-        len: usize,
-    }
-
-    impl Line {
-        const fn new() -> Self {
-            Self { buf: [0; 256], len: 0 }
-        }
-
-        fn flush(&mut self) {
-            if let Ok(mut out) = hio::hstdout() {
-                let _ = out.write_all(self.buf.get(..self.len).unwrap_or(&[]));
-                let _ = out.write_all(b"\n");
-            }
-            self.len = 0;
-        }
-    }
-
-    impl core::fmt::Write for Line {
-        fn write_str(&mut self, s: &str) -> core::fmt::Result {
-            let end = self.len + s.len();
-            let slot = self.buf.get_mut(self.len..end).ok_or(core::fmt::Error)?;
-            slot.copy_from_slice(s.as_bytes());
-            self.len = end;
-            Ok(())
-        }
-    }
+    /// A line of output, built in RAM and written with one semihosting call.
+    type Line = adaptrack_semihosting::Line<256>;
 
     fn one<T: Scalar>(line: &mut Line, name: &str, mode: Mode, ticks: u32) -> RunResult {
         let _ = write!(line, "run {name} {ticks}");
@@ -172,39 +143,13 @@ mod firmware {
         if sta2.saturated_ticks != 0 || sta2.fault_ticks != 0 {
             fail(format_args!("the STA2 scenario saturated or faulted: {sta2:?}"));
         }
-        debug::exit(debug::EXIT_SUCCESS);
-        loop {
-            cortex_m::asm::wfi();
-        }
+        adaptrack_semihosting::exit(true)
     }
 
     /// Reports `message` on the semihosting stderr and exits with failure.
     fn fail(message: core::fmt::Arguments<'_>) -> ! {
-        cortex_m::interrupt::disable();
-        if let Ok(mut err) = hio::hstderr() {
-            let _ = writeln!(err, "adaptrack-fixed: {message}");
-        }
-        debug::exit(debug::EXIT_FAILURE);
-        loop {
-            cortex_m::asm::wfi();
-        }
+        adaptrack_semihosting::fail("adaptrack-fixed", message)
     }
 
-    #[panic_handler]
-    fn panic(info: &PanicInfo<'_>) -> ! {
-        fail(format_args!("panic: {info}"))
-    }
-
-    // cortex-m-rt requires these two handlers to be `unsafe fn`; neither does anything unsafe.
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
-        fail(format_args!("HardFault at pc {:#010x}: {:?}", frame.pc(), frame))
-    }
-
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn DefaultHandler(irqn: i16) {
-        fail(format_args!("unexpected exception or interrupt {irqn}"))
-    }
+    adaptrack_semihosting::fault_handlers!(fail);
 }

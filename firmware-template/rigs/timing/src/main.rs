@@ -37,7 +37,6 @@ mod firmware {
     use core::cell::Cell;
     use core::fmt::Write as _;
     use core::hint::black_box;
-    use core::panic::PanicInfo;
 
     use adaptrack::TickReport;
     use adaptrack_timing::markers::measured;
@@ -46,8 +45,7 @@ mod firmware {
     };
     use cortex_m::peripheral::SYST;
     use cortex_m::peripheral::syst::SystClkSource;
-    use cortex_m_rt::{ExceptionFrame, entry, exception};
-    use cortex_m_semihosting::{debug, hio};
+    use cortex_m_rt::entry;
     use nalgebra::SVector;
 
     /// Empty regions measured first: the cost of the markers themselves, subtracted by the test.
@@ -77,35 +75,8 @@ mod firmware {
         measured((x, reference), |(x, r)| r + 0.0 * x[0])
     }
 
-    /// A line of output built in RAM and written with one semihosting call.
-    struct Line {
-        buf: [u8; 512],
-        len: usize,
-    }
-
-    impl Line {
-        const fn new() -> Self {
-            Self { buf: [0; 512], len: 0 }
-        }
-
-        fn flush(&mut self) {
-            if let Ok(mut out) = hio::hstdout() {
-                let _ = out.write_all(self.buf.get(..self.len).unwrap_or(&[]));
-                let _ = out.write_all(b"\n");
-            }
-            self.len = 0;
-        }
-    }
-
-    impl core::fmt::Write for Line {
-        fn write_str(&mut self, s: &str) -> core::fmt::Result {
-            let end = self.len + s.len();
-            let slot = self.buf.get_mut(self.len..end).ok_or(core::fmt::Error)?;
-            slot.copy_from_slice(s.as_bytes());
-            self.len = end;
-            Ok(())
-        }
-    }
+    /// A line of output, built in RAM and written with one semihosting call.
+    type Line = adaptrack_semihosting::Line<512>;
 
     /// The per-tick record of a segment: status bits and SysTick counts.
     struct Records {
@@ -202,39 +173,13 @@ mod firmware {
         }
         let _ = write!(line, "done");
         line.flush();
-        debug::exit(debug::EXIT_SUCCESS);
-        loop {
-            cortex_m::asm::wfi();
-        }
+        adaptrack_semihosting::exit(true)
     }
 
     /// Reports `message` on the semihosting stderr and exits with failure.
     fn fail(message: core::fmt::Arguments<'_>) -> ! {
-        cortex_m::interrupt::disable();
-        if let Ok(mut err) = hio::hstderr() {
-            let _ = writeln!(err, "adaptrack-timing: {message}");
-        }
-        debug::exit(debug::EXIT_FAILURE);
-        loop {
-            cortex_m::asm::wfi();
-        }
+        adaptrack_semihosting::fail("adaptrack-timing", message)
     }
 
-    #[panic_handler]
-    fn panic(info: &PanicInfo<'_>) -> ! {
-        fail(format_args!("panic: {info}"))
-    }
-
-    // cortex-m-rt requires these two handlers to be `unsafe fn`; neither does anything unsafe.
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
-        fail(format_args!("HardFault at pc {:#010x}: {:?}", frame.pc(), frame))
-    }
-
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn DefaultHandler(irqn: i16) {
-        fail(format_args!("unexpected exception or interrupt {irqn}"))
-    }
+    adaptrack_semihosting::fault_handlers!(fail);
 }

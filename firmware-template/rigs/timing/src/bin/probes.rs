@@ -19,7 +19,6 @@ fn main() {
 mod firmware {
     use core::fmt::Write as _;
     use core::hint::black_box;
-    use core::panic::PanicInfo;
 
     use adaptrack::actor::LinearActor;
     use adaptrack::critic::{GradientSettings, QuadraticCritic, RlsSettings, quadratic_basis};
@@ -28,8 +27,8 @@ mod firmware {
     use adaptrack_timing::Plant as _;
     use adaptrack_timing::markers::measured;
     use adaptrack_timing::{RunController, WingPlant};
-    use cortex_m_rt::{ExceptionFrame, entry, exception};
-    use cortex_m_semihosting::{debug, hio};
+    use cortex_m_rt::entry;
+    use cortex_m_semihosting::hio;
     use flexwing::presets::{self, WingController, WingRlsController};
     use nalgebra::{SMatrix, SVector};
 
@@ -140,44 +139,27 @@ mod firmware {
         let ota2 = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         match WingController::<f32>::try_new(ota2) {
             Ok(c) => tick(c, "tick/ota2"),
-            Err(_) => fail("invalid ota2 configuration"),
+            Err(e) => fail(format_args!("invalid ota2 configuration: {e}")),
         }
         match WingRlsController::<f32>::try_new(presets::wing_rls(Mode::TrackerOnly)) {
             Ok(c) => tick(c, "tick/rls-sta"),
-            Err(_) => fail("invalid rls-sta configuration"),
+            Err(e) => fail(format_args!("invalid rls-sta configuration: {e}")),
         }
         match WingRlsController::<f32>::try_new(presets::wing_rls(Mode::TrackerAndOptimizer)) {
             Ok(c) => tick(c, "tick/rls-ota"),
-            Err(_) => fail("invalid rls-ota configuration"),
+            Err(e) => fail(format_args!("invalid rls-ota configuration: {e}")),
         }
 
         if let Ok(mut out) = hio::hstdout() {
             let _ = writeln!(out, "done");
         }
-        debug::exit(debug::EXIT_SUCCESS);
-        loop {
-            cortex_m::asm::wfi();
-        }
+        adaptrack_semihosting::exit(true)
     }
 
-    fn fail(message: &str) -> ! {
-        if let Ok(mut err) = hio::hstderr() {
-            let _ = writeln!(err, "adaptrack-probes: {message}");
-        }
-        debug::exit(debug::EXIT_FAILURE);
-        loop {
-            cortex_m::asm::wfi();
-        }
+    /// Reports `message` on the semihosting stderr and exits with failure.
+    fn fail(message: core::fmt::Arguments<'_>) -> ! {
+        adaptrack_semihosting::fail("adaptrack-probes", message)
     }
 
-    #[panic_handler]
-    fn panic(_info: &PanicInfo<'_>) -> ! {
-        fail("panic")
-    }
-
-    #[allow(unsafe_code)]
-    #[exception]
-    unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
-        fail("HardFault")
-    }
+    adaptrack_semihosting::fault_handlers!(fail);
 }
