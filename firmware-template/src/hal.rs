@@ -12,59 +12,89 @@
 //!
 //! All three are also implemented for `&mut T`, as in embedded-hal, so a task can borrow drivers.
 
+/// The error pattern of one kind of device (embedded-hal's, see the [module docs](self)), written
+/// once for the actuator, the sensor, the reference and the weight store ([`crate::store`]): from
+/// the docs of `Error` and `ErrorType` and the `ErrorKind` enum with each variant's message, it
+/// defines
+/// - the driver's `Error` trait (`kind()`), implemented for `Infallible` (a driver that cannot
+///   fail) and for `ErrorKind` itself;
+/// - `ErrorKind` (`Clone`, `Copy`, `Debug`, `PartialEq`, `Eq`, `Hash`, with the `defmt` feature
+///   `defmt::Format`; `#[non_exhaustive]`), whose `Display` is the variant's message;
+/// - `ErrorType`, naming the driver's error type, implemented for `&mut T`.
+macro_rules! device_errors {
+    (
+        $(#[$error_doc:meta])*
+        pub trait Error;
+        $(#[$error_type_doc:meta])*
+        pub trait ErrorType;
+        $(#[$kind_doc:meta])*
+        pub enum ErrorKind {
+            $($(#[$variant_doc:meta])* $variant:ident => $message:literal,)+
+        }
+    ) => {
+        $(#[$error_doc])*
+        pub trait Error: core::fmt::Debug {
+            /// The generic kind of this error.
+            fn kind(&self) -> ErrorKind;
+        }
+
+        impl Error for core::convert::Infallible {
+            fn kind(&self) -> ErrorKind {
+                match *self {}
+            }
+        }
+
+        $(#[$kind_doc])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+        #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+        #[non_exhaustive]
+        pub enum ErrorKind {
+            $($(#[$variant_doc])* $variant,)+
+        }
+
+        impl Error for ErrorKind {
+            fn kind(&self) -> ErrorKind {
+                *self
+            }
+        }
+
+        impl core::fmt::Display for ErrorKind {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                f.write_str(match self {
+                    $(Self::$variant => $message,)+
+                })
+            }
+        }
+
+        $(#[$error_type_doc])*
+        pub trait ErrorType {
+            /// The driver's error type.
+            type Error: Error;
+        }
+
+        impl<T: ErrorType + ?Sized> ErrorType for &mut T {
+            type Error = T::Error;
+        }
+    };
+}
+pub(crate) use device_errors;
+
 /// The control-bar actuator.
 pub mod actuator {
-    use core::fmt;
-
-    /// An actuator driver's error, mapped onto an [`ErrorKind`].
-    pub trait Error: fmt::Debug {
-        /// The generic kind of this error.
-        fn kind(&self) -> ErrorKind;
-    }
-
-    impl Error for core::convert::Infallible {
-        fn kind(&self) -> ErrorKind {
-            match *self {}
+    device_errors! {
+        /// An actuator driver's error, mapped onto an [`ErrorKind`].
+        pub trait Error;
+        /// Names the error type of an actuator driver.
+        pub trait ErrorType;
+        /// What went wrong while commanding the actuator.
+        pub enum ErrorKind {
+            /// The command was NaN or infinite; the driver kept its last output.
+            NonFinite => "non-finite command (last output kept)",
+            /// The driver or the hardware behind it (timer, bus, motor driver) reported a failure.
+            Hardware => "actuator hardware or driver failure",
+            /// Another error; the driver's own error has the details.
+            Other => "other actuator error",
         }
-    }
-
-    /// What went wrong while commanding the actuator.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-    #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-    #[non_exhaustive]
-    pub enum ErrorKind {
-        /// The command was NaN or infinite; the driver kept its last output.
-        NonFinite,
-        /// The driver or the hardware behind it (timer, bus, motor driver) reported a failure.
-        Hardware,
-        /// Another error; the driver's own error has the details.
-        Other,
-    }
-
-    impl Error for ErrorKind {
-        fn kind(&self) -> ErrorKind {
-            *self
-        }
-    }
-
-    impl fmt::Display for ErrorKind {
-        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-            f.write_str(match self {
-                Self::NonFinite => "non-finite command (last output kept)",
-                Self::Hardware => "actuator hardware or driver failure",
-                Self::Other => "other actuator error",
-            })
-        }
-    }
-
-    /// Names the error type of an actuator driver.
-    pub trait ErrorType {
-        /// The driver's error type.
-        type Error: Error;
-    }
-
-    impl<T: ErrorType + ?Sized> ErrorType for &mut T {
-        type Error = T::Error;
     }
 
     /// The physical range of a control bar, in the controller's command units.
@@ -143,62 +173,24 @@ pub mod actuator {
 
 /// The state sensor.
 pub mod sensor {
-    use core::fmt;
-
     use nalgebra::SVector;
 
-    /// A sensor driver's error, mapped onto an [`ErrorKind`].
-    pub trait Error: fmt::Debug {
-        /// The generic kind of this error.
-        fn kind(&self) -> ErrorKind;
-    }
-
-    impl Error for core::convert::Infallible {
-        fn kind(&self) -> ErrorKind {
-            match *self {}
+    device_errors! {
+        /// A sensor driver's error, mapped onto an [`ErrorKind`].
+        pub trait Error;
+        /// Names the error type of a sensor driver.
+        pub trait ErrorType;
+        /// What went wrong while reading the state.
+        pub enum ErrorKind {
+            /// No new sample was ready in time for this tick.
+            NotReady => "no new sample in time",
+            /// The bus or the sensor reported a failure (NACK, CRC, timeout).
+            Bus => "sensor bus failure",
+            /// The sensor reported an invalid or saturated reading.
+            InvalidData => "invalid sensor reading",
+            /// Another error; the driver's own error has the details.
+            Other => "other sensor error",
         }
-    }
-
-    /// What went wrong while reading the state.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-    #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-    #[non_exhaustive]
-    pub enum ErrorKind {
-        /// No new sample was ready in time for this tick.
-        NotReady,
-        /// The bus or the sensor reported a failure (NACK, CRC, timeout).
-        Bus,
-        /// The sensor reported an invalid or saturated reading.
-        InvalidData,
-        /// Another error; the driver's own error has the details.
-        Other,
-    }
-
-    impl Error for ErrorKind {
-        fn kind(&self) -> ErrorKind {
-            *self
-        }
-    }
-
-    impl fmt::Display for ErrorKind {
-        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-            f.write_str(match self {
-                Self::NotReady => "no new sample in time",
-                Self::Bus => "sensor bus failure",
-                Self::InvalidData => "invalid sensor reading",
-                Self::Other => "other sensor error",
-            })
-        }
-    }
-
-    /// Names the error type of a sensor driver.
-    pub trait ErrorType {
-        /// The driver's error type.
-        type Error: Error;
-    }
-
-    impl<T: ErrorType + ?Sized> ErrorType for &mut T {
-        type Error = T::Error;
     }
 
     /// Measures the plant's state X (N values, in the units the controller was configured for).
@@ -221,57 +213,20 @@ pub mod sensor {
 
 /// The reference source.
 pub mod reference {
-    use core::fmt;
-
-    /// A reference source's error, mapped onto an [`ErrorKind`].
-    pub trait Error: fmt::Debug {
-        /// The generic kind of this error.
-        fn kind(&self) -> ErrorKind;
-    }
-
-    impl Error for core::convert::Infallible {
-        fn kind(&self) -> ErrorKind {
-            match *self {}
+    device_errors! {
+        /// A reference source's error, mapped onto an [`ErrorKind`].
+        pub trait Error;
+        /// Names the error type of a reference source.
+        pub trait ErrorType;
+        /// What went wrong while getting the reference.
+        pub enum ErrorKind {
+            /// No reference is available (link lost, trajectory not loaded).
+            Unavailable => "no reference available",
+            /// The trajectory has ended.
+            Finished => "reference trajectory finished",
+            /// Another error; the source's own error has the details.
+            Other => "other reference error",
         }
-    }
-
-    /// What went wrong while getting the reference.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-    #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-    #[non_exhaustive]
-    pub enum ErrorKind {
-        /// No reference is available (link lost, trajectory not loaded).
-        Unavailable,
-        /// The trajectory has ended.
-        Finished,
-        /// Another error; the source's own error has the details.
-        Other,
-    }
-
-    impl Error for ErrorKind {
-        fn kind(&self) -> ErrorKind {
-            *self
-        }
-    }
-
-    impl fmt::Display for ErrorKind {
-        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-            f.write_str(match self {
-                Self::Unavailable => "no reference available",
-                Self::Finished => "reference trajectory finished",
-                Self::Other => "other reference error",
-            })
-        }
-    }
-
-    /// Names the error type of a reference source.
-    pub trait ErrorType {
-        /// The source's error type.
-        type Error: Error;
-    }
-
-    impl<T: ErrorType + ?Sized> ErrorType for &mut T {
-        type Error = T::Error;
     }
 
     /// Gives the reference `T_k` of the tracked state for each tick, in the state's units (rad

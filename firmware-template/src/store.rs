@@ -33,50 +33,24 @@ pub mod flash;
 pub mod gate;
 pub mod sim_flash;
 
-use core::fmt;
+use crate::hal::device_errors;
 
-/// A weight store driver's error, mapped onto an [`ErrorKind`].
-pub trait Error: fmt::Debug {
-    /// The generic kind of this error.
-    fn kind(&self) -> ErrorKind;
-}
-
-/// What went wrong while saving or loading an image.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[non_exhaustive]
-pub enum ErrorKind {
-    /// The image does not fit in the store or in the buffer given.
-    TooLarge,
-    /// The storage hardware (flash controller, bus) reported a failure.
-    Hardware,
-    /// What was read back is not what was written (a failed write, or unreliable reads).
-    Corrupted,
-    /// Another error; the driver's own error has the details.
-    Other,
-}
-
-impl Error for ErrorKind {
-    fn kind(&self) -> ErrorKind {
-        *self
+device_errors! {
+    /// A weight store driver's error, mapped onto an [`ErrorKind`].
+    pub trait Error;
+    /// Names the error type of a store driver.
+    pub trait ErrorType;
+    /// What went wrong while saving or loading an image.
+    pub enum ErrorKind {
+        /// The image does not fit in the store or in the buffer given.
+        TooLarge => "image does not fit",
+        /// The storage hardware (flash controller, bus) reported a failure.
+        Hardware => "storage hardware or driver failure",
+        /// What was read back is not what was written (a failed write, or unreliable reads).
+        Corrupted => "read back differently from what was written",
+        /// Another error; the driver's own error has the details.
+        Other => "other storage error",
     }
-}
-
-impl fmt::Display for ErrorKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::TooLarge => "image does not fit",
-            Self::Hardware => "storage hardware or driver failure",
-            Self::Corrupted => "read back differently from what was written",
-            Self::Other => "other storage error",
-        })
-    }
-}
-
-/// Names the error type of a store driver.
-pub trait ErrorType {
-    /// The driver's error.
-    type Error: Error;
 }
 
 /// Where snapshots of the learned weights are kept between resets.
@@ -85,10 +59,6 @@ pub trait WeightStore: ErrorType {
     fn save(&mut self, image: &[u8]) -> Result<(), Self::Error>;
     /// Copies the stored image into `buf`; `Ok(None)` if nothing is stored.
     fn load(&mut self, buf: &mut [u8]) -> Result<Option<usize>, Self::Error>;
-}
-
-impl<T: ErrorType + ?Sized> ErrorType for &mut T {
-    type Error = T::Error;
 }
 
 impl<T: WeightStore + ?Sized> WeightStore for &mut T {
