@@ -44,7 +44,8 @@
 //! assert!(task.stats().rms_error_deg() > 0.0);
 //! ```
 
-use adaptrack::{Controller, Status, TickReport};
+use adaptrack::{Controller, CriticUpdate, Status, TickReport};
+use flexwing::presets::WingController;
 use nalgebra::SVector;
 
 use crate::hal::actuator::{self, ControlBar, Error as _};
@@ -102,29 +103,40 @@ impl RunStats {
 
 /// The control task for a controller with one control input (see the [module docs](self)).
 ///
-/// The const generics are those of [`adaptrack::Controller`] with M = 1; for the wing use
-/// [`WingLoop`].
+/// `C` is the controller's type: any `adaptrack::Controller<f32, N, 1, ..>`, whatever its sizes
+/// and its critics' updates (gradient or recursive least squares). Name it with the core's
+/// `adaptrack::controller_type!`, which takes the independent sizes (N states, M = 1 control, NE
+/// error samples, NC past commands) and computes the rest; for the wing use [`WingLoop`]:
+///
+/// ```
+/// use adaptrack_firmware::task::ClosedLoop;
+/// /// A plant of 7 states, the tracker on 3 error samples and no past command.
+/// type MyLoop = ClosedLoop<adaptrack::controller_type!(f32, 7, 1, 3, 0)>;
+/// /// The same, both critics learning by recursive least squares.
+/// type MyRlsLoop = ClosedLoop<adaptrack::controller_type!(f32, 7, 1, 3, 0, rls)>;
+/// ```
 #[derive(Clone, Debug)]
-pub struct ClosedLoop<
+pub struct ClosedLoop<C> {
+    controller: C,
+    stats: RunStats,
+}
+
+/// The control task of the paper's wing (5 states, 6 x 6 state critic, 3 error samples).
+pub type WingLoop = ClosedLoop<WingController<f32>>;
+
+impl<
     const N: usize,
     const D: usize,
     const NE: usize,
     const NC: usize,
     const NS: usize,
     const DE: usize,
-> {
-    controller: Controller<f32, N, 1, D, NE, NC, NS, DE>,
-    stats: RunStats,
-}
-
-/// The control task of the paper's wing (5 states, 6 x 6 state critic, 3 error samples).
-pub type WingLoop = ClosedLoop<5, 6, 3, 0, 3, 4>;
-
-impl<const N: usize, const D: usize, const NE: usize, const NC: usize, const NS: usize, const DE: usize>
-    ClosedLoop<N, D, NE, NC, NS, DE>
+    UX: CriticUpdate,
+    UE: CriticUpdate,
+> ClosedLoop<Controller<f32, N, 1, D, NE, NC, NS, DE, UX, UE>>
 {
     /// A task around a (validated) controller.
-    pub fn new(controller: Controller<f32, N, 1, D, NE, NC, NS, DE>) -> Self {
+    pub fn new(controller: Controller<f32, N, 1, D, NE, NC, NS, DE, UX, UE>) -> Self {
         Self { controller, stats: RunStats::default() }
     }
 
@@ -160,7 +172,7 @@ impl<const N: usize, const D: usize, const NE: usize, const NC: usize, const NS:
     }
 
     /// The controller (its gains, critics and configuration).
-    pub fn controller(&self) -> &Controller<f32, N, 1, D, NE, NC, NS, DE> {
+    pub fn controller(&self) -> &Controller<f32, N, 1, D, NE, NC, NS, DE, UX, UE> {
         &self.controller
     }
 
