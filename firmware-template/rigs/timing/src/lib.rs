@@ -212,8 +212,13 @@ fn limits(limit: f32) -> ActuatorConfig<f32, 1> {
 }
 
 /// Sets a run's configuration up for one segment: the segment's actuator limits ([`Run::limit`])
-/// and, in the guard segment, the raised guards ([`raise_guards`]). The same for every controller
-/// size and critic, so that the segments of a run differ only in numbers.
+/// and, in the guard segment, raised guards in both loops: the tracker's at [`TRACKER_GUARD`]
+/// (just below the control entry of both presets' initial tracker critic, 1), the state critic's
+/// at [`OPTIMIZER_GUARD`] with its control entry at twice the guard, the optimizer's gain on the
+/// tracked state at [`OPTIMIZER_INITIAL_GAIN`] and its weights at [`GUARD_SEGMENT_WEIGHT`];
+/// critic updates that fail the guard are committed (`reject_guard_failure` off), so the guard
+/// then fires. The same for every controller size (N states, NE errors, NC past commands, state
+/// critic size D = N + 1) and critic, so that the segments of a run differ only in numbers.
 fn for_segment<
     const N: usize,
     const D: usize,
@@ -229,8 +234,21 @@ fn for_segment<
     segment: Segment,
 ) -> ControllerConfig<f32, N, 1, D, NE, NC, NS, DE, CX, CE> {
     config.actuator = limits(run.limit(segment));
-    if segment == Segment::Guard {
-        raise_guards(&mut config);
+    if segment != Segment::Guard {
+        return config;
+    }
+    config.tracker.learning.control_guard = TRACKER_GUARD as f32;
+    config.tracker.learning.reject_guard_failure = false;
+    let optimizer = &mut config.optimizer;
+    optimizer.learning.control_guard = OPTIMIZER_GUARD as f32;
+    optimizer.learning.reject_guard_failure = false;
+    optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT as f32;
+    optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT as f32;
+    if let Some(cc) = optimizer.initial_critic.get_mut((N, N)) {
+        *cc = 2.0 * OPTIMIZER_GUARD as f32;
+    }
+    if let Some(k) = optimizer.initial_gain.get_mut(config.tracker.tracked_state) {
+        *k = OPTIMIZER_INITIAL_GAIN as f32;
     }
     config
 }
@@ -252,40 +270,6 @@ pub fn rls_config(run: Run, segment: Segment) -> WingRlsConfig<f32> {
     rls.max_covariance_trace = RLS_STATE_COVARIANCE * 1e6;
     config.optimizer.learning.gain_limit = RLS_STATE_GAIN_LIMIT;
     for_segment(config, run, segment)
-}
-
-/// Raises both loops' guards for the guard segment: the tracker's to [`TRACKER_GUARD`] (just
-/// below the control entry of both presets' initial tracker critic, 1), the state critic's to
-/// [`OPTIMIZER_GUARD`] with its control entry at twice the guard, the optimizer's gain on the
-/// tracked state at [`OPTIMIZER_INITIAL_GAIN`] and its weights at
-/// [`GUARD_SEGMENT_WEIGHT`]; critic updates that fail the guard are committed
-/// (`reject_guard_failure` off), so the guard then fires. Written once for every tracker size
-/// (NE errors, NC past commands) and state critic size D = N + 1.
-fn raise_guards<
-    const N: usize,
-    const D: usize,
-    const NE: usize,
-    const NC: usize,
-    const NS: usize,
-    const DE: usize,
-    CX,
-    CE,
->(
-    config: &mut ControllerConfig<f32, N, 1, D, NE, NC, NS, DE, CX, CE>,
-) {
-    config.tracker.learning.control_guard = TRACKER_GUARD as f32;
-    config.tracker.learning.reject_guard_failure = false;
-    let optimizer = &mut config.optimizer;
-    optimizer.learning.control_guard = OPTIMIZER_GUARD as f32;
-    optimizer.learning.reject_guard_failure = false;
-    optimizer.state_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT as f32;
-    optimizer.control_weight = SMatrix::identity() * GUARD_SEGMENT_WEIGHT as f32;
-    if let Some(cc) = optimizer.initial_critic.get_mut((N, N)) {
-        *cc = 2.0 * OPTIMIZER_GUARD as f32;
-    }
-    if let Some(k) = optimizer.initial_gain.get_mut(config.tracker.tracked_state) {
-        *k = OPTIMIZER_INITIAL_GAIN as f32;
-    }
 }
 
 /// The 8 x 8 run's configuration for one segment: the wing's tracker (robust preset, Algorithm 2)
