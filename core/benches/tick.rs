@@ -14,10 +14,10 @@
 use std::hint::black_box;
 use std::time::Duration;
 
-use adaptrack::{Algorithm, ControllerConfig, Mode, TickReport};
+use adaptrack::{Algorithm, Mode, TickReport};
 use criterion::{Criterion, criterion_group, criterion_main};
 use flexwing::presets::{self, WingController, WingRlsController};
-use nalgebra::{RealField, SMatrix, SVector};
+use nalgebra::{RealField, SVector};
 
 /// Samples recorded per trajectory (1 s at 1 kHz).
 const SAMPLES: usize = 1_000;
@@ -67,24 +67,7 @@ type ChainController<T> = adaptrack::controller_type!(T, 7, 1, 3, 0);
 
 fn chain_config<T: RealField + Copy>() -> Chain<T> {
     let base = presets::wing_robust::<T>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-    let mut tracker = base.tracker;
-    tracker.tracked_state = 5;
-    ControllerConfig {
-        mode: Mode::TrackerAndOptimizer,
-        tracker,
-        optimizer: adaptrack::optimizer::OptimizerConfig {
-            state_weight: SMatrix::identity(),
-            control_weight: SMatrix::identity(),
-            learning: base.optimizer.learning,
-            critic_action: base.optimizer.critic_action,
-            initial_critic: SMatrix::identity(),
-            initial_gain: SMatrix::zeros(),
-            probing: base.optimizer.probing,
-        },
-        tracker_allocation: SVector::repeat(T::one()),
-        actuator: base.actuator,
-        safety: adaptrack::safety::SafetyConfig::finite_only(),
-    }
+    presets::wing_tracker_on(&base, 5)
 }
 
 fn chain_trajectory<T: RealField + Copy>() -> Vec<(SVector<T, 7>, T)> {

@@ -91,6 +91,45 @@ pub fn wing_robust<T: Scalar>(mode: Mode, algorithm: Algorithm) -> WingConfig<T>
     wing_spec().robust(mode, algorithm)
 }
 
+/// The wing's tracker on another plant of N states (the 8 x 8 instance of the benchmarks and the
+/// timing rig: a 7-state chain, an 8 x 8 state critic): `base`'s tracker, with its error taken on
+/// `tracked_state`, and its optimizer's learning, critic action and probing, with identity state
+/// weight and initial critic, unit control weight, zero initial optimizer gain, unit allocation,
+/// `base`'s actuator, and finite-only input checks (the wing's ranges mean nothing on that plant).
+///
+/// ```
+/// use adaptrack::{Algorithm, Mode};
+/// use flexwing::presets;
+/// let base = presets::wing_robust::<f32>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+/// let config: adaptrack::controller_config_type!(f32, 7, 1, 3, 0) = presets::wing_tracker_on(&base, 5);
+/// assert_eq!(config.tracker.tracked_state, 5);
+/// assert_eq!(config.optimizer.initial_critic, nalgebra::SMatrix::<f32, 8, 8>::identity());
+/// assert!(<adaptrack::controller_type!(f32, 7, 1, 3, 0)>::try_new(config).is_ok());
+/// ```
+pub fn wing_tracker_on<T: Scalar, const N: usize, const D: usize>(
+    base: &WingConfig<T>,
+    tracked_state: usize,
+) -> ControllerConfig<T, N, 1, D, 3, 0, 3, 4> {
+    let mut tracker = base.tracker;
+    tracker.tracked_state = tracked_state;
+    ControllerConfig {
+        mode: base.mode,
+        tracker,
+        optimizer: adaptrack::optimizer::OptimizerConfig {
+            state_weight: SMatrix::identity(),
+            control_weight: SMatrix::identity(),
+            learning: base.optimizer.learning,
+            critic_action: base.optimizer.critic_action,
+            initial_critic: SMatrix::identity(),
+            initial_gain: SMatrix::zeros(),
+            probing: base.optimizer.probing,
+        },
+        tracker_allocation: SVector::repeat(T::one()),
+        actuator: base.actuator,
+        safety: adaptrack::safety::SafetyConfig::finite_only(),
+    }
+}
+
 /// Beyond the paper (issue "learners that really learn"), chosen by the measurements in
 /// `docs/REPRODUCTION.md`:
 /// - both critics learn by recursive least squares on the Bellman equation of Algorithm 2;

@@ -40,7 +40,7 @@
 
 pub use adaptrack_timing_scenario::markers;
 
-use adaptrack::safety::{ActuatorConfig, CommandRange, SafetyConfig};
+use adaptrack::safety::{ActuatorConfig, CommandRange};
 use adaptrack::{
     Algorithm, ConfigError, Controller, ControllerConfig, CriticUpdate, Mode, Status, TickReport,
 };
@@ -276,25 +276,7 @@ pub fn rls_config(run: Run, segment: Segment) -> WingRlsConfig<f32> {
 /// on state [`CHAIN_TRACKED`] of the chain, identity state weight and critic, unit control weight,
 /// the segment's limits and guards.
 pub fn chain_config(segment: Segment) -> ChainConfig {
-    let base = wing_config(Run::Ota2, Segment::Steady);
-    let mut tracker = base.tracker;
-    tracker.tracked_state = CHAIN_TRACKED;
-    let config = ControllerConfig {
-        mode: Mode::TrackerAndOptimizer,
-        tracker,
-        optimizer: adaptrack::optimizer::OptimizerConfig {
-            state_weight: SMatrix::identity(),
-            control_weight: SMatrix::identity(),
-            learning: base.optimizer.learning,
-            critic_action: base.optimizer.critic_action,
-            initial_critic: SMatrix::identity(),
-            initial_gain: SMatrix::zeros(),
-            probing: base.optimizer.probing,
-        },
-        tracker_allocation: SVector::repeat(1.0),
-        actuator: base.actuator,
-        safety: SafetyConfig::finite_only(),
-    };
+    let config = presets::wing_tracker_on(&wing_config(Run::Ota2, Segment::Steady), CHAIN_TRACKED);
     for_segment(config, Run::Critic8x8, segment)
 }
 
