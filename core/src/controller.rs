@@ -1,15 +1,20 @@
 //! The controller: both learning loops behind one `tick` per sample.
 //!
-//! Each tick, in the order of docs/DESIGN.md:
-//! 1. check the inputs (finite, within the configured ranges); a bad sample gets a fault status and
-//!    a safe command, and nothing is learned from it or from the transition after it;
-//! 2. form the tracking error `e_k = scale (T_k - X_k[i])` and the error memory `E_k`
-//!    (`E_0 = [e_0, e_0, e_0]`, and the same after a fault);
+//! Each tick, in the order of docs/DESIGN.md, one phase each:
+//! 1. sanitize: check the inputs (finite, within the configured ranges) and the rate scales; a bad
+//!    sample is replaced by the last good one and gets a fault status, and nothing is learned from
+//!    it or from the transition after it;
+//! 2. observe: form the tracking error `e_k = scale (T_k - X_k[i])`, the error memory `E_k`
+//!    (`E_0 = [e_0, e_0, e_0]`, and the same after a fault) and the tracker state `s_k`;
 //! 3. learn from the transition k-1 -> k: each loop's critic step and then its actor step
 //!    ([`crate::learner`]);
-//! 4. act: `C_k = Omega_a E_k`, `U_k = Upsilon_a X_k` (zero in tracker-only mode),
-//!    `U_T = sat(U_k + C_k)`;
-//! 5. remember `z_k` (with the command as applied) and its cost for the next tick, and report.
+//! 4. act: `C_k = Omega_a s_k`, `U_k = Upsilon_a X_k` (zero for a loop the mode leaves out), with
+//!    probing noise while it lasts;
+//! 5. protect: on a fault the safe command (the last good parts held, then the neutral command:
+//!    the latch of [`crate::safety`]), then `U_T = sat(ratelimit(U_k + allocation C_k))`, split
+//!    back into each loop's applied share;
+//! 6. remember each loop's `z_k` (with its share as applied) and its cost, the error memory and the
+//!    latch for the next tick, and report.
 //!
 //! The tick does the same work whatever the data: every candidate is computed and then kept or
 //! dropped by selection, and no path can panic.
@@ -20,9 +25,11 @@ use nalgebra::{SMatrix, SVector};
 use crate::config::{ConfigError, ControllerConfig, Mode};
 use crate::critic::{CriticUpdate, Gradient};
 use crate::learner::{LearnOutcome, LoopFlags};
-use crate::linalg::{all_finite, any_nar, el, pick};
+use crate::linalg::{NarSweep, all_finite, el, pick};
 use crate::optimizer::{CriticAction, Optimizer};
-use crate::safety::{LimitedLearning, applied_ratio, check_inputs, shape_command};
+use crate::safety::{
+    Held, Latched, LimitedLearning, SafeCommand, applied_ratio, check_inputs, shape_command,
+};
 use crate::status::Status;
 use crate::tracker::Tracker;
 
@@ -199,11 +206,10 @@ pub struct Controller<
 /// What the controller remembers between ticks besides the loops' weights and memories.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct RunState<T, const N: usize, const M: usize> {
-    /// The command applied on the previous tick (the rate limit's reference).
-    pub last_command: SVector<T, M>,
-    /// The parts of the last command applied on a good tick (what a fault holds).
-    pub held_optimizer_command: SVector<T, M>,
-    pub held_tracker_command: T,
+    /// The safe-command latch: the command applied on the previous tick (the rate limit's
+    /// reference), the loops' shares of the last command applied on a good tick (what a fault
+    /// holds) and the consecutive faulty ticks so far.
+    pub safe: SafeCommand<CommandParts<T, M>, SVector<T, M>>,
     /// The last good inputs, used in place of bad ones so that arithmetic stays finite.
     pub last_measurement: SVector<T, N>,
     pub last_reference: T,
@@ -211,24 +217,104 @@ pub(crate) struct RunState<T, const N: usize, const M: usize> {
     pub memory_valid: bool,
     /// The previous tick was good, so the transition from it may be learned from.
     pub transition_valid: bool,
-    /// Consecutive faulty ticks so far.
-    pub fault_ticks: u32,
 }
 
 impl<T: Scalar, const N: usize, const M: usize> RunState<T, N, M> {
     /// The state before the first tick (or after a restart).
     pub fn start(neutral: SVector<T, M>) -> Self {
         Self {
-            last_command: neutral,
-            held_optimizer_command: SVector::zeros(),
-            held_tracker_command: T::zero(),
+            safe: SafeCommand::start(
+                neutral,
+                CommandParts { optimizer: SVector::zeros(), tracker: T::zero() },
+            ),
             last_measurement: SVector::zeros(),
             last_reference: T::zero(),
             memory_valid: false,
             transition_valid: false,
-            fault_ticks: 0,
         }
     }
+}
+
+/// A command in the two loops' parts: the optimizer's `U` and the tracker's `C`, which reaches
+/// the M channels through the allocation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct CommandParts<T, const M: usize> {
+    pub optimizer: SVector<T, M>,
+    pub tracker: T,
+}
+
+impl<T: Scalar, const M: usize> Held for CommandParts<T, M> {
+    /// Part by part, as the loops' commands were selected before they were a pair.
+    #[inline(always)]
+    fn select(cond: bool, a: Self, b: Self) -> Self {
+        Self { optimizer: pick(cond, a.optimizer, b.optimizer), tracker: pick(cond, a.tracker, b.tracker) }
+    }
+}
+
+impl<T: Scalar, const M: usize> CommandParts<T, M> {
+    /// The command on the channels, `U + allocation C`.
+    #[inline(always)]
+    fn total(&self, allocation: &SVector<T, M>) -> SVector<T, M> {
+        self.optimizer + allocation * self.tracker
+    }
+
+    /// Each loop's share of a command of which `ratio` of each channel was applied: the
+    /// optimizer's channel by channel, the tracker's at the smallest ratio of the channels it
+    /// reaches (so that it never exceeds what any of them applied).
+    #[inline(always)]
+    fn shares(&self, ratio: &SVector<T, M>, allocation: &SVector<T, M>) -> Self {
+        let tracker_ratio = ratio
+            .iter()
+            .zip(allocation.iter())
+            .fold(T::one(), |m, (r, a)| pick(*a != T::zero(), m.min(*r), m));
+        Self { optimizer: self.optimizer.component_mul(ratio), tracker: self.tracker * tracker_ratio }
+    }
+}
+
+/// The inputs of one tick after sanitize.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Inputs<T, const N: usize> {
+    /// `X_k`, or the last good measurement on a bad sample.
+    x: SVector<T, N>,
+    /// `T_k`, or the last good reference.
+    reference: T,
+    /// The measurement and the reference are good.
+    ok: bool,
+    /// Both rate scales are usable.
+    rates_ok: bool,
+    /// The rate scales, zero when not usable.
+    rates: RateScale<T>,
+    /// The input and rate faults.
+    status: Status,
+}
+
+/// What observe formed: `e_k`, `E_k` and the tracker's state `s_k`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Observation<T, const NE: usize, const NS: usize> {
+    error: T,
+    errors: SVector<T, NE>,
+    s: SVector<T, NS>,
+}
+
+/// What learn reports: both temporal-difference errors and the loops' flags.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Learned<T> {
+    tracker_td_error: T,
+    optimizer_td_error: T,
+    status: Status,
+}
+
+/// What protect decided: the command for the actuator, each loop's share of it, the latch's
+/// choice (remembered afterwards) and the flags.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Protected<T, const M: usize> {
+    command: SVector<T, M>,
+    applied: CommandParts<T, M>,
+    latched: Latched<CommandParts<T, M>>,
+    /// RATE_LIMITED and SATURATED.
+    shaping: Status,
+    /// COMMAND_FAULT, HOLDING or NEUTRAL, and the shaping flags.
+    status: Status,
 }
 
 impl<
@@ -290,7 +376,7 @@ impl<
 
     /// The command applied on the last tick.
     pub fn last_command(&self) -> &SVector<T, M> {
-        &self.run.last_command
+        &self.run.safe.last_command
     }
 
     /// One sample with the nominal learning rates: see [`Controller::tick_scaled`].
@@ -307,138 +393,170 @@ impl<
         reference: T,
         rates: RateScale<T>,
     ) -> TickReport<T, M> {
-        let cfg = &self.config;
+        let inputs = self.sanitize(measurement, reference, rates);
+        let observation = self.observe(&inputs);
+        let learned = self.learn(&inputs, &observation);
+        let requests = self.act(&inputs, &observation);
+        let protected = self.protect(&inputs, &requests);
+        let nar = self.remember(&inputs, &observation, &requests, &protected);
+        TickReport {
+            command: protected.command,
+            optimizer_command: protected.applied.optimizer,
+            tracker_command: protected.applied.tracker,
+            tracking_error: observation.error,
+            tracker_td_error: learned.tracker_td_error,
+            optimizer_td_error: learned.optimizer_td_error,
+            status: inputs.status | learned.status | protected.status | nar,
+        }
+    }
 
-        // 1. Inputs.
-        let mut status = check_inputs(&cfg.safety, measurement, reference);
-        let inputs_ok = status.is_empty();
+    /// Sanitize: check the inputs and the rate scales; a bad sample is replaced by the last good
+    /// one so that the arithmetic stays finite, and a bad scale by zero.
+    #[inline(always)]
+    fn sanitize(&self, measurement: &SVector<T, N>, reference: T, rates: RateScale<T>) -> Inputs<T, N> {
+        let mut status = check_inputs(&self.config.safety, measurement, reference);
+        let ok = status.is_empty();
         let rates_ok = rates.critic.is_finite()
             & rates.actor.is_finite()
             & (rates.critic >= T::zero())
             & (rates.actor >= T::zero());
         status.set_if(Status::RATE_FAULT, !rates_ok);
-        let x = pick(inputs_ok, *measurement, self.run.last_measurement);
-        let reference = pick(inputs_ok, reference, self.run.last_reference);
-        let critic_scale = pick(rates_ok, rates.critic, T::zero());
-        let actor_scale = pick(rates_ok, rates.actor, T::zero());
+        Inputs {
+            x: pick(ok, *measurement, self.run.last_measurement),
+            reference: pick(ok, reference, self.run.last_reference),
+            ok,
+            rates_ok,
+            rates: RateScale {
+                critic: pick(rates_ok, rates.critic, T::zero()),
+                actor: pick(rates_ok, rates.actor, T::zero()),
+            },
+            status,
+        }
+    }
 
-        // 2. Error and tracker state.
-        let error = cfg.tracker.error_scale * (reference - el(&x, cfg.tracker.tracked_state));
+    /// Observe: the tracking error, the error memory after it (reseeded after a break) and the
+    /// tracker's state `s_k`.
+    #[inline(always)]
+    fn observe(&self, inputs: &Inputs<T, N>) -> Observation<T, NE, NS> {
+        let cfg = &self.config.tracker;
+        let error = cfg.error_scale * (inputs.reference - el(&inputs.x, cfg.tracked_state));
         let errors = self.tracker.errors_after(error, !self.run.memory_valid);
-        let s = self.tracker.state_with(&errors);
+        Observation { error, errors, s: self.tracker.state_with(&errors) }
+    }
 
-        // 3. Learn from the transition k-1 -> k.
-        let tracker_on = cfg.mode != Mode::OptimizerOnly;
-        let optimizer_on = cfg.mode != Mode::TrackerOnly;
-        let learn = inputs_ok & rates_ok & self.run.transition_valid;
-        status.set_if(Status::LEARNING_SKIPPED, !learn);
+    /// Learn: both loops' critic and actor steps from the transition k-1 -> k, committed only
+    /// when this sample, its rate scales and the transition are good.
+    #[inline(always)]
+    fn learn(&mut self, inputs: &Inputs<T, N>, obs: &Observation<T, NE, NS>) -> Learned<T> {
+        let cfg = &self.config;
+        let learn = inputs.ok & inputs.rates_ok & self.run.transition_valid;
+        let (critic, actor) = (inputs.rates.critic, inputs.rates.actor);
         let idle = LearnOutcome { td_error: T::zero(), status: Status::NONE };
-        let tracker_out = if tracker_on {
-            self.tracker.pair.learn(
-                &cfg.tracker.learning,
-                TRACKER_FLAGS,
-                &s,
-                learn,
-                critic_scale,
-                actor_scale,
-            )
+        let tracker = if cfg.mode != Mode::OptimizerOnly {
+            self.tracker.pair.learn(&cfg.tracker.learning, TRACKER_FLAGS, &obs.s, learn, critic, actor)
         } else {
             idle
         };
-        let optimizer_out = if optimizer_on {
+        let optimizer = if cfg.mode != Mode::TrackerOnly {
             self.optimizer.pair.learn(
                 &cfg.optimizer.learning,
                 OPTIMIZER_FLAGS,
-                &x,
+                &inputs.x,
                 learn,
-                critic_scale,
-                actor_scale,
+                critic,
+                actor,
             )
         } else {
             idle
         };
-        status |= tracker_out.status | optimizer_out.status;
+        let mut status = tracker.status | optimizer.status;
+        status.set_if(Status::LEARNING_SKIPPED, !learn);
+        Learned { tracker_td_error: tracker.td_error, optimizer_td_error: optimizer.td_error, status }
+    }
 
-        // 4. Act (with probing noise while it lasts, on good samples only).
-        let tracker_noise = el(&self.tracker.probe.sample::<1>(&cfg.tracker.probing, inputs_ok), 0);
-        let optimizer_noise = self.optimizer.probe.sample::<M>(&cfg.optimizer.probing, inputs_ok);
-        let tracker_request =
-            if tracker_on { el(&self.tracker.pair.act(&s), 0) + tracker_noise } else { T::zero() };
-        let optimizer_request =
-            if optimizer_on { self.optimizer.pair.act(&x) + optimizer_noise } else { SVector::zeros() };
-        let command_ok = all_finite(&(optimizer_request + cfg.tracker_allocation * tracker_request));
-        let fault = !inputs_ok | !command_ok;
-        status.set_if(Status::COMMAND_FAULT, inputs_ok & !command_ok);
-        let fault_ticks = pick(fault, self.run.fault_ticks.saturating_add(1), 0);
-        let holding = fault & (fault_ticks <= cfg.safety.hold_ticks);
-        let neutral = fault & !holding;
-        status.set_if(Status::HOLDING, holding);
-        status.set_if(Status::NEUTRAL, neutral);
-        let optimizer_part = pick(
-            holding,
-            self.run.held_optimizer_command,
-            pick(neutral, cfg.safety.neutral_command, optimizer_request),
-        );
-        let tracker_part =
-            pick(holding, self.run.held_tracker_command, pick(neutral, T::zero(), tracker_request));
-        let requested = optimizer_part + cfg.tracker_allocation * tracker_part;
-        let (command, shaping) = shape_command(&cfg.actuator, &requested, &self.run.last_command);
-        status |= shaping;
-        let ratio = applied_ratio(&requested, &command);
-        let optimizer_applied = optimizer_part.component_mul(&ratio);
-        let tracker_ratio = ratio
-            .iter()
-            .zip(cfg.tracker_allocation.iter())
-            .fold(T::one(), |m, (r, a)| pick(*a != T::zero(), m.min(*r), m));
-        let tracker_applied = tracker_part * tracker_ratio;
+    /// Act: each loop's request with the gains just learned, `C_k = Omega_a s_k` and
+    /// `U_k = Upsilon_a X_k` (zero for a loop the mode leaves out), plus probing noise while it
+    /// lasts (on good samples only).
+    #[inline(always)]
+    fn act(&mut self, inputs: &Inputs<T, N>, obs: &Observation<T, NE, NS>) -> CommandParts<T, M> {
+        let cfg = &self.config;
+        let tracker_noise = el(&self.tracker.probe.sample::<1>(&cfg.tracker.probing, inputs.ok), 0);
+        let optimizer_noise = self.optimizer.probe.sample::<M>(&cfg.optimizer.probing, inputs.ok);
+        let tracker = if cfg.mode != Mode::OptimizerOnly {
+            el(&self.tracker.pair.act(&obs.s), 0) + tracker_noise
+        } else {
+            T::zero()
+        };
+        let optimizer = if cfg.mode != Mode::TrackerOnly {
+            self.optimizer.pair.act(&inputs.x) + optimizer_noise
+        } else {
+            SVector::zeros()
+        };
+        CommandParts { optimizer, tracker }
+    }
 
-        // 5. Remember.
-        self.tracker.set_errors(pick(inputs_ok, errors, *self.tracker.errors()));
-        let tracker_cost = cfg.tracker.stage_cost(&errors, tracker_applied);
-        self.tracker.pair.remember(&s, &SVector::<T, 1>::new(tracker_applied), tracker_cost);
+    /// Protect: a bad sample or a non-finite request is a fault, and the latch holds the last
+    /// good parts for the configured ticks, then applies the neutral command; then the rate limit
+    /// and the saturation, and the applied command split back into each loop's share.
+    #[inline(always)]
+    fn protect(&self, inputs: &Inputs<T, N>, requests: &CommandParts<T, M>) -> Protected<T, M> {
+        let cfg = &self.config;
+        let command_ok = all_finite(&requests.total(&cfg.tracker_allocation));
+        let mut status = Status::NONE;
+        status.set_if(Status::COMMAND_FAULT, inputs.ok & !command_ok);
+        let neutral = CommandParts { optimizer: cfg.safety.neutral_command, tracker: T::zero() };
+        let latched =
+            self.run.safe.choose(!inputs.ok | !command_ok, *requests, neutral, cfg.safety.hold_ticks);
+        let requested = latched.parts.total(&cfg.tracker_allocation);
+        let (command, shaping) = shape_command(&cfg.actuator, &requested, &self.run.safe.last_command);
+        let applied = latched.parts.shares(&applied_ratio(&requested, &command), &cfg.tracker_allocation);
+        Protected { command, applied, latched, shaping, status: status | latched.status | shaping }
+    }
+
+    /// Remember: the error memory, each loop's `z_k` with its share as applied and the stage
+    /// cost, the latch, and whether the next transition may be learned from. Returns
+    /// [`Status::FIXED_NAR`] if this tick's error, requests, applied share or costs were a NaR
+    /// (fixed point; the learners report their own).
+    #[inline(always)]
+    fn remember(
+        &mut self,
+        inputs: &Inputs<T, N>,
+        obs: &Observation<T, NE, NS>,
+        requests: &CommandParts<T, M>,
+        protected: &Protected<T, M>,
+    ) -> Status {
+        let cfg = &self.config;
+        let tracker_applied = protected.applied.tracker;
+        self.tracker.set_errors(pick(inputs.ok, obs.errors, *self.tracker.errors()));
+        let tracker_cost = cfg.tracker.stage_cost(&obs.errors, tracker_applied);
+        self.tracker.pair.remember(&obs.s, &SVector::<T, 1>::new(tracker_applied), tracker_cost);
         self.tracker.push_command(tracker_applied);
-        let mut optimizer_nar = false;
-        if optimizer_on {
+        let mut nar = NarSweep::new()
+            .value(obs.error)
+            .value(requests.tracker)
+            .value(tracker_applied)
+            .value(tracker_cost);
+        if cfg.mode != Mode::TrackerOnly {
             let action = match cfg.optimizer.critic_action {
-                CriticAction::OwnCommand => optimizer_applied,
-                CriticAction::AppliedCommand => command,
+                CriticAction::OwnCommand => protected.applied.optimizer,
+                CriticAction::AppliedCommand => protected.command,
             };
-            let optimizer_cost = cfg.optimizer.stage_cost(&x, &action);
-            self.optimizer.pair.remember(&x, &action, optimizer_cost);
-            if T::CAN_BE_NAR {
-                optimizer_nar = optimizer_cost.is_nar() | any_nar(&optimizer_request);
-            }
+            let optimizer_cost = cfg.optimizer.stage_cost(&inputs.x, &action);
+            self.optimizer.pair.remember(&inputs.x, &action, optimizer_cost);
+            nar = nar.value(optimizer_cost).matrix(&requests.optimizer);
         }
-        // Fixed point: a NaR in this tick's error, commands or costs (the learners report their own).
-        if T::CAN_BE_NAR {
-            let nar = error.is_nar()
-                | tracker_request.is_nar()
-                | tracker_applied.is_nar()
-                | tracker_cost.is_nar()
-                | optimizer_nar;
-            status.set_if(Status::FIXED_NAR, nar);
-        }
-        self.run.memory_valid = inputs_ok;
-        let limited = shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);
+        let fault = protected.latched.fault;
+        let limited = protected.shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);
         let learn_limited = cfg.actuator.limited_learning == LimitedLearning::LearnApplied;
+        self.run.memory_valid = inputs.ok;
         self.run.transition_valid = !fault & (learn_limited | !limited);
-        self.run.fault_ticks = fault_ticks;
-        self.run.last_command = command;
-        self.run.held_optimizer_command = pick(fault, self.run.held_optimizer_command, optimizer_applied);
-        self.run.held_tracker_command = pick(fault, self.run.held_tracker_command, tracker_applied);
-        self.run.last_measurement = x;
-        self.run.last_reference = reference;
+        self.run.safe.update(&protected.latched, protected.command, protected.applied);
+        self.run.last_measurement = inputs.x;
+        self.run.last_reference = inputs.reference;
         self.ticks = self.ticks.wrapping_add(1);
-
-        TickReport {
-            command,
-            optimizer_command: optimizer_applied,
-            tracker_command: tracker_applied,
-            tracking_error: error,
-            tracker_td_error: tracker_out.td_error,
-            optimizer_td_error: optimizer_out.td_error,
-            status,
-        }
+        let mut status = Status::NONE;
+        nar.report(&mut status);
+        status
     }
 
     /// Forgets the error and command memories and the last transition (learned weights are kept):
@@ -512,12 +630,17 @@ mod tests {
         assert_eq!(h.fixed_view::<1, 3>(3, 0).abs().max(), 0.0, "cross terms moved: {h}");
     }
 
+    /// Both loops (robust preset) holding for `hold_ticks` faulty ticks, then `neutral`.
+    fn holding(hold_ticks: u32, neutral: f64) -> TestController<f64> {
+        let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        config.safety.hold_ticks = hold_ticks;
+        config.safety.neutral_command = SVector::<f64, 1>::new(neutral);
+        TestController::try_new(config).unwrap()
+    }
+
     #[test]
     fn bad_measurement_holds_then_goes_neutral_and_never_touches_weights() {
-        let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
-        config.safety.hold_ticks = 3;
-        config.safety.neutral_command = SVector::<f64, 1>::new(0.05);
-        let mut c = TestController::try_new(config).unwrap();
+        let mut c = holding(3, 0.05);
         let mut x = x0();
         let mut last = 0.0;
         for k in 0..50 {
@@ -714,6 +837,200 @@ mod tests {
     }
 
     use crate::tracker::TrackerConfig;
+
+    /// A good sample of `x` and `reference` at the nominal rates, as sanitize passes it on.
+    fn good(x: SVector<f64, 2>, reference: f64) -> Inputs<f64, 2> {
+        Inputs { x, reference, ok: true, rates_ok: true, rates: RateScale::nominal(), status: Status::NONE }
+    }
+
+    fn parts(optimizer: f64, tracker: f64) -> CommandParts<f64, 1> {
+        CommandParts { optimizer: SVector::<f64, 1>::new(optimizer), tracker }
+    }
+
+    fn limited(lower: f64, upper: f64) -> Option<CommandRange<f64, 1>> {
+        Some(CommandRange { lower: SVector::<f64, 1>::new(lower), upper: SVector::<f64, 1>::new(upper) })
+    }
+
+    #[test]
+    fn sanitize_replaces_a_bad_sample_by_the_last_good_one_and_a_bad_rate_scale_by_zero() {
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let rates = RateScale { critic: 0.5, actor: 2.0 };
+        let expected = Inputs { rates, ..good(x0(), 0.25) };
+        assert_eq!(c.sanitize(&x0(), 0.25, rates), expected);
+        c.run.last_measurement = SVector::from([0.25, -0.5]);
+        c.run.last_reference = 0.125;
+        let bad = c.sanitize(
+            &SVector::from([f64::NAN, 0.0]),
+            f64::INFINITY,
+            RateScale { critic: -1.0, actor: 1.0 },
+        );
+        let faults = Status::MEASUREMENT_FAULT | Status::REFERENCE_FAULT | Status::RATE_FAULT;
+        let zero = RateScale { critic: 0.0, actor: 0.0 };
+        let expected = Inputs {
+            ok: false,
+            rates_ok: false,
+            rates: zero,
+            status: faults,
+            ..good(SVector::from([0.25, -0.5]), 0.125)
+        };
+        assert_eq!(bad, expected);
+        // A bad rate scale alone: the sample is still used.
+        let r = c.sanitize(&x0(), 0.25, RateScale { critic: 1.0, actor: f64::INFINITY });
+        assert_eq!((r.ok, r.rates_ok, r.rates, r.status), (true, false, zero, Status::RATE_FAULT));
+    }
+
+    #[test]
+    fn observe_scales_the_error_and_reseeds_the_memory_after_a_break() {
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        // x = [1, 0.5], T = 0.25: e = 10 (0.25 - 1) = -7.5; no history yet, so E = [e, e, e].
+        let first = c.observe(&good(x0(), 0.25));
+        let reseeded = SVector::<f64, 3>::repeat(-7.5);
+        assert_eq!(first, Observation { error: -7.5, errors: reseeded, s: reseeded });
+        // An unbroken history shifts the new error in (s = E with no past commands).
+        c.run.memory_valid = true;
+        c.tracker.set_errors(SVector::from([1.0, 2.0, 3.0]));
+        let next = c.observe(&good(x0(), 0.25));
+        let shifted = SVector::<f64, 3>::new(-7.5, 1.0, 2.0);
+        assert_eq!(next, Observation { error: -7.5, errors: shifted, s: shifted });
+    }
+
+    #[test]
+    fn learn_steps_both_loops_only_on_a_good_transition() {
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let r = c.tick(&x0(), 0.0);
+        let inputs = good(plant_step(&x0(), r.command[0]), 0.0);
+        let obs = c.observe(&inputs);
+        // Each loop's own step, taken on copies.
+        let (mut tracker, mut optimizer) = (c.tracker.pair, c.optimizer.pair);
+        let t = tracker.learn(&c.config.tracker.learning, TRACKER_FLAGS, &obs.s, true, 1.0, 1.0);
+        let o = optimizer.learn(&c.config.optimizer.learning, OPTIMIZER_FLAGS, &inputs.x, true, 1.0, 1.0);
+        // A broken transition, a bad sample or a bad rate scale: nothing is committed.
+        let skipped =
+            Learned { tracker_td_error: 0.0, optimizer_td_error: 0.0, status: Status::LEARNING_SKIPPED };
+        for (transition, ok, rates_ok) in [(false, true, true), (true, false, true), (true, true, false)] {
+            let mut idle = c.clone();
+            idle.run.transition_valid = transition;
+            assert_eq!(idle.learn(&Inputs { ok, rates_ok, ..inputs }, &obs), skipped);
+            assert_eq!((idle.tracker.pair, idle.optimizer.pair), (c.tracker.pair, c.optimizer.pair));
+        }
+        let learned = c.learn(&inputs, &obs);
+        assert_eq!(
+            learned,
+            Learned { tracker_td_error: t.td_error, optimizer_td_error: o.td_error, status: Status::NONE }
+        );
+        assert_eq!((c.tracker.pair, c.optimizer.pair), (tracker, optimizer));
+        assert_ne!(*c.tracker.critic_matrix(), c.config.tracker.initial_critic);
+    }
+
+    #[test]
+    fn act_requests_each_loops_law_and_nothing_from_a_loop_left_out() {
+        let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(0.5, 0.25, 0.0);
+        config.optimizer.initial_gain = SMatrix::<f64, 1, 2>::new(-0.5, 0.25);
+        let s = SVector::<f64, 3>::new(2.0, 4.0, 8.0);
+        let obs = Observation { error: 2.0, errors: s, s };
+        // C = 0.5 * 2 + 0.25 * 4 = 2; U = -0.5 * 1 + 0.25 * 0.5 = -0.375 (no probing).
+        for (mode, expected) in [
+            (Mode::TrackerAndOptimizer, parts(-0.375, 2.0)),
+            (Mode::TrackerOnly, parts(0.0, 2.0)),
+            (Mode::OptimizerOnly, parts(-0.375, 0.0)),
+        ] {
+            let mut c = TestController::try_new(ControllerConfig { mode, ..config }).unwrap();
+            assert_eq!(c.act(&good(x0(), 0.0), &obs), expected, "{mode:?}");
+        }
+    }
+
+    #[test]
+    fn protect_holds_the_good_parts_for_hold_ticks_then_goes_neutral() {
+        let mut c = holding(2, 0.0625);
+        c.run.safe.held = parts(0.25, 0.5);
+        let request = parts(1.0, 1.0);
+        // A good sample applies its request: U + C = 2.
+        let p = c.protect(&good(x0(), 0.0), &request);
+        assert_eq!((p.command[0], p.applied, p.status, p.latched.fault), (2.0, request, Status::NONE, false));
+        // Faulty ticks 1 and 2 hold U = 0.25, C = 0.5 (0.75 in all); from the 3rd, neutral.
+        let bad = Inputs { ok: false, ..good(x0(), 0.0) };
+        let (hold, neutral) =
+            ((0.75, parts(0.25, 0.5), Status::HOLDING), (0.0625, parts(0.0625, 0.0), Status::NEUTRAL));
+        for (before, (command, applied, status)) in [(0, hold), (1, hold), (2, neutral), (9, neutral)] {
+            c.run.safe.fault_ticks = before;
+            let p = c.protect(&bad, &request);
+            assert_eq!(
+                (p.command[0], p.applied, p.status, p.latched.fault),
+                (command, applied, status, true)
+            );
+        }
+        // A non-finite request on a good sample is a command fault, held the same way.
+        c.run.safe.fault_ticks = 0;
+        let p = c.protect(&good(x0(), 0.0), &parts(f64::NAN, 1.0));
+        assert_eq!((p.command[0], p.status), (0.75, Status::COMMAND_FAULT | Status::HOLDING));
+    }
+
+    #[test]
+    fn protect_splits_a_limited_command_into_each_loops_share() {
+        let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        config.actuator.limits = limited(-2.0, 2.0);
+        let c = TestController::try_new(config).unwrap();
+        // U = 1, C = 3: 4 requested, saturated at 2, so half of each applied.
+        let p = c.protect(&good(x0(), 0.0), &parts(1.0, 3.0));
+        assert_eq!((p.command[0], p.applied), (2.0, parts(0.5, 1.5)));
+        assert_eq!((p.status, p.shaping), (Status::SATURATED, Status::SATURATED));
+        // Rate limit 0.5 from the last command 1: 4 requested, 1.5 applied, 3/8 of each.
+        config.actuator.rate_limit = Some(SVector::<f64, 1>::new(0.5));
+        let mut c = TestController::try_new(config).unwrap();
+        c.run.safe.last_command = SVector::<f64, 1>::new(1.0);
+        let p = c.protect(&good(x0(), 0.0), &parts(1.0, 3.0));
+        assert_eq!((p.command[0], p.applied, p.status), (1.5, parts(0.375, 1.125), Status::RATE_LIMITED));
+    }
+
+    #[test]
+    fn the_tracker_share_is_its_smallest_applied_ratio_over_the_channels_it_reaches() {
+        let request = CommandParts { optimizer: SVector::<f64, 2>::new(2.0, 4.0), tracker: 8.0 };
+        let ratio = SVector::<f64, 2>::new(0.5, 0.25);
+        // Allocated to the first channel only: C at its ratio 1/2; U channel by channel.
+        let first = request.shares(&ratio, &nalgebra::Vector2::new(1.0, 0.0));
+        assert_eq!(first, CommandParts { optimizer: nalgebra::Vector2::new(1.0, 1.0), tracker: 4.0 });
+        // To both: at the smaller ratio 1/4, so that no channel gets more of it than was applied.
+        assert_eq!(request.shares(&ratio, &nalgebra::Vector2::new(1.0, 0.5)).tracker, 2.0);
+        assert_eq!(request.total(&nalgebra::Vector2::new(1.0, 0.5)), nalgebra::Vector2::new(10.0, 8.0));
+    }
+
+    #[test]
+    fn remember_stores_the_applied_shares_costs_and_latch() {
+        let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+        config.actuator.limits = limited(-2.0, 2.0);
+        let mut c = TestController::try_new(config).unwrap();
+        let inputs = good(x0(), 0.25);
+        let obs = c.observe(&inputs);
+        let request = parts(1.0, 3.0);
+        let p = c.protect(&inputs, &request);
+        assert_eq!(c.remember(&inputs, &obs, &request, &p), Status::NONE);
+        // The tracker: z = [E; C applied] = [-7.5, -7.5, -7.5, 1.5], cost
+        // 1/2 (1e-2 * 3 * 7.5^2 + 1e-2 * 1.5^2) = 0.855.
+        let pair = c.tracker.actor_critic();
+        assert_eq!(*pair.last_state_action(), SMatrix::<f64, 4, 1>::new(-7.5, -7.5, -7.5, 1.5));
+        assert!((pair.last_cost() - 0.855).abs() < 1e-15, "{}", pair.last_cost());
+        assert_eq!(*c.tracker.errors(), SVector::<f64, 3>::repeat(-7.5));
+        // The optimizer (its own command): z = [1, 0.5, 0.5], cost 1/2 (1 + 0.1 * 0.25 + 0.25) = 0.6375.
+        let pair = c.optimizer.actor_critic();
+        assert_eq!(*pair.last_state_action(), SMatrix::<f64, 3, 1>::new(1.0, 0.5, 0.5));
+        assert!((pair.last_cost() - 0.6375).abs() < 1e-15, "{}", pair.last_cost());
+        // The latch holds the shares applied; a saturated start is not learned from (Freeze).
+        assert_eq!(
+            (c.run.safe.held, c.run.safe.last_command[0], c.run.safe.fault_ticks),
+            (parts(0.5, 1.5), 2.0, 0)
+        );
+        assert_eq!((c.run.memory_valid, c.run.transition_valid, c.ticks()), (true, false, 1));
+        assert_eq!((c.run.last_measurement, c.run.last_reference), (x0(), 0.25));
+        // A faulty tick: the memories and what is held stay, the next transition is not learned.
+        let bad = Inputs { ok: false, ..good(x0(), 0.25) };
+        let p = c.protect(&bad, &request);
+        let obs = c.observe(&bad);
+        assert_eq!(c.remember(&bad, &obs, &request, &p), Status::NONE);
+        assert_eq!((c.run.safe.held, c.run.safe.fault_ticks), (parts(0.5, 1.5), 1));
+        assert_eq!((c.run.memory_valid, c.run.transition_valid), (false, false));
+        assert_eq!(*c.tracker.errors(), SVector::<f64, 3>::repeat(-7.5));
+    }
 
     #[test]
     fn an_8x8_state_critic_with_one_control_follows_algorithm_2_tick_by_tick() {

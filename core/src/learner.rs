@@ -18,7 +18,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::actor::LinearActor;
 use crate::critic::{CriticUpdate, Gradient, GradientSettings, QuadraticCritic};
-use crate::linalg::{all_within, any_nar, commit_if, pick, stack, upper_within};
+use crate::linalg::{NarSweep, all_within, commit_if, pick, stack, upper_within};
 use crate::status::Status;
 
 /// How the actor moves toward the critic's greedy gain G.
@@ -217,14 +217,13 @@ impl<T: Scalar, const S: usize, const M: usize, const D: usize, U: CriticUpdate>
         status.set_if(flags.actor_rejected, enabled & guard_ok & !actor_healthy);
         status.set_if(flags.covariance_reset, commit_critic & update.reset);
         // Fixed point: a NaR anywhere in this step's candidates (they were refused above).
-        if T::CAN_BE_NAR {
-            let nar = step.td_error.is_nar()
-                | any_nar(&step.matrix)
-                | U::state_nar(&update.state)
-                | any_nar(&target)
-                | any_nar(&new_gain);
-            status.set_if(Status::FIXED_NAR, nar);
-        }
+        NarSweep::new()
+            .value(step.td_error)
+            .matrix(&step.matrix)
+            .found(U::state_nar(&update.state))
+            .matrix(&target)
+            .matrix(&new_gain)
+            .report(&mut status);
         LearnOutcome { td_error: pick(enabled, step.td_error, T::zero()), status }
     }
 

@@ -9,6 +9,8 @@
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
+use crate::status::Status;
+
 /// Converts an `f64` constant into the scalar type.
 #[inline(always)]
 pub(crate) fn c<T: Scalar>(x: f64) -> T {
@@ -117,6 +119,49 @@ pub(crate) fn reset_to_identity_if_opaque<T: Scalar, const W: usize>(
 #[inline]
 pub(crate) fn any_nar<T: Scalar, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
     entries(m).iter().fold(false, |any, x| any | x.is_nar())
+}
+
+/// The fixed-point NaR sweep of one step: folds every value and matrix given into one flag, then
+/// raises [`Status::FIXED_NAR`] with it. For floats (no NaR, [`Scalar::CAN_BE_NAR`] false) it
+/// compiles to nothing.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NarSweep<T> {
+    found: bool,
+    scalar: core::marker::PhantomData<T>,
+}
+
+impl<T: Scalar> NarSweep<T> {
+    /// Nothing swept yet.
+    #[inline(always)]
+    pub fn new() -> Self {
+        Self { found: false, scalar: core::marker::PhantomData }
+    }
+
+    /// Adds one value.
+    #[inline(always)]
+    pub fn value(self, x: T) -> Self {
+        self.found(x.is_nar())
+    }
+
+    /// Adds every entry of a matrix.
+    #[inline(always)]
+    pub fn matrix<const R: usize, const C: usize>(self, m: &SMatrix<T, R, C>) -> Self {
+        self.found(any_nar(m))
+    }
+
+    /// Adds a finding of its own (a state that sweeps itself).
+    #[inline(always)]
+    pub fn found(self, nar: bool) -> Self {
+        Self { found: self.found | nar, scalar: self.scalar }
+    }
+
+    /// Raises [`Status::FIXED_NAR`] in `status` if anything swept was a NaR.
+    #[inline(always)]
+    pub fn report(self, status: &mut Status) {
+        if T::CAN_BE_NAR {
+            status.set_if(Status::FIXED_NAR, self.found);
+        }
+    }
 }
 
 /// True if every entry has magnitude at most `limit` (false for NaN entries).

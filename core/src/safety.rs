@@ -3,8 +3,10 @@
 //! A sample whose measurement or reference is non-finite or outside its configured range is a
 //! fault: the controller applies a safe command (the last good command, held for
 //! [`SafetyConfig::hold_ticks`] ticks, then [`SafetyConfig::neutral_command`]) and learns nothing
-//! from that sample or from the transition after it. The command that reaches the actuator is
-//! always rate-limited and saturated as configured, and the critics see that applied command.
+//! from that sample or from the transition after it; the safe-command latch (`SafeCommand`, one
+//! type for the paper controller and the Q-learning learner) keeps what that needs across ticks.
+//! The command that reaches the actuator is always rate-limited and saturated as configured, and
+//! the critics see that applied command.
 
 use crate::Scalar;
 use nalgebra::SVector;
@@ -106,6 +108,83 @@ impl<T, const M: usize> ActuatorConfig<T, M> {
     }
 }
 
+/// The safe-command latch: the command applied on the previous tick (C, the rate limit's
+/// reference), what a fault holds (H: the parts of the last command applied on a good tick) and
+/// how many ticks in a row have been faulty. The paper controller holds its two loops' shares, the
+/// Q-learning learner its one command.
+///
+/// A tick asks it for the parts to apply ([`Self::choose`]: the request on a good tick, the held
+/// parts for [`SafetyConfig::hold_ticks`] faulty ticks, then the neutral command), shapes them,
+/// and tells it what was applied ([`Self::update`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct SafeCommand<H, C> {
+    /// The command applied on the previous tick.
+    pub last_command: C,
+    /// The parts of the last command applied on a good tick.
+    pub held: H,
+    /// Consecutive faulty ticks so far.
+    pub fault_ticks: u32,
+}
+
+/// What [`SafeCommand::choose`] decided for one tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Latched<H> {
+    /// The parts to apply, before the rate limit and the saturation.
+    pub parts: H,
+    /// [`Status::HOLDING`] or [`Status::NEUTRAL`] on a faulty tick, else nothing.
+    pub status: Status,
+    /// The tick is faulty.
+    pub fault: bool,
+    /// Consecutive faulty ticks including this one (0 on a good tick).
+    fault_ticks: u32,
+}
+
+/// What a [`SafeCommand`] can hold: a scalar command, or a command in parts, each selected on
+/// its own (a select of a whole struct may compile to a branch around a copy, and the tick's work
+/// would then depend on the fault).
+pub(crate) trait Held: Copy {
+    /// `a` if `cond`, else `b`, by selection.
+    fn select(cond: bool, a: Self, b: Self) -> Self;
+}
+
+impl<T: Scalar> Held for T {
+    #[inline(always)]
+    fn select(cond: bool, a: Self, b: Self) -> Self {
+        pick(cond, a, b)
+    }
+}
+
+impl<H: Held, C: Copy> SafeCommand<H, C> {
+    /// The latch before the first tick: `last_command` applied, `held` held, no fault yet.
+    pub fn start(last_command: C, held: H) -> Self {
+        Self { last_command, held, fault_ticks: 0 }
+    }
+
+    /// The parts to apply: on a good tick the `request`, on a faulty one the held parts while
+    /// this is at most the `hold_ticks`-th faulty tick in a row, then the `neutral` parts. Every
+    /// candidate is computed and selected.
+    #[inline(always)]
+    pub fn choose(&self, fault: bool, request: H, neutral: H, hold_ticks: u32) -> Latched<H> {
+        let fault_ticks = pick(fault, self.fault_ticks.saturating_add(1), 0);
+        let holding = fault & (fault_ticks <= hold_ticks);
+        let neutral_now = fault & !holding;
+        let mut status = Status::NONE;
+        status.set_if(Status::HOLDING, holding);
+        status.set_if(Status::NEUTRAL, neutral_now);
+        let parts = H::select(holding, self.held, H::select(neutral_now, neutral, request));
+        Latched { parts, status, fault, fault_ticks }
+    }
+
+    /// After the tick: `command` was applied, `applied` its parts (held from now on if the tick
+    /// was good).
+    #[inline(always)]
+    pub fn update(&mut self, latched: &Latched<H>, command: C, applied: H) {
+        self.fault_ticks = latched.fault_ticks;
+        self.held = H::select(latched.fault, self.held, applied);
+        self.last_command = command;
+    }
+}
+
 /// Checks the inputs of one tick; returns the fault flags (empty if both are good).
 pub(crate) fn check_inputs<T: Scalar, const N: usize, const M: usize>(
     config: &SafetyConfig<T, N, M>,
@@ -193,6 +272,32 @@ mod tests {
         let (cmd, status) = shape_command(&cfg, &Vector2::new(0.1, 0.2), &Vector2::new(0.0, 0.0));
         assert_eq!(cmd, Vector2::new(0.1, 0.2));
         assert!(status.is_empty());
+    }
+
+    #[test]
+    fn the_latch_holds_for_hold_ticks_then_goes_neutral_and_recovers() {
+        // hold_ticks = 2: faulty ticks 1 and 2 hold the last good parts (3), tick 3 on is neutral
+        // (-1); a good tick applies the request and resets the count.
+        let mut latch = SafeCommand::<f64, f64>::start(0.0, 0.0);
+        let good = latch.choose(false, 3.0, -1.0, 2);
+        assert_eq!((good.parts, good.status, good.fault), (3.0, Status::NONE, false));
+        latch.update(&good, 3.0, 3.0);
+        let mut seen = [(0.0, Status::NONE); 4];
+        for slot in &mut seen {
+            let l = latch.choose(true, 7.0, -1.0, 2);
+            *slot = (l.parts, l.status);
+            latch.update(&l, l.parts, 99.0);
+        }
+        let (hold, neutral) = (Status::HOLDING, Status::NEUTRAL);
+        assert_eq!(seen, [(3.0, hold), (3.0, hold), (-1.0, neutral), (-1.0, neutral)]);
+        // Faulty ticks never replace what is held; the rate limit's reference follows the command.
+        assert_eq!((latch.held, latch.last_command, latch.fault_ticks), (3.0, -1.0, 4));
+        let good = latch.choose(false, 5.0, -1.0, 2);
+        assert_eq!((good.parts, good.status), (5.0, Status::NONE));
+        latch.update(&good, 4.0, 4.5);
+        assert_eq!((latch.held, latch.last_command, latch.fault_ticks), (4.5, 4.0, 0));
+        // hold_ticks = 0: neutral from the first faulty tick.
+        assert_eq!(latch.choose(true, 5.0, -1.0, 0).status, Status::NEUTRAL);
     }
 
     #[test]

@@ -512,7 +512,7 @@ impl<
         v.fixed(&sizes::<N, M, NE, NC>());
         let flags = v.flags(u8::from(run.memory_valid) | (u8::from(run.transition_valid) << 1), 0b11);
         (run.memory_valid, run.transition_valid) = (flags & 1 != 0, flags & 2 != 0);
-        run.fault_ticks = v.word(run.fault_ticks, false);
+        run.safe.fault_ticks = v.word(run.safe.fault_ticks, false);
         v.fixed(&self.config_hash().to_le_bytes());
         for probe in [&mut tracker.probe, &mut optimizer.probe] {
             probe.rng = v.word(probe.rng, true);
@@ -526,9 +526,9 @@ impl<
         optimizer.pair.walk_weights(&self.config.optimizer.learning, v);
         optimizer.pair.walk_memory(v);
         optimizer.probe.amplitude = v.value(optimizer.probe.amplitude);
-        run.last_command = v.values(&run.last_command);
-        run.held_optimizer_command = v.values(&run.held_optimizer_command);
-        run.held_tracker_command = v.value(run.held_tracker_command);
+        run.safe.last_command = v.values(&run.safe.last_command);
+        run.safe.held.optimizer = v.values(&run.safe.held.optimizer);
+        run.safe.held.tracker = v.value(run.safe.held.tracker);
         run.last_measurement = v.values(&run.last_measurement);
         run.last_reference = v.value(run.last_reference);
         (tracker, optimizer, run)

@@ -48,35 +48,36 @@ use std::time::Instant;
 /// fails however the budget is set. One row per run: `(run, budget, goal)`. Measured at opt-level 3
 /// on the core with the `Scalar` trait, contiguous-slice folds and entry-wise commits (opaque for
 /// the RLS covariances), the gradient step's factor divided last, the critic updates as types (no
-/// covariance placeholder in the gradient loops; the RLS reset to `P_0` without building it), all
-/// eight runs in one firmware:
+/// covariance placeholder in the gradient loops; the RLS reset to `P_0` without building it), the
+/// paper controller's tick as named phases (19 to 39 instructions dearer than in one function,
+/// the Q-learning learner's unchanged), all eight runs in one firmware:
 ///
 /// | run | cheapest | worst measured | spread | budget | goal |
 /// | --- | ---: | ---: | ---: | ---: | ---: |
-/// | sta1 | 774 | 792 | 2.27 % | 808 | 168 000 |
-/// | sta2 | 774 | 792 | 2.27 % | 808 | 168 000 |
-/// | ota1 | 1 664 | 1 672 | 0.48 % | 1 706 | 168 000 |
-/// | ota2 | 1 664 | 1 672 | 0.48 % | 1 706 | 2 000 |
-/// | critic8x8 | 3 398 | 3 406 | 0.23 % | 3 475 | 168 000 |
-/// | rls-sta | 3 609 | 3 628 | 0.52 % | 3 701 | 168 000 |
-/// | rls-ota | 28 689 | 28 717 | 0.10 % | 29 292 | 168 000 |
+/// | sta1 | 805 | 823 | 2.19 % | 840 | 168 000 |
+/// | sta2 | 805 | 823 | 2.19 % | 840 | 168 000 |
+/// | ota1 | 1 698 | 1 711 | 0.76 % | 1 746 | 168 000 |
+/// | ota2 | 1 693 | 1 706 | 0.76 % | 1 741 | 2 000 |
+/// | critic8x8 | 3 414 | 3 425 | 0.32 % | 3 494 | 168 000 |
+/// | rls-sta | 3 614 | 3 625 | 0.30 % | 3 698 | 168 000 |
+/// | rls-ota | 28 730 | 28 749 | 0.07 % | 29 324 | 168 000 |
 /// | qlqt | 11 973 | 12 177 | 1.68 % | 12 374 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
-/// that the others skip; the tick being 79 instructions cheaper, the same difference is 2.27 %
-/// of it instead of 1.95 %.)
+/// that the others skip; the tick being 79 instructions cheaper, the same difference was 2.27 %
+/// of it instead of 1.95 %, and 2.19 % with the tick as named phases.)
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
 const BUDGETS: [(&str, u64, u64); 8] = [
-    ("sta1", 808, M4F_1MS),
-    ("sta2", 808, M4F_1MS),
-    ("ota1", 1_706, M4F_1MS),
-    ("ota2", 1_706, OTA2_GOAL),
-    ("critic8x8", 3_475, M4F_1MS),
-    ("rls-sta", 3_701, M4F_1MS),
-    ("rls-ota", 29_292, M4F_1MS),
+    ("sta1", 840, M4F_1MS),
+    ("sta2", 840, M4F_1MS),
+    ("ota1", 1_746, M4F_1MS),
+    ("ota2", 1_741, OTA2_GOAL),
+    ("critic8x8", 3_494, M4F_1MS),
+    ("rls-sta", 3_698, M4F_1MS),
+    ("rls-ota", 29_324, M4F_1MS),
     ("qlqt", 12_374, QLQT_GOAL),
 ];
 

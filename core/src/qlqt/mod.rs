@@ -77,7 +77,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::config::ConfigError;
 use crate::linalg::{all_finite, all_within, c, el, pick};
-use crate::safety::{check_inputs, shape_command};
+use crate::safety::{SafeCommand, check_inputs, shape_command};
 use crate::status::Status;
 use evaluator::QrEvaluator;
 use reference::ReferenceMemory;
@@ -213,14 +213,6 @@ struct Derived<T, const NS: usize> {
     cost_memory: T,
 }
 
-/// The safe-command latch: the last good command and how long the inputs have been bad.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct SafeCommand<T> {
-    pub last_command: T,
-    pub held_command: T,
-    pub fault_ticks: u32,
-}
-
 /// The Q-learning LQT controller (see the [module docs](self)).
 ///
 /// Const generics: N measured states, NR reference states, NI integral states (0 or 1), and the
@@ -258,7 +250,7 @@ pub struct QLearner<
     pub(crate) jump_ticks: u32,
     pub(crate) probe: probing::ProbeSignal<T>,
     pub(crate) amplitude: T,
-    pub(crate) latch: SafeCommand<T>,
+    pub(crate) latch: SafeCommand<T, T>,
     pub(crate) ticks: u64,
 }
 
@@ -325,11 +317,10 @@ impl<
                 config.sample_time.to_f64(),
             ),
             amplitude: config.probing.amplitude,
-            latch: SafeCommand {
-                last_command: el(&config.safety.neutral_command, 0),
-                held_command: el(&config.safety.neutral_command, 0),
-                fault_ticks: 0,
-            },
+            latch: SafeCommand::start(
+                el(&config.safety.neutral_command, 0),
+                el(&config.safety.neutral_command, 0),
+            ),
             ticks: 0,
             derived,
             config,
@@ -618,23 +609,16 @@ impl<
         let command_ok = request.is_finite();
         status.set_if(Status::COMMAND_FAULT, inputs_ok & !command_ok);
         let fault = !inputs_ok | !command_ok;
-        let fault_ticks = pick(fault, self.latch.fault_ticks.saturating_add(1), 0);
-        let holding = fault & (fault_ticks <= safety.hold_ticks);
-        let neutral = fault & !holding;
-        status.set_if(Status::HOLDING, holding);
-        status.set_if(Status::NEUTRAL, neutral);
-        let requested =
-            pick(holding, self.latch.held_command, pick(neutral, el(&safety.neutral_command, 0), request));
+        let latched = self.latch.choose(fault, request, el(&safety.neutral_command, 0), safety.hold_ticks);
+        status |= latched.status;
         let (command, shaping) = shape_command(
             &self.config.actuator,
-            &SVector::<T, 1>::new(requested),
+            &SVector::<T, 1>::new(latched.parts),
             &SVector::<T, 1>::new(self.latch.last_command),
         );
         let command = el(&command, 0);
         status |= shaping;
-        self.latch.fault_ticks = fault_ticks;
-        self.latch.held_command = pick(fault, self.latch.held_command, command);
-        self.latch.last_command = command;
+        self.latch.update(&latched, command, command);
         let limited = shaping.intersects(Status::SATURATED | Status::RATE_LIMITED);
         (command, status, limited, fault)
     }
@@ -689,7 +673,7 @@ impl<
         self.supervisor.cost_sum = T::zero();
         self.supervisor.cost_count = 0;
         let neutral = el(&self.config.safety.neutral_command, 0);
-        self.latch = SafeCommand { last_command: neutral, held_command: neutral, fault_ticks: 0 };
+        self.latch = SafeCommand::start(neutral, neutral);
     }
 }
 
