@@ -2,20 +2,21 @@
 //!
 //! [`ControllerConfig::validate`] checks every value once (finite, weights symmetric positive
 //! definite, rates in range, limits consistent) and returns a [`ConfigError`] naming the field; a
-//! validated configuration lets the tick run without ever failing.
+//! validated configuration lets the tick run without ever failing. Each part's own checks and
+//! its conversion to another scalar type live next to its type (`validate` and `cast` of the
+//! tracker's, the optimizer's, the learning, probing, actuator and safety settings); here are
+//! the checks across parts and the helpers they share.
 
 use core::fmt;
 
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
-use crate::critic::{GradientSettings, RlsSettings, UpdateSettings};
+use crate::critic::{GradientSettings, UpdateSettings};
 use crate::learner::LearningSettings;
-use crate::linalg::{all_finite, is_spd, is_symmetric};
+use crate::linalg::{all_finite, is_spd};
 use crate::optimizer::OptimizerConfig;
-use crate::probing::ProbingConfig;
 use crate::safety::{ActuatorConfig, SafetyConfig};
-use crate::snapshot::{ImageVisitor, SnapshotScalar};
 use crate::tracker::TrackerConfig;
 
 /// Which loops run (the paper's operating modes).
@@ -116,23 +117,30 @@ impl fmt::Display for ConfigError {
 
 impl core::error::Error for ConfigError {}
 
-fn finite<T: Scalar, const R: usize, const C: usize>(
+/// `m` is finite, else [`ConfigError::NonFinite`] naming `field`.
+pub(crate) fn finite<T: Scalar, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
     field: &'static str,
 ) -> Result<(), ConfigError> {
     if all_finite(m) { Ok(()) } else { Err(ConfigError::NonFinite(field)) }
 }
 
-fn finite_scalar<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
+/// `x` is finite, else [`ConfigError::NonFinite`] naming `field`.
+pub(crate) fn finite_scalar<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
     if x.is_finite() { Ok(()) } else { Err(ConfigError::NonFinite(field)) }
 }
 
-fn spd<T: Scalar, const D: usize>(m: &SMatrix<T, D, D>, field: &'static str) -> Result<(), ConfigError> {
+/// `m` is finite and symmetric positive definite.
+pub(crate) fn spd<T: Scalar, const D: usize>(
+    m: &SMatrix<T, D, D>,
+    field: &'static str,
+) -> Result<(), ConfigError> {
     finite(m, field)?;
     if is_spd(m) { Ok(()) } else { Err(ConfigError::NotSymmetricPositiveDefinite(field)) }
 }
 
-fn rate<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
+/// `x` is a learning rate: finite, in (0, 1).
+pub(crate) fn rate<T: Scalar>(x: T, field: &'static str) -> Result<(), ConfigError> {
     finite_scalar(x, field)?;
     if x > T::zero() && x < T::one() { Ok(()) } else { Err(ConfigError::RateOutOfRange(field)) }
 }
@@ -154,162 +162,6 @@ mod fields {
     }
 }
 pub(crate) use fields::LoopFields;
-
-/// The discount `gamma` of either update: finite, in (0, 1].
-fn discount<T: Scalar>(gamma: T, f: &LoopFields) -> Result<(), ConfigError> {
-    finite_scalar(gamma, f.discount)?;
-    if gamma > T::zero() && gamma <= T::one() { Ok(()) } else { Err(ConfigError::OutOfRange(f.discount)) }
-}
-
-fn learning<T: Scalar, C: UpdateSettings<T>>(
-    s: &LearningSettings<T, C>,
-    f: &LoopFields,
-) -> Result<(), ConfigError> {
-    s.critic.validate(f)?;
-    rate(s.actor_rate, f.actor_rate)?;
-    finite_scalar(s.control_guard, f.guard)?;
-    if s.control_guard < T::zero() {
-        return Err(ConfigError::OutOfRange(f.guard));
-    }
-    finite_scalar(s.critic_limit, f.critic_limit)?;
-    if s.critic_limit <= T::zero() {
-        return Err(ConfigError::OutOfRange(f.critic_limit));
-    }
-    finite_scalar(s.gain_limit, f.gain_limit)?;
-    if s.gain_limit <= T::zero() {
-        return Err(ConfigError::OutOfRange(f.gain_limit));
-    }
-    Ok(())
-}
-
-impl<T: Scalar> UpdateSettings<T> for GradientSettings<T> {
-    type Cast<U: Scalar> = GradientSettings<U>;
-
-    fn cast<U: Scalar>(&self) -> GradientSettings<U> {
-        GradientSettings {
-            algorithm: self.algorithm,
-            regressor: self.regressor,
-            rate: cast_scalar(self.rate),
-            normalized: self.normalized,
-            discount: cast_scalar(self.discount),
-        }
-    }
-
-    fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
-        rate(self.rate, f.critic_rate)?;
-        discount(self.discount, f)
-    }
-
-    fn walk(&self, v: &mut impl ImageVisitor<T>)
-    where
-        T: SnapshotScalar,
-    {
-        crate::snapshot::walk_gradient(self, v);
-    }
-}
-
-impl<T: Scalar> UpdateSettings<T> for RlsSettings<T> {
-    type Cast<U: Scalar> = RlsSettings<U>;
-
-    fn cast<U: Scalar>(&self) -> RlsSettings<U> {
-        RlsSettings {
-            discount: cast_scalar(self.discount),
-            forgetting: cast_scalar(self.forgetting),
-            initial_covariance: cast_scalar(self.initial_covariance),
-            max_covariance_trace: cast_scalar(self.max_covariance_trace),
-        }
-    }
-
-    fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
-        discount(self.discount, f)?;
-        finite_scalar(self.forgetting, f.forgetting)?;
-        if !(self.forgetting > T::zero() && self.forgetting <= T::one()) {
-            return Err(ConfigError::OutOfRange(f.forgetting));
-        }
-        finite_scalar(self.initial_covariance, f.initial_covariance)?;
-        if self.initial_covariance <= T::zero() {
-            return Err(ConfigError::NotPositive(f.initial_covariance));
-        }
-        finite_scalar(self.max_covariance_trace, f.max_covariance_trace)?;
-        if self.max_covariance_trace <= self.initial_covariance {
-            return Err(ConfigError::OutOfRange(f.max_covariance_trace));
-        }
-        Ok(())
-    }
-
-    fn walk(&self, v: &mut impl ImageVisitor<T>)
-    where
-        T: SnapshotScalar,
-    {
-        crate::snapshot::walk_rls(self, v);
-    }
-}
-
-fn probing<T: Scalar>(p: &Option<ProbingConfig<T>>, field: &'static str) -> Result<(), ConfigError> {
-    if let Some(p) = p {
-        finite_scalar(p.amplitude, field)?;
-        finite_scalar(p.decay, field)?;
-        if p.amplitude < T::zero() || !(p.decay > T::zero() && p.decay <= T::one()) || p.seed == 0 {
-            return Err(ConfigError::OutOfRange(field));
-        }
-    }
-    Ok(())
-}
-
-fn initial_critic<T: Scalar, const D: usize, const S: usize, const M: usize, C>(
-    h: &SMatrix<T, D, D>,
-    s: &LearningSettings<T, C>,
-    f: &LoopFields,
-) -> Result<(), ConfigError> {
-    spd(h, f.initial_critic)?;
-    if !is_symmetric(h) || h.iter().any(|x| x.abs() > s.critic_limit) {
-        return Err(ConfigError::OutOfRange(f.initial_critic));
-    }
-    if !crate::critic::QuadraticCritic::new(*h).control_block_ok::<S, M>(s.control_guard) {
-        return Err(ConfigError::OutOfRange(f.initial_critic));
-    }
-    Ok(())
-}
-
-fn initial_gain<T: Scalar, const R: usize, const C: usize, S>(
-    k: &SMatrix<T, R, C>,
-    s: &LearningSettings<T, S>,
-    f: &LoopFields,
-) -> Result<(), ConfigError> {
-    finite(k, f.initial_gain)?;
-    if k.iter().any(|x| x.abs() > s.gain_limit) {
-        return Err(ConfigError::OutOfRange(f.initial_gain));
-    }
-    Ok(())
-}
-
-const TRACKER_FIELDS: LoopFields = LoopFields {
-    critic_rate: "tracker.learning.critic.rate",
-    actor_rate: "tracker.learning.actor_rate",
-    discount: "tracker.learning.critic.discount",
-    guard: "tracker.learning.control_guard",
-    critic_limit: "tracker.learning.critic_limit",
-    gain_limit: "tracker.learning.gain_limit",
-    initial_critic: "tracker.initial_critic",
-    initial_gain: "tracker.initial_gain",
-    forgetting: "tracker.learning.critic.forgetting",
-    initial_covariance: "tracker.learning.critic.initial_covariance",
-    max_covariance_trace: "tracker.learning.critic.max_covariance_trace",
-};
-
-const OPTIMIZER_FIELDS: LoopFields = LoopFields {
-    critic_rate: "optimizer.learning.critic.rate",
-    actor_rate: "optimizer.learning.actor_rate",
-    discount: "optimizer.learning.critic.discount",
-    guard: "optimizer.learning.control_guard",
-    critic_limit: "optimizer.learning.critic_limit",
-    gain_limit: "optimizer.learning.gain_limit",
-    initial_critic: "optimizer.initial_critic",
-    initial_gain: "optimizer.initial_gain",
-    forgetting: "optimizer.learning.critic.forgetting",
-    initial_covariance: "optimizer.learning.critic.initial_covariance",
-    max_covariance_trace: "optimizer.learning.critic.max_covariance_trace",
-};
 
 impl<
     T: Scalar,
@@ -343,65 +195,17 @@ impl<
             assert!(DE == NS + 1, "ControllerConfig: DE must equal NS + 1");
             assert!(NE >= 1 && N >= 1 && M >= 1, "ControllerConfig: empty loop");
         };
-        let t = &self.tracker;
-        if t.tracked_state >= N {
-            return Err(ConfigError::OutOfRange("tracker.tracked_state"));
-        }
-        finite_scalar(t.error_scale, "tracker.error_scale")?;
-        if t.error_scale == T::zero() {
-            return Err(ConfigError::OutOfRange("tracker.error_scale"));
-        }
-        spd(&t.error_weight, "tracker.error_weight (S)")?;
-        finite_scalar(t.command_weight, "tracker.command_weight (M)")?;
-        if t.command_weight <= T::zero() {
-            return Err(ConfigError::NotPositive("tracker.command_weight (M)"));
-        }
-        learning(&t.learning, &TRACKER_FIELDS)?;
-        initial_critic::<T, DE, NS, 1, _>(&t.initial_critic, &t.learning, &TRACKER_FIELDS)?;
-        initial_gain(&t.initial_gain, &t.learning, &TRACKER_FIELDS)?;
-        probing(&t.probing, "tracker.probing")?;
-
-        let o = &self.optimizer;
-        spd(&o.state_weight, "optimizer.state_weight (Q)")?;
-        spd(&o.control_weight, "optimizer.control_weight (R)")?;
-        learning(&o.learning, &OPTIMIZER_FIELDS)?;
-        initial_critic::<T, D, N, M, _>(&o.initial_critic, &o.learning, &OPTIMIZER_FIELDS)?;
-        initial_gain(&o.initial_gain, &o.learning, &OPTIMIZER_FIELDS)?;
-        probing(&o.probing, "optimizer.probing")?;
-
+        self.tracker.validate(N)?;
+        self.optimizer.validate()?;
         finite(&self.tracker_allocation, "tracker_allocation")?;
         if self.tracker_allocation.iter().all(|x| *x == T::zero()) {
             return Err(ConfigError::OutOfRange("tracker_allocation"));
         }
-
+        self.actuator.validate()?;
+        self.safety.validate()?;
         if let Some(range) = &self.actuator.limits {
-            finite(&range.lower, "actuator.limits.lower")?;
-            finite(&range.upper, "actuator.limits.upper")?;
-            if range.lower.iter().zip(range.upper.iter()).any(|(l, u)| l >= u) {
-                return Err(ConfigError::InvalidRange("actuator.limits"));
-            }
-        }
-        if let Some(rate) = &self.actuator.rate_limit {
-            finite(rate, "actuator.rate_limit")?;
-            if rate.iter().any(|r| *r <= T::zero()) {
-                return Err(ConfigError::OutOfRange("actuator.rate_limit"));
-            }
-        }
-
-        let s = &self.safety;
-        finite(&s.measurement_lower, "safety.measurement_lower")?;
-        finite(&s.measurement_upper, "safety.measurement_upper")?;
-        if s.measurement_lower.iter().zip(s.measurement_upper.iter()).any(|(l, u)| l > u) {
-            return Err(ConfigError::InvalidRange("safety.measurement"));
-        }
-        finite_scalar(s.reference_lower, "safety.reference_lower")?;
-        finite_scalar(s.reference_upper, "safety.reference_upper")?;
-        if s.reference_lower > s.reference_upper {
-            return Err(ConfigError::InvalidRange("safety.reference"));
-        }
-        finite(&s.neutral_command, "safety.neutral_command")?;
-        if let Some(range) = &self.actuator.limits {
-            let inside = s
+            let inside = self
+                .safety
                 .neutral_command
                 .iter()
                 .zip(range.lower.iter().zip(range.upper.iter()))
@@ -496,50 +300,6 @@ pub(crate) fn cast_matrix<T: Scalar, U: Scalar, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
 ) -> SMatrix<U, R, C> {
     m.map(cast_scalar)
-}
-
-impl<T: Scalar, C: UpdateSettings<T>> LearningSettings<T, C> {
-    /// The same settings in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> LearningSettings<U, C::Cast<U>> {
-        LearningSettings {
-            critic: self.critic.cast(),
-            actor_rate: cast_scalar(self.actor_rate),
-            actor_step: self.actor_step,
-            control_guard: cast_scalar(self.control_guard),
-            reject_guard_failure: self.reject_guard_failure,
-            critic_limit: cast_scalar(self.critic_limit),
-            gain_limit: cast_scalar(self.gain_limit),
-        }
-    }
-}
-
-impl<T: Scalar, const M: usize> ActuatorConfig<T, M> {
-    /// The same configuration in another scalar type (each value through `f64`).
-    pub fn cast<U: Scalar>(&self) -> ActuatorConfig<U, M> {
-        ActuatorConfig {
-            limits: self.limits.as_ref().map(|r| crate::safety::CommandRange {
-                lower: cast_matrix(&r.lower),
-                upper: cast_matrix(&r.upper),
-            }),
-            rate_limit: self.rate_limit.as_ref().map(cast_matrix),
-            limited_learning: self.limited_learning,
-        }
-    }
-}
-
-impl<T: Scalar, const N: usize, const M: usize> SafetyConfig<T, N, M> {
-    /// The same configuration in another scalar type (each value through `f64`; for fixed point,
-    /// bounds beyond the format's range saturate to it).
-    pub fn cast<U: Scalar>(&self) -> SafetyConfig<U, N, M> {
-        SafetyConfig {
-            measurement_lower: cast_matrix(&self.measurement_lower),
-            measurement_upper: cast_matrix(&self.measurement_upper),
-            reference_lower: cast_scalar(self.reference_lower),
-            reference_upper: cast_scalar(self.reference_upper),
-            hold_ticks: self.hold_ticks,
-            neutral_command: cast_matrix(&self.neutral_command),
-        }
-    }
 }
 
 #[cfg(test)]

@@ -37,7 +37,7 @@ use core::fmt::Debug;
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
-use crate::config::{ConfigError, LoopFields};
+use crate::config::{ConfigError, LoopFields, cast_scalar, finite_scalar, rate};
 use crate::linalg::{at, commit_if_opaque, control_blocks, el, guarded_solve, reset_to_identity_if_opaque};
 use crate::snapshot::{ImageVisitor, SnapshotScalar};
 
@@ -669,6 +669,75 @@ fn half<T: Scalar>() -> T {
 #[inline(always)]
 fn two<T: Scalar>() -> T {
     crate::linalg::c(2.0)
+}
+
+/// The discount `gamma` of either update: finite, in (0, 1].
+fn discount<T: Scalar>(gamma: T, f: &LoopFields) -> Result<(), ConfigError> {
+    finite_scalar(gamma, f.discount)?;
+    if gamma > T::zero() && gamma <= T::one() { Ok(()) } else { Err(ConfigError::OutOfRange(f.discount)) }
+}
+
+impl<T: Scalar> UpdateSettings<T> for GradientSettings<T> {
+    type Cast<U: Scalar> = GradientSettings<U>;
+
+    fn cast<U: Scalar>(&self) -> GradientSettings<U> {
+        GradientSettings {
+            algorithm: self.algorithm,
+            regressor: self.regressor,
+            rate: cast_scalar(self.rate),
+            normalized: self.normalized,
+            discount: cast_scalar(self.discount),
+        }
+    }
+
+    fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
+        rate(self.rate, f.critic_rate)?;
+        discount(self.discount, f)
+    }
+
+    fn walk(&self, v: &mut impl ImageVisitor<T>)
+    where
+        T: SnapshotScalar,
+    {
+        crate::snapshot::walk_gradient(self, v);
+    }
+}
+
+impl<T: Scalar> UpdateSettings<T> for RlsSettings<T> {
+    type Cast<U: Scalar> = RlsSettings<U>;
+
+    fn cast<U: Scalar>(&self) -> RlsSettings<U> {
+        RlsSettings {
+            discount: cast_scalar(self.discount),
+            forgetting: cast_scalar(self.forgetting),
+            initial_covariance: cast_scalar(self.initial_covariance),
+            max_covariance_trace: cast_scalar(self.max_covariance_trace),
+        }
+    }
+
+    fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
+        discount(self.discount, f)?;
+        finite_scalar(self.forgetting, f.forgetting)?;
+        if !(self.forgetting > T::zero() && self.forgetting <= T::one()) {
+            return Err(ConfigError::OutOfRange(f.forgetting));
+        }
+        finite_scalar(self.initial_covariance, f.initial_covariance)?;
+        if self.initial_covariance <= T::zero() {
+            return Err(ConfigError::NotPositive(f.initial_covariance));
+        }
+        finite_scalar(self.max_covariance_trace, f.max_covariance_trace)?;
+        if self.max_covariance_trace <= self.initial_covariance {
+            return Err(ConfigError::OutOfRange(f.max_covariance_trace));
+        }
+        Ok(())
+    }
+
+    fn walk(&self, v: &mut impl ImageVisitor<T>)
+    where
+        T: SnapshotScalar,
+    {
+        crate::snapshot::walk_rls(self, v);
+    }
 }
 
 #[cfg(test)]

@@ -17,8 +17,9 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::actor::LinearActor;
-use crate::critic::{CriticUpdate, Gradient, GradientSettings, QuadraticCritic};
-use crate::linalg::{NarSweep, all_within, commit_if, pick, stack, upper_within};
+use crate::config::{ConfigError, LoopFields, cast_scalar, finite, finite_scalar, rate, spd};
+use crate::critic::{CriticUpdate, Gradient, GradientSettings, QuadraticCritic, UpdateSettings};
+use crate::linalg::{NarSweep, all_within, commit_if, is_symmetric, pick, stack, upper_within};
 use crate::status::Status;
 
 /// How the actor moves toward the critic's greedy gain G.
@@ -85,6 +86,72 @@ pub struct LearnOutcome<T> {
     pub td_error: T,
     /// Guard and rejection flags of this loop.
     pub status: Status,
+}
+
+impl<T: Scalar, C: UpdateSettings<T>> LearningSettings<T, C> {
+    /// The same settings in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> LearningSettings<U, C::Cast<U>> {
+        LearningSettings {
+            critic: self.critic.cast(),
+            actor_rate: cast_scalar(self.actor_rate),
+            actor_step: self.actor_step,
+            control_guard: cast_scalar(self.control_guard),
+            reject_guard_failure: self.reject_guard_failure,
+            critic_limit: cast_scalar(self.critic_limit),
+            gain_limit: cast_scalar(self.gain_limit),
+        }
+    }
+
+    /// Checks every value, naming the field of the loop `f` describes.
+    pub(crate) fn validate(&self, f: &LoopFields) -> Result<(), ConfigError> {
+        self.critic.validate(f)?;
+        rate(self.actor_rate, f.actor_rate)?;
+        finite_scalar(self.control_guard, f.guard)?;
+        if self.control_guard < T::zero() {
+            return Err(ConfigError::OutOfRange(f.guard));
+        }
+        finite_scalar(self.critic_limit, f.critic_limit)?;
+        if self.critic_limit <= T::zero() {
+            return Err(ConfigError::OutOfRange(f.critic_limit));
+        }
+        finite_scalar(self.gain_limit, f.gain_limit)?;
+        if self.gain_limit <= T::zero() {
+            return Err(ConfigError::OutOfRange(f.gain_limit));
+        }
+        Ok(())
+    }
+}
+
+impl<T: Scalar, C> LearningSettings<T, C> {
+    /// Checks a loop's initial critic `h` over S inputs and M actions against these settings
+    /// (symmetric positive definite, within the critic limit, its control block above the guard).
+    pub(crate) fn validate_initial_critic<const D: usize, const S: usize, const M: usize>(
+        &self,
+        h: &SMatrix<T, D, D>,
+        f: &LoopFields,
+    ) -> Result<(), ConfigError> {
+        spd(h, f.initial_critic)?;
+        if !is_symmetric(h) || h.iter().any(|x| x.abs() > self.critic_limit) {
+            return Err(ConfigError::OutOfRange(f.initial_critic));
+        }
+        if !QuadraticCritic::new(*h).control_block_ok::<S, M>(self.control_guard) {
+            return Err(ConfigError::OutOfRange(f.initial_critic));
+        }
+        Ok(())
+    }
+
+    /// Checks a loop's initial gain `k` (finite, within the gain limit).
+    pub(crate) fn validate_initial_gain<const R: usize, const K: usize>(
+        &self,
+        k: &SMatrix<T, R, K>,
+        f: &LoopFields,
+    ) -> Result<(), ConfigError> {
+        finite(k, f.initial_gain)?;
+        if k.iter().any(|x| x.abs() > self.gain_limit) {
+            return Err(ConfigError::OutOfRange(f.initial_gain));
+        }
+        Ok(())
+    }
 }
 
 /// A quadratic critic of dimension D over `[s; a]` that learns by the update U, and a linear

@@ -8,7 +8,7 @@
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
-use crate::config::cast_matrix;
+use crate::config::{ConfigError, LoopFields, cast_matrix, spd};
 use crate::critic::{CriticUpdate, Gradient, GradientSettings, UpdateSettings};
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::c;
@@ -66,6 +66,21 @@ pub struct OptimizerConfig<T, const N: usize, const M: usize, const D: usize, C 
     pub probing: Option<ProbingConfig<T>>,
 }
 
+/// The optimizer's field names in configuration errors.
+const OPTIMIZER_FIELDS: LoopFields = LoopFields {
+    critic_rate: "optimizer.learning.critic.rate",
+    actor_rate: "optimizer.learning.actor_rate",
+    discount: "optimizer.learning.critic.discount",
+    guard: "optimizer.learning.control_guard",
+    critic_limit: "optimizer.learning.critic_limit",
+    gain_limit: "optimizer.learning.gain_limit",
+    initial_critic: "optimizer.initial_critic",
+    initial_gain: "optimizer.initial_gain",
+    forgetting: "optimizer.learning.critic.forgetting",
+    initial_covariance: "optimizer.learning.critic.initial_covariance",
+    max_covariance_trace: "optimizer.learning.critic.max_covariance_trace",
+};
+
 /// The optimizer loop's learned and remembered state (U: how its critic learns).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Optimizer<T: Scalar, const N: usize, const M: usize, const D: usize, U: CriticUpdate = Gradient> {
@@ -110,6 +125,20 @@ impl<T: Scalar, const N: usize, const M: usize, const D: usize, C: UpdateSetting
     pub fn stage_cost(&self, x: &SVector<T, N>, u: &SVector<T, M>) -> T {
         let half: T = c(0.5);
         half * (x.dot(&(self.state_weight * x)) + u.dot(&(self.control_weight * u)))
+    }
+
+    /// Checks every value, naming the field under `optimizer.` (also when the mode leaves the
+    /// optimizer out).
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        spd(&self.state_weight, "optimizer.state_weight (Q)")?;
+        spd(&self.control_weight, "optimizer.control_weight (R)")?;
+        self.learning.validate(&OPTIMIZER_FIELDS)?;
+        self.learning.validate_initial_critic::<D, N, M>(&self.initial_critic, &OPTIMIZER_FIELDS)?;
+        self.learning.validate_initial_gain(&self.initial_gain, &OPTIMIZER_FIELDS)?;
+        if let Some(p) = &self.probing {
+            p.validate("optimizer.probing")?;
+        }
+        Ok(())
     }
 
     /// The same configuration in another scalar type (each value through `f64`).

@@ -10,7 +10,7 @@
 use crate::Scalar;
 use nalgebra::SVector;
 
-use crate::config::cast_scalar;
+use crate::config::{ConfigError, cast_scalar, finite_scalar};
 use crate::linalg::{c, pick};
 
 /// Configuration of a loop's probing noise.
@@ -32,6 +32,18 @@ pub struct ProbingConfig<T> {
 }
 
 impl<T: Scalar> ProbingConfig<T> {
+    /// Checks the amplitude (finite, not negative), the decay (in (0, 1]) and the seed (not zero),
+    /// reporting any problem as `field`.
+    pub(crate) fn validate(&self, field: &'static str) -> Result<(), ConfigError> {
+        finite_scalar(self.amplitude, field)?;
+        finite_scalar(self.decay, field)?;
+        if self.amplitude < T::zero() || !(self.decay > T::zero() && self.decay <= T::one()) || self.seed == 0
+        {
+            return Err(ConfigError::OutOfRange(field));
+        }
+        Ok(())
+    }
+
     /// The same settings in another scalar type (each value through `f64`).
     pub fn cast<U: Scalar>(&self) -> ProbingConfig<U> {
         ProbingConfig {

@@ -11,6 +11,7 @@
 use crate::Scalar;
 use nalgebra::SVector;
 
+use crate::config::{ConfigError, cast_matrix, cast_scalar, finite, finite_scalar};
 use crate::linalg::{all_finite, clamp, el, pick, within_bounds};
 use crate::status::Status;
 
@@ -40,6 +41,36 @@ pub struct SafetyConfig<T, const N: usize, const M: usize> {
 }
 
 impl<T: Scalar, const N: usize, const M: usize> SafetyConfig<T, N, M> {
+    /// Checks the input ranges (finite, lower at most upper) and that the neutral command is
+    /// finite, naming the field under `safety.` (whether the neutral command lies within the
+    /// actuator limits is [`crate::ControllerConfig::validate`]'s check).
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        finite(&self.measurement_lower, "safety.measurement_lower")?;
+        finite(&self.measurement_upper, "safety.measurement_upper")?;
+        if self.measurement_lower.iter().zip(self.measurement_upper.iter()).any(|(l, u)| l > u) {
+            return Err(ConfigError::InvalidRange("safety.measurement"));
+        }
+        finite_scalar(self.reference_lower, "safety.reference_lower")?;
+        finite_scalar(self.reference_upper, "safety.reference_upper")?;
+        if self.reference_lower > self.reference_upper {
+            return Err(ConfigError::InvalidRange("safety.reference"));
+        }
+        finite(&self.neutral_command, "safety.neutral_command")
+    }
+
+    /// The same configuration in another scalar type (each value through `f64`; for fixed point,
+    /// bounds beyond the format's range saturate to it).
+    pub fn cast<U: Scalar>(&self) -> SafetyConfig<U, N, M> {
+        SafetyConfig {
+            measurement_lower: cast_matrix(&self.measurement_lower),
+            measurement_upper: cast_matrix(&self.measurement_upper),
+            reference_lower: cast_scalar(self.reference_lower),
+            reference_upper: cast_scalar(self.reference_upper),
+            hold_ticks: self.hold_ticks,
+            neutral_command: cast_matrix(&self.neutral_command),
+        }
+    }
+
     /// Only finiteness is checked (ranges as wide as the scalar allows), hold 20 ticks, neutral 0.
     pub fn finite_only() -> Self {
         let big = T::max_finite();
@@ -105,6 +136,39 @@ impl<T, const M: usize> ActuatorConfig<T, M> {
     /// No saturation and no rate limit.
     pub const fn unlimited() -> Self {
         Self { limits: None, rate_limit: None, limited_learning: LimitedLearning::Freeze }
+    }
+}
+
+impl<T: Scalar, const M: usize> ActuatorConfig<T, M> {
+    /// Checks the limits (finite, each lower below its upper) and the rate limit (finite,
+    /// positive), naming the field under `actuator.`.
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        if let Some(range) = &self.limits {
+            finite(&range.lower, "actuator.limits.lower")?;
+            finite(&range.upper, "actuator.limits.upper")?;
+            if range.lower.iter().zip(range.upper.iter()).any(|(l, u)| l >= u) {
+                return Err(ConfigError::InvalidRange("actuator.limits"));
+            }
+        }
+        if let Some(rate) = &self.rate_limit {
+            finite(rate, "actuator.rate_limit")?;
+            if rate.iter().any(|r| *r <= T::zero()) {
+                return Err(ConfigError::OutOfRange("actuator.rate_limit"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The same configuration in another scalar type (each value through `f64`).
+    pub fn cast<U: Scalar>(&self) -> ActuatorConfig<U, M> {
+        ActuatorConfig {
+            limits: self
+                .limits
+                .as_ref()
+                .map(|r| CommandRange { lower: cast_matrix(&r.lower), upper: cast_matrix(&r.upper) }),
+            rate_limit: self.rate_limit.as_ref().map(cast_matrix),
+            limited_learning: self.limited_learning,
+        }
     }
 }
 

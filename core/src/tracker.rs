@@ -10,7 +10,7 @@
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
-use crate::config::{cast_matrix, cast_scalar};
+use crate::config::{ConfigError, LoopFields, cast_matrix, cast_scalar, finite_scalar, spd};
 use crate::critic::{CriticUpdate, Gradient, GradientSettings, UpdateSettings};
 use crate::learner::{ActorCritic, LearningSettings};
 use crate::linalg::{c, el, pick};
@@ -58,6 +58,21 @@ pub struct TrackerConfig<
     /// Probing noise added to C while learning (None: off; both paper presets).
     pub probing: Option<ProbingConfig<T>>,
 }
+
+/// The tracker's field names in configuration errors.
+const TRACKER_FIELDS: LoopFields = LoopFields {
+    critic_rate: "tracker.learning.critic.rate",
+    actor_rate: "tracker.learning.actor_rate",
+    discount: "tracker.learning.critic.discount",
+    guard: "tracker.learning.control_guard",
+    critic_limit: "tracker.learning.critic_limit",
+    gain_limit: "tracker.learning.gain_limit",
+    initial_critic: "tracker.initial_critic",
+    initial_gain: "tracker.initial_gain",
+    forgetting: "tracker.learning.critic.forgetting",
+    initial_covariance: "tracker.learning.critic.initial_covariance",
+    max_covariance_trace: "tracker.learning.critic.max_covariance_trace",
+};
 
 /// The tracker loop's learned and remembered state (U: how its critic learns).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -154,6 +169,30 @@ impl<T: Scalar, const NE: usize, const NC: usize, const NS: usize, const DE: usi
     pub fn stage_cost(&self, errors: &SVector<T, NE>, command: T) -> T {
         let half: T = c(0.5);
         half * (errors.dot(&(self.error_weight * errors)) + command * self.command_weight * command)
+    }
+
+    /// Checks every value for a plant with `states` measured states, naming the field under
+    /// `tracker.`.
+    pub(crate) fn validate(&self, states: usize) -> Result<(), ConfigError> {
+        if self.tracked_state >= states {
+            return Err(ConfigError::OutOfRange("tracker.tracked_state"));
+        }
+        finite_scalar(self.error_scale, "tracker.error_scale")?;
+        if self.error_scale == T::zero() {
+            return Err(ConfigError::OutOfRange("tracker.error_scale"));
+        }
+        spd(&self.error_weight, "tracker.error_weight (S)")?;
+        finite_scalar(self.command_weight, "tracker.command_weight (M)")?;
+        if self.command_weight <= T::zero() {
+            return Err(ConfigError::NotPositive("tracker.command_weight (M)"));
+        }
+        self.learning.validate(&TRACKER_FIELDS)?;
+        self.learning.validate_initial_critic::<DE, NS, 1>(&self.initial_critic, &TRACKER_FIELDS)?;
+        self.learning.validate_initial_gain(&self.initial_gain, &TRACKER_FIELDS)?;
+        if let Some(p) = &self.probing {
+            p.validate("tracker.probing")?;
+        }
+        Ok(())
     }
 
     /// The same configuration in another scalar type (each value through `f64`).
