@@ -45,25 +45,25 @@ const BOARDS: [(&str, &str, &str); 2] =
 /// markers' own cost subtracted), per core, and at most `goal`. The budget (the ratchet) is the
 /// measured worst plus 2 %, rounded up, for I32F32 (its work does not depend on the data, see
 /// [`MAX_FIXED_SPREAD`]) and for soft-float `f32` alike (compiler-builtins' soft-float routines
-/// take data-dependent paths, but the runs' data are fixed: measured worst M0 29 410 and 73 962,
-/// M3 16 975 and 44 404). Measured figures: firmware-template/rigs/fixed/README.md. The goal is
+/// take data-dependent paths, but the runs' data are fixed: measured worst M0 29 451 and 73 802,
+/// M3 17 035 and 44 308). Measured figures: firmware-template/rigs/fixed/README.md. The goal is
 /// fixed (issue 17): 1 ms at the clock README.md quotes for the controller on that core (STA2 and
 /// OTA2: M3 28 and 74 MHz, M0 154 and 444 MHz; [`adaptrack_tests::goals`]), for every run of it
 /// (soft-float and stress runs included); where it is below the budget, it is the binding check.
 /// One row per run: `(cpu, run, budget, goal)`.
 const BUDGETS: [(&str, &str, u64, u64); 12] = [
-    ("cortex-m0", "sta2-i32f32", 156_936, M0_STA2_1MS),
-    ("cortex-m0", "ota2-i32f32", 452_194, M0_OTA2_1MS),
-    ("cortex-m0", "sta2-f32", 29_999, M0_STA2_1MS),
-    ("cortex-m0", "ota2-f32", 75_442, M0_OTA2_1MS),
-    ("cortex-m0", "sta2-i32f32-stress", 157_028, M0_STA2_1MS),
-    ("cortex-m0", "ota2-i32f32-stress", 452_301, M0_OTA2_1MS),
-    ("cortex-m3", "sta2-i32f32", 28_380, M3_STA2_1MS),
-    ("cortex-m3", "ota2-i32f32", 74_963, M3_OTA2_1MS),
-    ("cortex-m3", "sta2-f32", 17_315, M3_STA2_1MS),
-    ("cortex-m3", "ota2-f32", 45_293, M3_OTA2_1MS),
-    ("cortex-m3", "sta2-i32f32-stress", 28_450, M3_STA2_1MS),
-    ("cortex-m3", "ota2-i32f32-stress", 75_034, M3_OTA2_1MS),
+    ("cortex-m0", "sta2-i32f32", 156_825, M0_STA2_1MS),
+    ("cortex-m0", "ota2-i32f32", 451_663, M0_OTA2_1MS),
+    ("cortex-m0", "sta2-f32", 30_041, M0_STA2_1MS),
+    ("cortex-m0", "ota2-f32", 75_279, M0_OTA2_1MS),
+    ("cortex-m0", "sta2-i32f32-stress", 156_917, M0_STA2_1MS),
+    ("cortex-m0", "ota2-i32f32-stress", 451_769, M0_OTA2_1MS),
+    ("cortex-m3", "sta2-i32f32", 28_109, M3_STA2_1MS),
+    ("cortex-m3", "ota2-i32f32", 74_417, M3_OTA2_1MS),
+    ("cortex-m3", "sta2-f32", 17_376, M3_STA2_1MS),
+    ("cortex-m3", "ota2-f32", 45_195, M3_OTA2_1MS),
+    ("cortex-m3", "sta2-i32f32-stress", 28_179, M3_STA2_1MS),
+    ("cortex-m3", "ota2-i32f32-stress", 74_487, M3_OTA2_1MS),
 ];
 
 /// The stress runs (`firmware-template/rigs/fixed/src/stress.rs`: saturation, the guards, bad input) and the
@@ -366,7 +366,7 @@ fn fixed_point_firmware_on_m0_and_m3_matches_the_host_bit_for_bit_fits_its_budge
 fn the_fixed_point_checks_fail_over_the_budget_the_goal_or_the_spread() {
     assert!(check_counts("cortex-m3", "sta2-i32f32", &[27_960, 28_000]).is_ok());
     assert!(check_counts("cortex-m3", "sta2-i32f32", &[27_900, 28_000]).unwrap_err().contains("spread"));
-    // The ratchet: the budget (28 380) is above the goal (28 000) here, so check it with a budget
+    // The ratchet: the budget (28 109) is above the goal (28 000) here, so check it with a budget
     // row below its goal.
     assert!(check_counts("cortex-m3", "sta2-f32", &[18_000, 19_001]).unwrap_err().contains("budget"));
     // The absolute goals: one instruction over 1 ms at the quoted clock fails, for every row.
