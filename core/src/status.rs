@@ -79,6 +79,14 @@ flags! {
     /// Q-learning LQT: the window's data did not excite every direction of the Q-function enough
     /// (see [`crate::qlqt::evaluator`]); the gain was kept.
     EXCITATION_LOW = 21, "excitation-low";
+    /// Q-learning LQT: at this window's end the gain is settled (successive gains agreed within
+    /// the convergence tolerance for the configured windows): it is held, no candidate is
+    /// adopted, and the probing decays below its floor (see [`crate::qlqt::supervisor`]).
+    GAIN_SETTLED = 22, "gain-settled";
+    /// Q-learning LQT: the settled state was left at this window's end (its cost rose past the
+    /// leave factor times the good cost, or a revert): learning resumes, probing at least at its
+    /// floor.
+    SETTLE_LEFT = 23, "settle-left";
 }
 
 impl Status {

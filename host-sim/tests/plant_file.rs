@@ -42,10 +42,12 @@ fn check_learner(run: &PlantRun, frozen: std::ops::RangeInclusive<f64>, converge
 #[test]
 fn the_learner_on_its_defaults_converges_on_every_shipped_plant() {
     for name in ["dc-motor-speed", "mass-spring-damper", "aircraft-pitch", "wing"] {
-        // Measured: frozen / LQT - 1 from -1.1e-12 to 1.13e-6 (below 0 by rounding only),
-        // converged by 8 to 12 s, last steady-state errors 0 to 1.9e-3 of the reference scale (the
-        // probing floor's noise); held to about twice that.
-        check_learner(&shipped(name), 1.0 - 1e-10..=1.0 + 2.3e-6, 24.0, 0.004);
+        // Measured: frozen / LQT - 1 from -1.7e-8 (the wing: its gain settled, held from then on,
+        // a settled law a little off the discounted optimum does better on the undiscounted jtrk)
+        // to 5.3e-15 (above 0 by rounding only; 1.13e-6 before the settled state), converged by
+        // 8 to 12 s, last steady-state errors 0 to 1.9e-3 of the reference scale; held to about
+        // twice that.
+        check_learner(&shipped(name), 1.0 - 3.4e-8..=1.0 + 1e-10, 24.0, 0.004);
     }
 }
 
@@ -129,10 +131,11 @@ fn the_learner_on_its_defaults_converges_on_plants_it_was_not_tuned_for() {
     for (seed, sine) in (0..12).map(|s| (s, false)).chain((0..8).map(|s| (s, true))) {
         let text = random_plant(seed, sine);
         let spec = PlantSpec::parse(&text, "random").unwrap_or_else(|e| panic!("{e}\n{text}"));
-        // Measured: frozen / LQT - 1 from -1.33e-2 (a frozen law can beat the discounted optimum
-        // on the undiscounted jtrk) to 4.3e-10, converged by 6 to 16 s, last steady-state errors
-        // 5e-6 to 7.7e-4 of the reference scale; held to about twice that.
-        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 2.7e-2..=1.0 + 1e-9, 24.0, 0.0016);
+        // Measured: frozen / LQT - 1 from -1.20e-2 (a frozen law can beat the discounted optimum
+        // on the undiscounted jtrk) to 1.56e-6 (the gain settled after two converged windows and
+        // held: 4.3e-10 when it kept being adopted), converged by 6 to 16 s, last steady-state
+        // errors 7e-6 to 6.9e-4 of the reference scale; held to about twice that.
+        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 2.4e-2..=1.0 + 3.2e-6, 24.0, 0.0016);
     }
 }
 

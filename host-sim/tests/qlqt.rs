@@ -4,7 +4,7 @@
 
 use host_sim::qlqt_report::report;
 use host_sim::registry::{build_policy, simulate};
-use host_sim::run::RunSpec;
+use host_sim::run::{ChangedMatrix, PlantChange, RunSpec};
 use host_sim::scenario::{ModeName, Precision, ScenarioName};
 use host_sim::trace::{Record, simulate_with};
 
@@ -17,8 +17,8 @@ fn the_learner_alone_reaches_the_lqt_gain_within_ten_seconds() {
     let s = spec(ModeName::Qlqt);
     let trace = simulate(&s, Record::METRICS).unwrap();
     let q = report(&s, &trace).unwrap();
-    // Measured: converged from 5.0 s (annealed from a 0.25 s horizon), gain error 3e-4, frozen
-    // policy 1.00001 x the LQT's.
+    // Measured: converged from 5.0 s (annealed from a 0.25 s horizon), gain error 4e-7 (the gain
+    // settled at 8 s), frozen policy 1.00001 x the LQT's.
     let converged = q.converged_s.expect("never within 5 % of the LQT gain");
     assert!(converged <= 8.0, "converged at {converged} s");
     assert!(q.gain_error_rel.unwrap() < 7e-4, "{:?}", q.gain_error_rel);
@@ -56,12 +56,14 @@ fn the_combined_mode_hands_over_once_converged_and_stays_bounded() {
     let trace = simulate(&s, Record::METRICS).unwrap();
     assert!(host_sim::metrics::bounded(&trace));
     let q = report(&s, &trace).unwrap();
-    // Measured: converged from 5.0 s (the tracker acts until then), gain error 3e-4.
+    // Measured: converged from 5.0 s (the tracker acts until then), gain error 3e-6.
     assert!(q.converged_s.unwrap() <= 8.0, "{:?}", q.converged_s);
-    // Its tracking cost is the paper's tracker's within 0.5 % (measured +0.24 %: the handover).
+    // Its tracking cost is the paper's tracker's within 0.15 % (measured +0.07 %: the probing
+    // behind the tracker, at half the floor, until the handover; +0.24 % with the floor and no
+    // settled state).
     let sta2 = simulate(&spec(ModeName::Sta2), Record::METRICS).unwrap();
     let ratio = host_sim::metrics::jtrk(&trace) / host_sim::metrics::jtrk(&sta2);
-    assert!(ratio < 1.005, "combined / STA2 jtrk = {ratio}");
+    assert!(ratio < 1.0015, "combined / STA2 jtrk = {ratio}");
 }
 
 #[test]
@@ -107,4 +109,69 @@ fn where_its_model_does_not_fit_the_learner_proposes_no_gain() {
         assert_eq!(count(adaptrack::Status::GAIN_ADOPTED), 0, "seed {seed}");
         assert!(count(adaptrack::Status::GAIN_REFUSED) >= 5, "seed {seed}");
     }
+}
+
+/// Ticks whose status has `flag`, with their times.
+fn times_of(trace: &host_sim::trace::Trace, flag: adaptrack::Status) -> Vec<f64> {
+    trace.t.iter().zip(&trace.out).filter(|(_, o)| o.status & flag.bits() != 0).map(|(t, _)| *t).collect()
+}
+
+/// RMS of the tracking error over the last 5 s, degrees.
+fn last_5s_rms(trace: &host_sim::trace::Trace) -> f64 {
+    let end = trace.t.last().copied().unwrap_or(0.0);
+    host_sim::metrics::rms(
+        trace.t.iter().zip(&trace.error_deg).filter(|(t, _)| **t > end - 5.0).map(|(_, e)| *e),
+    )
+}
+
+/// Every state and the command within host-sim's 1e3 bound after `from_s` seconds. The learner
+/// alone passes it only at its first gain, at 1.0 s (docs/REPRODUCTION.md, "Why the misses").
+fn bounded_after(trace: &host_sim::trace::Trace, from_s: f64) -> bool {
+    let inside = |v: f64| v.is_finite() && v.abs() <= 1e3;
+    let within = |x: &host_sim::plant::State, u: f64| x.iter().all(|v| inside(*v)) && inside(u);
+    trace.t.iter().zip(trace.x.iter().zip(&trace.out)).all(|(t, (x, o))| *t < from_s || within(x, o.command))
+}
+
+fn over_30_s(mode: ModeName, change: Option<PlantChange>) -> RunSpec {
+    RunSpec { duration: Some(30.0), change, ..spec(mode) }
+}
+
+#[test]
+fn a_settled_gain_stops_probing_and_tracks_as_the_lqt_over_30_s() {
+    let lqt = simulate(&over_30_s(ModeName::Lqt, None), Record::METRICS).unwrap();
+    for mode in [ModeName::Qlqt, ModeName::QlqtOta] {
+        let trace = simulate(&over_30_s(mode, None), Record::METRICS).unwrap();
+        let from = if mode == ModeName::Qlqt { 1.1 } else { 0.0 };
+        assert!(bounded_after(&trace, from), "{mode:?}");
+        // Settled by 12 s (measured: both at 8 s), held to the end, nothing adopted after it.
+        let settled = times_of(&trace, adaptrack::Status::GAIN_SETTLED);
+        assert!(settled.first().is_some_and(|t| *t <= 12.0) && settled.len() >= 18, "{mode:?}: {settled:?}");
+        let last_adopted = times_of(&trace, adaptrack::Status::GAIN_ADOPTED).last().copied().unwrap();
+        assert!(last_adopted <= settled[0], "{mode:?}: adopted at {last_adopted} s");
+        assert!(times_of(&trace, adaptrack::Status::SETTLE_LEFT).is_empty(), "{mode:?}");
+        // Issue 13's target: the last 5 s within 3 x the LQT's RMS error. Measured 0.98 x
+        // (learner) and 1.00 x (combined); with the floor's probing never stopping, 93 x and 94 x.
+        let ratio = last_5s_rms(&trace) / last_5s_rms(&lqt);
+        assert!(ratio <= 2.0, "{mode:?}: last-5 s RMS {ratio} x the LQT's");
+    }
+}
+
+#[test]
+fn a_change_after_settling_releases_the_gain_and_it_settles_again() {
+    // b halved at 15 s, after the gain settled (8 s): the window that holds the change costs more
+    // than 3 x the settled cost, the gain is released at its end (16 s), learning resumes with the
+    // probing at its floor and the new gain settles again (measured 20 s).
+    let change = PlantChange { matrix: ChangedMatrix::B, factor: 0.5, at_s: 15.0 };
+    let trace = simulate(&over_30_s(ModeName::Qlqt, Some(change)), Record::METRICS).unwrap();
+    assert!(bounded_after(&trace, 1.1));
+    let left = times_of(&trace, adaptrack::Status::SETTLE_LEFT);
+    assert!(left.len() == 1 && left[0] > 15.0 && left[0] <= 17.0, "left at {left:?}");
+    let settled_again = times_of(&trace, adaptrack::Status::GAIN_SETTLED).into_iter().find(|t| *t > left[0]);
+    assert!(settled_again.is_some_and(|t| t <= 24.0), "settled again at {settled_again:?}");
+    let adopted_between =
+        times_of(&trace, adaptrack::Status::GAIN_ADOPTED).iter().filter(|t| **t > left[0]).count();
+    assert!(adopted_between >= 2, "{adopted_between}");
+    // Measured 0.0034 deg over the last 5 s (the nominal gain held: 0.10 deg).
+    let rms = last_5s_rms(&trace);
+    assert!(rms < 0.007, "last-5 s RMS {rms} deg");
 }

@@ -60,7 +60,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 398 | 3 406 | 0.23 % | 3 475 | 168 000 |
 /// | rls-sta | 3 609 | 3 628 | 0.52 % | 3 701 | 168 000 |
 /// | rls-ota | 28 689 | 28 717 | 0.10 % | 29 292 | 168 000 |
-/// | qlqt | 11 973 | 12 177 | 1.68 % | 12 374 | 15 000 |
+/// | qlqt | 11 784 | 12 124 | 2.80 % | 12 367 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
@@ -77,7 +77,7 @@ const BUDGETS: [(&str, u64, u64); 8] = [
     ("critic8x8", 3_475, M4F_1MS),
     ("rls-sta", 3_701, M4F_1MS),
     ("rls-ota", 29_292, M4F_1MS),
-    ("qlqt", 12_374, QLQT_GOAL),
+    ("qlqt", 12_367, QLQT_GOAL),
 ];
 
 /// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.

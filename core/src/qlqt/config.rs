@@ -40,12 +40,21 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> PolicyGain<T, 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ProbingSchedule<T> {
     /// Amplitude at start and after a revert (command units; behind a fallback controller the
-    /// start is the floor): half of it seeded noise, half the mean of four sinusoids
-    /// ([`crate::qlqt::probing`]).
+    /// start is [`Self::behind_fallback`]): half of it seeded noise, half the mean of four
+    /// sinusoids ([`crate::qlqt::probing`]).
     pub amplitude: T,
-    /// The amplitude never decays below this (command units); zero lets it die out, which also
-    /// stops learning (the excitation test then fails).
+    /// While learning the amplitude never decays below this (command units); zero lets it die
+    /// out, which also stops learning (the excitation test then fails).
     pub floor: T,
+    /// Once the gain is settled ([`SupervisorConfig::settle_windows`]) the amplitude keeps
+    /// decaying, down to this (command units, at most the floor; zero: no probing at all while
+    /// settled). Leaving the settled state restores at least the floor.
+    pub settled_floor: T,
+    /// Amplitude at start behind a fallback controller (command units, at most
+    /// [`Self::amplitude`]): the fallback's own motion excites the plant, so less probing than
+    /// the floor may do; a window that is not excited doubles it (up to [`Self::amplitude`]; from
+    /// zero it stays zero: then only the fallback's motion excites the windows).
+    pub behind_fallback: T,
     /// Factor applied to the amplitude after each window whose new gain differs from the one in
     /// force by less than [`SupervisorConfig::convergence_tolerance`]; in (0, 1].
     pub decay: T,
@@ -64,6 +73,13 @@ pub struct SupervisorConfig<T> {
     pub revert_factor: T,
     /// A new gain whose relative change is below this counts as converged (probing decays).
     pub convergence_tolerance: T,
+    /// After this many consecutive windows whose adopted gain counted as converged, the gain is
+    /// settled: held, no candidate adopted, probing decaying toward
+    /// [`ProbingSchedule::settled_floor`] (see [`crate::qlqt::supervisor`]); at least 1.
+    pub settle_windows: u32,
+    /// A settled gain is released (learning resumes) when a window's mean stage cost exceeds the
+    /// good cost (the running maximum the revert compares with) by this factor (> 1).
+    pub leave_factor: T,
     /// The least excitation (smallest `(R_ii / |Phi_i|)^2` over the command's columns, see
     /// [`crate::qlqt::evaluator`]) for which a window's gain is adopted, in (0, 1).
     pub min_excitation: T,
@@ -216,6 +232,14 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
         if p.floor > p.amplitude {
             return Err(ConfigError::InvalidRange("probing.floor (above probing.amplitude)"));
         }
+        non_negative(p.settled_floor, "probing.settled_floor")?;
+        if p.settled_floor > p.floor {
+            return Err(ConfigError::InvalidRange("probing.settled_floor (above probing.floor)"));
+        }
+        non_negative(p.behind_fallback, "probing.behind_fallback")?;
+        if p.behind_fallback > p.amplitude {
+            return Err(ConfigError::InvalidRange("probing.behind_fallback (above probing.amplitude)"));
+        }
         positive(p.decay, "probing.decay")?;
         positive(p.frequency, "probing.frequency")?;
         if p.decay > T::one() {
@@ -227,6 +251,13 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
             return Err(ConfigError::OutOfRange("supervisor.revert_factor (must exceed 1)"));
         }
         positive(s.convergence_tolerance, "supervisor.convergence_tolerance")?;
+        if s.settle_windows == 0 {
+            return Err(ConfigError::NotPositive("supervisor.settle_windows"));
+        }
+        positive(s.leave_factor, "supervisor.leave_factor")?;
+        if s.leave_factor <= T::one() {
+            return Err(ConfigError::OutOfRange("supervisor.leave_factor (must exceed 1)"));
+        }
         positive(s.min_excitation, "supervisor.min_excitation")?;
         if s.min_excitation >= T::one() {
             return Err(ConfigError::OutOfRange("supervisor.min_excitation (must be below 1)"));
@@ -304,7 +335,10 @@ pub struct LearnerBuilder<T, const N: usize, const NR: usize, const NI: usize> {
 
 impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder<T, N, NR, NI> {
     /// Defaults: every scale 1, weights S = 1 and M = 0.01, horizon 10 s (annealed from a
-    /// quarter of the window when the initial gain is zero), evaluation windows of 2 s, reference frequency 1 rad/s, probing at 20 % of the command scale decaying to 5 %,
+    /// quarter of the window when the initial gain is zero), evaluation windows of 2 s, reference frequency 1 rad/s, probing at 20 % of the command scale decaying to 5 %
+    /// (half the floor behind a fallback controller, doubled while a window lacks
+    /// excitation), the gain settled after 2
+    /// converged windows (probing then decays toward zero) and released at 3 x the good cost,
     /// revert at 3 x the good cost, squared excitation at least 1e-18 (f64; 1e-6 in narrower types), no limits, only finiteness
     /// checked on the inputs.
     pub fn new(sample_time: T, tracked_state: usize) -> Self {
@@ -327,6 +361,8 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             probing: ProbingSchedule {
                 amplitude: c(0.2),
                 floor: c(0.05),
+                settled_floor: c(0.0),
+                behind_fallback: c(0.025),
                 decay: c(0.5),
                 seed: 0x5EED,
                 frequency: c(5.0),
@@ -334,6 +370,8 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
             supervisor: SupervisorConfig {
                 revert_factor: c(3.0),
                 convergence_tolerance: c(0.01),
+                settle_windows: 2,
+                leave_factor: c(3.0),
                 // Below about 1e-18 (a sine of 1e-9) the least squares cannot resolve the
                 // command's weights in f64; in f32 the measure itself is rounding noise below
                 // about 1e-7 (a window f64 measures at 1e-13 reads 1.7e-8 in f32): see
@@ -429,10 +467,14 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
         self
     }
 
-    /// Probing amplitude at start and its floor (command units), and the generator's seed.
+    /// Probing amplitude at start and its floor (command units), and the generator's seed; the
+    /// amplitude behind a fallback controller becomes half the floor (or of the amplitude
+    /// if the floor is zero).
     pub fn probing(mut self, amplitude: T, floor: T, seed: u32) -> Self {
         self.config.probing.amplitude = amplitude;
         self.config.probing.floor = floor;
+        let base = if floor > T::zero() { floor } else { amplitude };
+        self.config.probing.behind_fallback = base * c(0.5);
         self.config.probing.seed = seed;
         self.probing_set = true;
         self
@@ -478,6 +520,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerBuilder
         if !self.probing_set {
             config.probing.amplitude = config.command_scale * c(0.2);
             config.probing.floor = config.command_scale * c(0.05);
+            config.probing.behind_fallback = config.command_scale * c(0.025);
         }
         if !self.horizon_start_set {
             let g = &config.initial_gain;

@@ -27,9 +27,12 @@
 //!   bounded, the window excited enough and fitted by a quadratic; a running cost reverts a gain
 //!   that does worse than the last good one ([`supervisor`]).
 //! - **Probe** with a seeded signal in the command ([`probing`]: half noise, half sinusoids), whose
-//!   amplitude halves each time the gain has converged (down to a floor, so the learner keeps
-//!   tracking a plant that changes), doubles when a window is not excited enough, and returns to
-//!   the configured amplitude after a revert.
+//!   amplitude halves each time the gain has converged (down to a floor), doubles when a window
+//!   is not excited enough, and returns to the configured amplitude after a revert.
+//! - **Settle** once successive gains agree ([`supervisor`]): the gain is held and the probing
+//!   decays below the floor (to zero by default), so the converged law tracks as the LQT does;
+//!   a window whose cost rises past a factor of the settled cost (the plant changed) releases it,
+//!   and learning resumes with the probing back at the floor.
 //!
 //! The states, the reference state, the integral and the command are divided by configured
 //! scales, so the learner works in well-conditioned units; gains are reported in physical units.
@@ -346,9 +349,9 @@ impl<
         let initial = learner.supervisor.in_force;
         learner.supervisor = Supervisor::new(initial, false);
         learner.behind_fallback = true;
-        // The fallback's own motion excites the plant: probe at the floor, and harder only when a
-        // window turns out not excited enough.
-        learner.amplitude = learner.config.probing.floor;
+        // The fallback's own motion excites the plant: probe at `behind_fallback` (half the
+        // floor by default), and harder only when a window turns out not excited enough.
+        learner.amplitude = learner.config.probing.behind_fallback;
         Ok(learner)
     }
 
@@ -577,11 +580,19 @@ impl<
             let longer = (self.forgetting * c(0.5)).max(self.derived.forgetting);
             self.forgetting = pick(verdict.adopted, longer, self.forgetting);
             let p = &cfg.probing;
-            let decayed = (self.amplitude * p.decay).max(p.floor);
-            self.amplitude = pick(verdict.converged, decayed, self.amplitude);
-            // Too little excitation: probe harder (up to the configured amplitude).
-            let raised = (self.amplitude + self.amplitude).min(p.amplitude);
-            self.amplitude = pick(excited, self.amplitude, raised);
+            // Converged: decay to the floor; settled: on, down to the settled floor (a decay never
+            // raises an amplitude already below them, as behind a fallback controller).
+            let least = pick(verdict.settled, p.settled_floor, p.floor);
+            let decayed = (self.amplitude * p.decay).max(least).min(self.amplitude);
+            self.amplitude = pick(verdict.converged | verdict.settled, decayed, self.amplitude);
+            // Too little excitation while learning: probe harder (from at least the amplitude
+            // behind a fallback, up to the configured amplitude). A settled gain is not learning:
+            // its windows need none.
+            let start = p.behind_fallback.min(p.floor);
+            let raised = (self.amplitude + self.amplitude).max(start).min(p.amplitude);
+            self.amplitude = pick(excited | verdict.settled, self.amplitude, raised);
+            // Leaving the settled state: learning resumes, with at least the floor.
+            self.amplitude = pick(verdict.left, self.amplitude.max(p.floor), self.amplitude);
             self.amplitude = pick(verdict.reverted, p.amplitude, self.amplitude);
         }
         let cut_short = self.supervisor.check_trial(&cfg.supervisor, self.derived.window_ticks);

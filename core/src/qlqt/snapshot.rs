@@ -4,7 +4,8 @@
 //!
 //! Layout (little-endian): magic `b"ADQL"`, format version (u16), scalar tag, sizes N, NR, NI
 //! (one byte each), flags (bit 0 engaged, bit 1 engaged with the good gain, bit 2 on trial, bit 3
-//! built behind a fallback controller: a restore into the other kind is refused), the
+//! built behind a fallback controller: a restore into the other kind is refused, bit 4 the gain
+//! settled; an image written before bit 4 existed restores as not settled), the
 //! FNV-1a hash of the configuration (u32), the probing generator's state (u32), then the gain in
 //! force and the good gain (NS scalars each, scaled units), the good cost, the probing
 //! amplitude and the discount's forgetting `1 - gamma` in force (the annealing's progress), and a CRC-32 of everything before it. [`QLearner::restore`] checks all of it and
@@ -105,9 +106,11 @@ impl<
         let flags = u8::from(s.engaged)
             | (u8::from(s.good_engaged) << 1)
             | (u8::from(s.on_trial) << 2)
-            | (u8::from(self.behind_fallback) << 3);
-        let flags = v.flags(flags, 0b1111);
+            | (u8::from(self.behind_fallback) << 3)
+            | (u8::from(s.settled) << 4);
+        let flags = v.flags(flags, 0b1_1111);
         (s.engaged, s.good_engaged, s.on_trial) = (flags & 1 != 0, flags & 2 != 0, flags & 4 != 0);
+        s.settled = flags & 16 != 0;
         v.flags(0, 0);
         v.fixed(&self.config_hash().to_le_bytes());
         let rng = v.word(self.probe.rng, true);
@@ -164,7 +167,10 @@ mod tests {
     #[test]
     fn the_image_and_the_hash_are_those_of_format_version_2() {
         type Lag = crate::learner_type!(f64, 1, 1, 0);
-        let config = LearnerConfig::<f64, 1, 1, 0>::builder(0.01, 0).build().unwrap();
+        // No settled state then (it is not in the configuration hash, and it changes what the
+        // learner has learned by tick 3000).
+        let mut config = LearnerConfig::<f64, 1, 1, 0>::builder(0.01, 0).build().unwrap();
+        config.supervisor.settle_windows = u32::MAX;
         let mut learner = Lag::try_new(config).unwrap();
         let mut x = 0.0;
         for k in 0..3000 {

@@ -12,7 +12,17 @@
 //! 2. if not reverted, the gain in force (now good) folds its window's cost into the good cost,
 //!    and the window's candidate (the greedy gain of the evaluated Q-function) is adopted when it
 //!    is healthy and the window was excited enough ([`Status::GAIN_ADOPTED`]; it goes on trial);
-//!    otherwise [`Status::GAIN_REFUSED`] or [`Status::EXCITATION_LOW`] and the gain is kept.
+//!    otherwise [`Status::GAIN_REFUSED`] or [`Status::EXCITATION_LOW`] and the gain is kept;
+//! 3. after [`SupervisorConfig::settle_windows`] consecutive windows whose adopted gain was within
+//!    the convergence tolerance of the one before, the gain is **settled**: it is held (no
+//!    candidate is adopted, [`Status::GAIN_SETTLED`] at each window's end) and the learner lets
+//!    its probing decay below the floor, so the converged law tracks without the excitation's
+//!    noise (unexcited windows propose nothing anyway). The settled state is left
+//!    ([`Status::SETTLE_LEFT`]; learning resumes, probing back to at least its floor) when a
+//!    window's cost exceeds [`SupervisorConfig::leave_factor`] times the settled cost (the plant
+//!    or the reference changed), or on a revert. The settled cost is the running maximum of the
+//!    settled windows' costs, forgetting like the good cost, from the first settled window on
+//!    (not the good cost, which remembers the windows that were probed at the floor).
 //!
 //! Flight autotuners work the same way: a gain that makes things worse is reverted, and only gains
 //! that have passed their trial are good (and may be persisted: [`Supervisor::good_gain`]).
@@ -36,6 +46,10 @@ pub struct WindowVerdict {
     pub converged: bool,
     /// The trial gain was reverted.
     pub reverted: bool,
+    /// The gain is settled after this window (held; probing decays below its floor).
+    pub settled: bool,
+    /// The settled state was left at this window's end.
+    pub left: bool,
 }
 
 /// The gains and the cost bookkeeping (see the [module docs](self)).
@@ -49,6 +63,14 @@ pub struct Supervisor<T, const NS: usize> {
     pub(crate) on_trial: bool,
     pub(crate) cost_sum: T,
     pub(crate) cost_count: u32,
+    /// The gain in force is settled (see the [module docs](self)).
+    pub(crate) settled: bool,
+    /// Consecutive windows whose adopted gain counted as converged.
+    pub(crate) agreements: u32,
+    /// The settled windows' running maximum cost (forgetting by `memory` per window), which a
+    /// window must exceed by the leave factor to release the gain; the largest finite value
+    /// until the first settled window has ended.
+    pub(crate) settled_cost: T,
 }
 
 impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
@@ -64,6 +86,9 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
             on_trial: false,
             cost_sum: T::zero(),
             cost_count: 0,
+            settled: false,
+            agreements: 0,
+            settled_cost: T::max_finite(),
         }
     }
 
@@ -85,6 +110,11 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
     /// True while the gain in force is on trial.
     pub fn on_trial(&self) -> bool {
         self.on_trial
+    }
+
+    /// True while the gain in force is settled (held, no candidate adopted).
+    pub fn settled(&self) -> bool {
+        self.settled
     }
 
     /// Adds one tick's stage cost to the window's mean (when `counted`).
@@ -112,6 +142,8 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         });
         self.engaged = pick(revert, self.good_engaged, self.engaged);
         self.on_trial &= !revert;
+        self.settled &= !revert;
+        self.agreements = pick(revert, 0, self.agreements);
         self.cost_sum = pick(revert, T::zero(), self.cost_sum);
         self.cost_count = pick(revert, 0, self.cost_count);
         revert
@@ -142,6 +174,13 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         let acceptable = cost <= config.revert_factor * self.good_cost;
         let worse = !acceptable;
         let reverted = self.on_trial & worse;
+        // Settled for the whole window: hold the gain unless its cost rose past the leave factor.
+        let holding = self.settled;
+        let fresh = self.settled_cost == T::max_finite();
+        let rose = !fresh & (cost > config.leave_factor * self.settled_cost);
+        let left = holding & (reverted | rose);
+        let remembered = pick(fresh, T::zero(), self.settled_cost * memory);
+        self.settled_cost = pick(holding & !left, cost.max(remembered), T::max_finite());
         if reverted {
             self.in_force = self.good;
             self.engaged = self.good_engaged;
@@ -153,9 +192,10 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         }
         self.on_trial = false;
         status.set_if(Status::GAIN_REVERTED, reverted);
-        let adopt = !reverted & healthy & excited;
-        status.set_if(Status::GAIN_REFUSED, !reverted & !healthy);
-        status.set_if(Status::EXCITATION_LOW, !reverted & healthy & !excited);
+        let learning = !reverted & !holding;
+        let adopt = learning & healthy & excited;
+        status.set_if(Status::GAIN_REFUSED, learning & !healthy);
+        status.set_if(Status::EXCITATION_LOW, learning & healthy & !excited);
         status.set_if(Status::GAIN_ADOPTED, adopt);
         let change = T::norm_squared(&(*candidate - self.in_force));
         let size = T::norm_squared(&self.in_force);
@@ -168,9 +208,16 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
             self.engaged |= converged;
             self.on_trial = true;
         }
+        // Held windows keep the count; any other window that is not a converged adoption resets it.
+        let counted = pick(converged, self.agreements.saturating_add(1), 0);
+        self.agreements = pick(holding & !left, self.agreements, counted);
+        let settles = self.agreements >= config.settle_windows;
+        self.settled = pick(holding, !left, settles);
+        status.set_if(Status::GAIN_SETTLED, self.settled);
+        status.set_if(Status::SETTLE_LEFT, left);
         self.cost_sum = T::zero();
         self.cost_count = 0;
-        WindowVerdict { status, adopted: adopt, converged, reverted }
+        WindowVerdict { status, adopted: adopt, converged, reverted, settled: self.settled, left }
     }
 }
 
@@ -183,6 +230,8 @@ mod tests {
         SupervisorConfig {
             revert_factor: 2.0,
             convergence_tolerance: 0.01,
+            settle_windows: 2,
+            leave_factor: 3.0,
             min_excitation: 1e-6,
             max_misfit: 1e-6,
             gain_limit: 1e6,
@@ -285,5 +334,69 @@ mod tests {
         // A window without a counted sample never counts as better than the good cost.
         let v = s.end_window(&config(), 0.0, &k, true, true, true);
         assert!(v.reverted);
+    }
+
+    #[test]
+    fn converged_windows_settle_the_gain_and_a_costlier_window_releases_it() {
+        let k = Matrix1x2::new(10.0, -10.0);
+        let close = Matrix1x2::new(10.05, -10.0);
+        let mut s = Supervisor::new(k, true);
+        // Window 1: a converged adoption (|dk| / |k| = 0.0035 < 0.01): one agreement, not settled.
+        window(&mut s, 1.0, 1);
+        let v = s.end_window(&config(), 0.9, &close, true, true, true);
+        assert!(v.converged && !v.settled && !s.settled());
+        // Window 2: the second in a row settles (settle_windows = 2), the gain adopted and on trial.
+        window(&mut s, 1.0, 1);
+        let v = s.end_window(&config(), 0.9, &k, true, true, true);
+        assert!(v.converged && v.settled && s.settled());
+        assert_eq!(v.status, Status::GAIN_ADOPTED | Status::GAIN_SETTLED);
+        // Window 3 (the first settled one, cost 0.5): held, its candidate not adopted whatever it
+        // is; it starts the settled cost at 0.5.
+        window(&mut s, 0.5, 1);
+        let far = Matrix1x2::new(-4.0, 7.0);
+        let v = s.end_window(&config(), 0.9, &far, true, true, true);
+        assert!(v.settled && !v.adopted && !v.left && *s.gain() == k);
+        assert_eq!(v.status, Status::GAIN_SETTLED);
+        assert_eq!(s.settled_cost, 0.5);
+        // Window 4: cost 1.4 <= 3 x 0.5: still held; the settled cost becomes max(1.4, 0.9 x 0.5).
+        window(&mut s, 1.4, 1);
+        let v = s.end_window(&config(), 0.9, &far, true, true, true);
+        assert!(v.settled && !v.left && s.settled_cost == 1.4);
+        // Window 5: cost 3.9 < 3 x 1.4 = 4.2 is still held (the settled cost becomes 3.9); window
+        // 6: a cost of 12 > 3 x 3.9 releases the gain (the gain stays; learning resumes).
+        window(&mut s, 3.9, 1);
+        assert!(!s.end_window(&config(), 0.9, &far, true, true, true).left);
+        assert_eq!(s.settled_cost, 3.9);
+        window(&mut s, 12.0, 1);
+        let v = s.end_window(&config(), 0.9, &far, true, true, true);
+        assert!(v.left && !v.settled && !s.settled() && !v.adopted && *s.gain() == k);
+        assert_eq!(v.status, Status::SETTLE_LEFT);
+        assert_eq!(s.settled_cost, f64::MAX);
+        // Learning again: a healthy, excited candidate is adopted; two agreements settle again.
+        window(&mut s, 10.0, 1);
+        let v = s.end_window(&config(), 0.9, &far, true, true, true);
+        assert!(v.adopted && !v.converged && !v.settled);
+        assert_eq!(s.agreements, 0);
+    }
+
+    #[test]
+    fn a_revert_releases_a_settled_gain_and_unconverged_windows_reset_the_count() {
+        let k = Matrix1x2::new(10.0, -10.0);
+        let mut s = Supervisor::new(k, true);
+        window(&mut s, 1.0, 3);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(10.05, -10.0), true, true, true);
+        // An unexcited window between two converged ones resets the count.
+        window(&mut s, 1.0, 3);
+        s.end_window(&config(), 0.0, &k, true, false, true);
+        assert_eq!(s.agreements, 0);
+        window(&mut s, 1.0, 3);
+        s.end_window(&config(), 0.0, &Matrix1x2::new(10.05, -10.0), true, true, true);
+        window(&mut s, 1.0, 3);
+        assert!(s.end_window(&config(), 0.0, &k, true, true, true).settled);
+        // The gain adopted on entering is on trial: a cost above 3 x the good cost (1.0) reverts
+        // it within the window and releases the settled state.
+        s.record_cost(4.0, true);
+        assert!(s.check_trial(&config(), 1));
+        assert!(!s.settled() && s.agreements == 0 && *s.gain() == Matrix1x2::new(10.05, -10.0));
     }
 }

@@ -288,6 +288,26 @@ fn builder_validation_names_the_field() {
         b().probing(0.1, 0.2, 1).build(),
         Err(ConfigError::InvalidRange("probing.floor (above probing.amplitude)"))
     );
+    let mut bad = b().build().unwrap();
+    bad.supervisor.settle_windows = 0;
+    assert_eq!(bad.validate(), Err(ConfigError::NotPositive("supervisor.settle_windows")));
+    bad.supervisor.settle_windows = 2;
+    bad.supervisor.leave_factor = 1.0;
+    assert_eq!(bad.validate(), Err(ConfigError::OutOfRange("supervisor.leave_factor (must exceed 1)")));
+    bad.supervisor.leave_factor = 3.0;
+    bad.probing.settled_floor = bad.probing.floor * 2.0;
+    assert_eq!(bad.validate(), Err(ConfigError::InvalidRange("probing.settled_floor (above probing.floor)")));
+    bad.probing.settled_floor = 0.0;
+    bad.probing.behind_fallback = bad.probing.amplitude * 2.0;
+    assert_eq!(
+        bad.validate(),
+        Err(ConfigError::InvalidRange("probing.behind_fallback (above probing.amplitude)"))
+    );
+    // The builder's defaults: settle after 2 converged windows, release at 3 x, no probing once
+    // settled, half the floor behind a fallback.
+    let d = b().build().unwrap();
+    assert_eq!((d.supervisor.settle_windows, d.supervisor.leave_factor), (2, 3.0));
+    assert_eq!((d.probing.settled_floor, d.probing.behind_fallback), (0.0, d.probing.floor * 0.5));
     let ok = b().command_limits(-2.0, 4.0).build().unwrap();
     assert_eq!(ok.safety.neutral_command[0], 1.0);
     let mut outside = ok;
@@ -358,4 +378,56 @@ fn anti_windup_lets_the_integral_unwind_but_not_wind_further() {
     // Still clipped, the error now negative: the integral unwinds by 0.01 a tick.
     learner.tick(&x(2.0), 1.0);
     assert!((learner.integral() - 0.10).abs() < 1e-12, "{}", learner.integral());
+}
+
+#[test]
+fn a_settled_learner_stops_probing_and_a_changed_plant_releases_it() {
+    // The lag of `lag_config`, a square wave of +-0.5 and period 1.4 s (every window costs about
+    // the same: random levels, whose windows' costs differ by more than the leave factor, release
+    // the gain now and then, and it settles again): the gain settles, no gain is adopted after it
+    // and the probing decays far below its floor; then the actuator reverses (b -> -b) and the
+    // first window's cost releases the gain, with the probing back at its floor. (A tenth of b
+    // does not: the held gain's window cost, dominated by the steps, stays below 3 x the settled
+    // cost; a change the cost does not show is not detected.)
+    let ts = 0.01;
+    let config = lag_config(ts);
+    let mut learner = Lag::try_new(config).unwrap();
+    let (a, mut b) = ((-ts).exp(), 1.0 - (-ts).exp());
+    let mut x = 0.0;
+    let (mut settled_at, mut left_at, mut adopted_while_settled) = (None, None, 0);
+    for k in 0..(80.0 / ts) as usize {
+        if k == (50.0 / ts) as usize {
+            assert!(learner.supervisor.settled());
+            assert!(
+                learner.probing_amplitude() < config.probing.floor * 1e-3,
+                "{}",
+                learner.probing_amplitude()
+            );
+            b = -b;
+        }
+        let reference = if (k / 70) % 2 == 0 { 0.5 } else { -0.5 };
+        let report = learner.tick(&SVector::<f64, 1>::new(x), reference);
+        x = a * x + b * report.command;
+        let s = report.status;
+        // After the window that settled it and before a release, nothing is adopted.
+        let held = settled_at.is_some() && left_at.is_none();
+        adopted_while_settled += usize::from(held && s.contains(Status::GAIN_ADOPTED));
+        if s.contains(Status::GAIN_SETTLED) && settled_at.is_none() {
+            settled_at = Some(k);
+        }
+        if s.contains(Status::SETTLE_LEFT) && left_at.is_none() {
+            left_at = Some(k);
+            assert!(learner.probing_amplitude() >= config.probing.floor);
+            assert!(!learner.supervisor.settled());
+        }
+    }
+    let settled_at = settled_at.expect("never settled");
+    assert!(settled_at as f64 * ts <= 40.0, "settled at {} s", settled_at as f64 * ts);
+    assert_eq!(adopted_while_settled, 0);
+    let left_at = left_at.expect("the changed plant did not release the gain");
+    assert!(
+        (left_at as f64 * ts) > 50.0 && (left_at as f64 * ts) <= 54.0,
+        "left at {} s",
+        left_at as f64 * ts
+    );
 }

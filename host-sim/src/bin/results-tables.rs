@@ -591,12 +591,12 @@ fn qlqt(inp: &Inputs) -> Result<String> {
     s += &table_row(&[
         "last-5 s RMS <= 3 x the LQT's (30 s)".into(),
         format!(
-            "learner {} deg, combined {} deg, LQT {} deg: {} x and {} x",
+            "learner {} deg, combined {} deg, LQT {} deg: {} x and {} x (the gain settled: probing decayed toward zero)",
             sig(rl, 3),
             sig(rc, 3),
             sig(rq, 3),
-            fixed(rl / rq, 0),
-            fixed(rc / rq, 0)
+            sig(rl / rq, 2),
+            sig(rc / rq, 2)
         ),
         met(rl.max(rc) <= 3.0 * rq),
     ]);
@@ -1214,11 +1214,17 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
         summary(inp, "sta2_10")?,
     );
     ensure!(num(&f32_run, "adopted")? == 0.0, "in f32 the learner now adopts a gain on the wing");
+    let rms = |run: &str| -> Result<f64> { num(&summary(inp, run)?, "rms_error_last5s_deg") };
+    ensure!(
+        rms("qlqt_30")?.max(rms("qlqt_ota_30")?) <= 3.0 * rms("lqt_30")?,
+        "the learner's last-5 s RMS error is no longer within 3 x the LQT's"
+    );
     ensure!(
         q10["converged_s"].is_number() && c10["converged_s"].is_number(),
         "a qlqt mode does not converge"
     );
     let combined = 100.0 * (num(&c10, "jtrk")? / num(&sta10, "jtrk")? - 1.0);
+    ensure!(combined > 0.0, "the combined mode no longer costs more than STA2 over the nominal 10 s");
     let qlqt_sweep = sweep_modes(&inp.json("sweep_qlqt_1000.json")?)?;
     let combined_median = 100.0 * (median(&qlqt_sweep, "qlqt-ota")? / median(&modes, "sta2")? - 1.0);
     let more_or_less = |x: f64| {
@@ -1247,9 +1253,9 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
          5 % from {} s and its frozen policy costs {} x the LQT's; behind the paper's tracker\n  \
          (`--mode qlqt-ota`) it takes over once converged. Not yet: f32 on the wing (it refuses to adopt\n  \
          what it cannot resolve), the uncertain scenario (its quadratic model does not fit there, so it\n  \
-         proposes no gain: bounded, but it does not learn), the residual error of its probing, and the\n  \
-         combined mode costs {} than STA2 over the nominal 10 s ({} in the uncertain\n  \
-         median).\n",
+         proposes no gain: bounded, but it does not learn), and the combined mode costs {} than\n  \
+         STA2 over the nominal 10 s ({} in the uncertain median). Once its gains agree it settles: it\n  \
+         holds the gain and stops probing (last 5 s within 3 x the LQT's RMS error).\n",
         fixed(settle[1], 2),
         fixed(settle[0], 2),
         fixed(num(row("sta2")?, "rms_error_last5s_deg")?, 2),

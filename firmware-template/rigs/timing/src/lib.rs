@@ -535,12 +535,15 @@ pub const QLQT_INITIAL_GAIN: [f64; 7] = [0.3901, -3.7995, -2.0580, -97.9173, -0.
 /// starting at [`QLQT_INITIAL_GAIN`]) for one segment: the segment's limits and, in the guard
 /// segment, a curvature guard no window can pass (every candidate gain is refused). Its
 /// excitation threshold is lowered to 1e-30 so that in `f32` the steady segment adopts a gain at
-/// every window's end (the adoption path is then measured; numbers only, the same code runs).
+/// every window's end (the adoption path is then measured; numbers only, the same code runs), and
+/// it never settles (`settle_windows` at its largest) for the same reason.
 pub fn qlqt_learner(segment: Segment) -> Result<QlqtLearner, ConfigError> {
     let omega = 2.0 * core::f64::consts::PI / 10.0;
     let mut config =
         flexwing::learner::config::<f32>(flexwing::TS_PAPER, omega, 0.1, Some(&QLQT_INITIAL_GAIN))?;
     config.supervisor.min_excitation = 1e-30;
+    // Never settle: every window's end keeps adopting (the costlier path is the one measured).
+    config.supervisor.settle_windows = u32::MAX;
     config.actuator = limits(Run::Qlqt.limit(segment));
     if segment == Segment::Guard {
         config.supervisor.curvature_guard = 1e30;
