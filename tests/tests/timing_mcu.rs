@@ -61,7 +61,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 414 | 3 425 | 0.32 % | 3 494 | 168 000 |
 /// | rls-sta | 3 614 | 3 625 | 0.30 % | 3 698 | 168 000 |
 /// | rls-ota | 28 730 | 28 749 | 0.07 % | 29 324 | 168 000 |
-/// | qlqt | 11 973 | 12 177 | 1.68 % | 12 374 | 15 000 |
+/// | qlqt | 11 784 | 12 124 | 2.80 % | 12 367 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
@@ -78,7 +78,7 @@ const BUDGETS: [(&str, u64, u64); 8] = [
     ("critic8x8", 3_494, M4F_1MS),
     ("rls-sta", 3_698, M4F_1MS),
     ("rls-ota", 29_324, M4F_1MS),
-    ("qlqt", 12_374, QLQT_GOAL),
+    ("qlqt", 12_367, QLQT_GOAL),
 ];
 
 /// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.
