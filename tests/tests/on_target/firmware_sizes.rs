@@ -49,11 +49,11 @@ struct Image {
 ///
 /// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
 /// | --- | ---: | ---: | ---: | ---: | ---: | --- |
-/// | firmware-template, default features (`log`) | 116 908 | 3 960 | 424 | 120 868 | 4 384 | 256 KiB / 48 KiB |
+/// | firmware-template, default features (`log`) | 115 796 | 3 960 | 424 | 119 756 | 4 384 | 256 KiB / 48 KiB |
 /// | the timing rig | 137 288 | 0 | 6 520 | 137 288 | 6 520 | 256 KiB / 64 KiB |
-/// | the fixed-point rig, Cortex-M0 | 158 996 | 0 | 260 | 158 996 | 260 | 256 KiB / 16 KiB |
-/// | the fixed-point rig, Cortex-M3 | 121 728 | 0 | 260 | 121 728 | 260 | 256 KiB / 64 KiB |
-/// | board example STM32F429I-DISC1 | 100 736 | 56 | 2 504 | 100 792 | 2 560 | 1 792 KiB / 192 KiB |
+/// | the fixed-point rig, Cortex-M0 | 159 020 | 0 | 264 | 159 020 | 264 | 256 KiB / 16 KiB |
+/// | the fixed-point rig, Cortex-M3 | 121 700 | 0 | 264 | 121 700 | 264 | 256 KiB / 64 KiB |
+/// | board example STM32F429I-DISC1 | 99 728 | 56 | 2 504 | 99 784 | 2 560 | 1 792 KiB / 192 KiB |
 ///
 /// (Since the critic updates became types, a controller whose critics learn by a gradient update
 /// no longer compiles the recursive-least-squares step, nor stores a covariance placeholder in its
@@ -71,7 +71,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-firmware",
-        flash_budget: 123_286,
+        flash_budget: 122_152,
         flash_goal: 256 * KIB,
         ram_budget: 4_472,
         ram_goal: 48 * KIB,
@@ -93,9 +93,9 @@ const IMAGES: [Image; 5] = [
         profile: "release-small",
         target: "thumbv6m-none-eabi",
         binary: "adaptrack-fixed",
-        flash_budget: 162_176,
+        flash_budget: 162_201,
         flash_goal: 256 * KIB,
-        ram_budget: 266,
+        ram_budget: 270,
         ram_goal: 16 * KIB,
     },
     Image {
@@ -104,9 +104,9 @@ const IMAGES: [Image; 5] = [
         profile: "release-small",
         target: "thumbv7m-none-eabi",
         binary: "adaptrack-fixed",
-        flash_budget: 124_163,
+        flash_budget: 124_134,
         flash_goal: 256 * KIB,
-        ram_budget: 266,
+        ram_budget: 270,
         ram_goal: 64 * KIB,
     },
     Image {
@@ -115,7 +115,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-stm32f429i-disc",
-        flash_budget: 102_808,
+        flash_budget: 101_780,
         flash_goal: (2048 - 256) * KIB,
         ram_budget: 2_612,
         ram_goal: 192 * KIB,
