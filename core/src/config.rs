@@ -35,7 +35,7 @@ pub enum Mode {
 /// The whole configuration of a controller with N states, M controls, a D = N + M state critic,
 /// NE error samples, NC past tracker commands, NS = NE + NC tracker inputs and a DE = NS + 1
 /// tracker critic; CX and CE are the settings of the state and tracker critics' updates
-/// ([`GradientSettings`] or [`RlsSettings`]). Name its type with
+/// ([`GradientSettings`] or [`RlsSettings`](crate::critic::RlsSettings)). Name its type with
 /// [`controller_config_type!`](crate::controller_config_type).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(

@@ -49,8 +49,8 @@ struct Image {
 ///
 /// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
 /// | --- | ---: | ---: | ---: | ---: | ---: | --- |
-/// | firmware-template, default features (`log`) | 115 796 | 3 960 | 424 | 119 756 | 4 384 | 256 KiB / 48 KiB |
-/// | the timing rig | 137 288 | 0 | 6 520 | 137 288 | 6 520 | 256 KiB / 64 KiB |
+/// | firmware-template, default features (`log`) | 115 844 | 3 960 | 424 | 119 804 | 4 384 | 256 KiB / 48 KiB |
+/// | the timing rig | 135 576 | 0 | 6 520 | 135 576 | 6 520 | 256 KiB / 64 KiB |
 /// | the fixed-point rig, Cortex-M0 | 159 020 | 0 | 264 | 159 020 | 264 | 256 KiB / 16 KiB |
 /// | the fixed-point rig, Cortex-M3 | 121 700 | 0 | 264 | 121 700 | 264 | 256 KiB / 64 KiB |
 /// | board example STM32F429I-DISC1 | 99 728 | 56 | 2 504 | 99 784 | 2 560 | 1 792 KiB / 192 KiB |
@@ -71,7 +71,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-firmware",
-        flash_budget: 122_152,
+        flash_budget: 122_201,
         flash_goal: 256 * KIB,
         ram_budget: 4_472,
         ram_goal: 48 * KIB,
@@ -82,7 +82,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-timing",
-        flash_budget: 140_034,
+        flash_budget: 138_288,
         flash_goal: 256 * KIB,
         ram_budget: 6_651,
         ram_goal: 64 * KIB,
