@@ -25,7 +25,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::config::{ConfigError, ControllerConfig, Mode};
 use crate::critic::{CriticUpdate, Gradient};
 use crate::learner::{LearnOutcome, LoopFlags};
-use crate::linalg::{NarSweep, all_finite, el, pick};
+use crate::linalg::{NarSweep, all_finite, el, pick, pick_by_ref};
 use crate::optimizer::{CriticAction, Optimizer};
 use crate::safety::{
     Held, Latched, LimitedLearning, SafeCommand, applied_ratio, check_inputs, shape_command,
@@ -422,7 +422,7 @@ impl<
             & (rates.actor >= T::zero());
         status.set_if(Status::RATE_FAULT, !rates_ok);
         Inputs {
-            x: pick(ok, *measurement, self.run.last_measurement),
+            x: pick_by_ref(ok, measurement, &self.run.last_measurement),
             reference: pick(ok, reference, self.run.last_reference),
             ok,
             rates_ok,

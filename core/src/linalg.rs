@@ -33,11 +33,32 @@ pub(crate) fn el<T: Scalar, const R: usize>(v: &SVector<T, R>, i: usize) -> T {
 /// work does not depend on `cond`; the plain `if` is left to LLVM, which for scalars and small
 /// vectors emits a conditional select rather than a branch in the timing firmware (the timing
 /// tests, `tests/tests/timing_mcu.rs`, hold every run's spread of instructions to 5 %). Not a
-/// guarantee for every target or size: [`commit_if`] and [`commit_if_opaque`] are the selections
-/// written to stay branch-free.
+/// guarantee for every target or size: [`pick_branch_free`], [`pick_by_ref`], [`commit_if`] and
+/// [`commit_if_opaque`] are the selections written to stay branch-free where `pick` was not.
 #[inline(always)]
 pub(crate) fn pick<T: Copy>(cond: bool, a: T, b: T) -> T {
     if cond { a } else { b }
+}
+
+/// [`pick`] that LLVM is asked to keep a selection (`core::hint::select_unpredictable`): for
+/// operands whose work LLVM would otherwise move behind a branch on `cond` (computing only the side
+/// that is chosen). Measured on the Cortex-M4F: the probing noise was computed on good ticks
+/// only (a faulty tick of the `rls` runs ran 14 instructions fewer than a good one), and the
+/// Q-learning learner's reference-jump count was updated through a branch on the fault.
+#[inline(always)]
+pub(crate) fn pick_branch_free<T>(cond: bool, a: T, b: T) -> T {
+    core::hint::select_unpredictable(cond, a, b)
+}
+
+/// [`pick`] for a value larger than a register or two (a measured state vector): `*a` if `cond`,
+/// else `*b`, by selecting which of the two to read and then reading it, so that the same copy
+/// runs either way. A [`pick`] of the values themselves may compile to a branch around a copy:
+/// measured on the Cortex-M4F, the paper controller's sanitize phase (the measurement replaced by
+/// the last good one on a faulty tick) ran 5 more instructions on a faulty tick than on a good
+/// one, which widened the OTA runs' spread from 8 to 13 instructions.
+#[inline(always)]
+pub(crate) fn pick_by_ref<T: Copy>(cond: bool, a: &T, b: &T) -> T {
+    *pick_branch_free(cond, a, b)
 }
 
 /// True if every entry is finite (all entries are visited; no early exit).
@@ -315,6 +336,16 @@ pub(crate) fn is_spd<T: Scalar, const D: usize>(m: &SMatrix<T, D, D>) -> bool {
 mod tests {
     use super::*;
     use nalgebra::{Matrix2, Matrix3, Vector2};
+
+    #[test]
+    fn the_branch_free_picks_choose_as_pick_does() {
+        let (good, last) = (Vector2::new(1.0, f64::NAN), Vector2::new(3.0, 4.0));
+        assert_eq!(pick_by_ref(false, &good, &last), last);
+        let chosen = pick_by_ref(true, &good, &last);
+        assert_eq!((chosen[0], chosen[1].is_nan()), (1.0, true));
+        assert_eq!(pick_branch_free(true, 2u32, 7), 2);
+        assert_eq!(pick_branch_free(false, 2u32, 7), 7);
+    }
 
     #[test]
     fn guarded_solve_one_by_one_is_division() {

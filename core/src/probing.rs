@@ -11,7 +11,7 @@ use crate::Scalar;
 use nalgebra::SVector;
 
 use crate::config::{ConfigError, cast_scalar, finite_scalar};
-use crate::linalg::{c, pick};
+use crate::linalg::{c, pick_branch_free};
 
 /// Configuration of a loop's probing noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -93,9 +93,9 @@ impl<T: Scalar> Probe<T> {
         let Some(cfg) = config else { return SVector::zeros() };
         let on = active & (self.ticks < cfg.duration_ticks);
         let noise = unit * self.amplitude;
-        self.amplitude = pick(on, self.amplitude * cfg.decay, self.amplitude);
+        self.amplitude = pick_branch_free(on, self.amplitude * cfg.decay, self.amplitude);
         self.ticks = self.ticks.saturating_add(u32::from(on));
-        pick(on, noise, SVector::zeros())
+        pick_branch_free(on, noise, SVector::zeros())
     }
 }
 

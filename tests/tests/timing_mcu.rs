@@ -50,35 +50,45 @@ use std::time::Instant;
 /// the RLS covariances), the gradient step's factor divided last, the critic updates as types (no
 /// covariance placeholder in the gradient loops; the RLS reset to `P_0` without building it), the
 /// paper controller's tick as named phases (19 to 39 instructions dearer than in one function,
-/// the Q-learning learner's unchanged), all eight runs in one firmware:
+/// the Q-learning learner's unchanged), then the faulty ticks' measurement, the probing noise and
+/// the Q-learning learner's jump count selected without a branch (`linalg::pick_by_ref`,
+/// `linalg::pick_branch_free`: a faulty tick had run 5 instructions more in the sanitize phase and
+/// 14 fewer in the probing), all eight runs in one firmware. Where the worst tick rose (by 2 to
+/// 12), the budget was kept, not raised (it is then the worst plus 1.7 to 2.0 %):
 ///
 /// | run | cheapest | worst measured | spread | budget | goal |
 /// | --- | ---: | ---: | ---: | ---: | ---: |
-/// | sta1 | 805 | 823 | 2.19 % | 840 | 168 000 |
-/// | sta2 | 805 | 823 | 2.19 % | 840 | 168 000 |
-/// | ota1 | 1 698 | 1 711 | 0.76 % | 1 746 | 168 000 |
-/// | ota2 | 1 693 | 1 706 | 0.76 % | 1 741 | 2 000 |
-/// | critic8x8 | 3 414 | 3 425 | 0.32 % | 3 494 | 168 000 |
-/// | rls-sta | 3 614 | 3 625 | 0.30 % | 3 698 | 168 000 |
-/// | rls-ota | 28 730 | 28 749 | 0.07 % | 29 324 | 168 000 |
-/// | qlqt | 11 784 | 12 124 | 2.80 % | 12 367 | 15 000 |
+/// | sta1 | 803 | 821 | 2.19 % | 838 | 168 000 |
+/// | sta2 | 803 | 821 | 2.19 % | 838 | 168 000 |
+/// | ota1 | 1 694 | 1 703 | 0.53 % | 1 738 | 168 000 |
+/// | ota2 | 1 699 | 1 708 | 0.53 % | 1 741 | 2 000 |
+/// | critic8x8 | 3 421 | 3 429 | 0.23 % | 3 494 | 168 000 |
+/// | rls-sta | 3 626 | 3 637 | 0.30 % | 3 698 | 168 000 |
+/// | rls-ota | 28 751 | 28 760 | 0.03 % | 29 324 | 168 000 |
+/// | qlqt | 11 776 | 12 116 | 2.81 % | 12 359 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
 /// that the others skip; the tick being 79 instructions cheaper, the same difference was 2.27 %
 /// of it instead of 1.95 %, and 2.19 % with the tick as named phases.)
 ///
+/// (The OTA runs' spread is the optimizer's commits, which LLVM unswitches into branches: a tick
+/// that learns nothing (a faulty one among them) reloads the old 6 x 6 critic, 61 instructions
+/// against the commit's 52, and one whose guard fails skips the gain's select, 8. It was 8
+/// instructions before the tick was split into phases, 13 with the sanitize phase's branch on
+/// faulty ticks, 9 now, the commit having become 2 instructions cheaper.)
+///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
 const BUDGETS: [(&str, u64, u64); 8] = [
-    ("sta1", 840, M4F_1MS),
-    ("sta2", 840, M4F_1MS),
-    ("ota1", 1_746, M4F_1MS),
+    ("sta1", 838, M4F_1MS),
+    ("sta2", 838, M4F_1MS),
+    ("ota1", 1_738, M4F_1MS),
     ("ota2", 1_741, OTA2_GOAL),
     ("critic8x8", 3_494, M4F_1MS),
     ("rls-sta", 3_698, M4F_1MS),
     ("rls-ota", 29_324, M4F_1MS),
-    ("qlqt", 12_367, QLQT_GOAL),
+    ("qlqt", 12_359, QLQT_GOAL),
 ];
 
 /// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.
@@ -104,7 +114,7 @@ const SPREAD_LIMITS: [(&str, f64); 8] = [
     ("ota2", 0.010),
     ("critic8x8", 0.005),
     ("rls-sta", 0.011),
-    ("rls-ota", 0.002),
+    ("rls-ota", 0.0007),
     ("qlqt", 0.034),
 ];
 

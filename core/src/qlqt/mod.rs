@@ -79,7 +79,7 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::ConfigError;
-use crate::linalg::{all_finite, all_within, c, el, pick};
+use crate::linalg::{all_finite, all_within, c, el, pick, pick_branch_free, pick_by_ref};
 use crate::safety::{SafeCommand, check_inputs, shape_command};
 use crate::status::Status;
 use evaluator::QrEvaluator;
@@ -494,7 +494,7 @@ impl<
         let status = check_inputs(&self.config.safety, measurement, reference);
         let ok = status.is_empty();
         Inputs {
-            x: pick(ok, *measurement, self.last_measurement),
+            x: pick_by_ref(ok, measurement, &self.last_measurement),
             reference: pick(ok, reference, self.last_reference),
             ok,
             status,
@@ -664,7 +664,8 @@ impl<
         self.integral = pick(integrate, xi + step, xi);
         self.references = pick(inputs.ok, obs.references, self.references);
         self.memory_valid = inputs.ok;
-        self.jump_ticks = pick(inputs.ok & obs.fresh_jump, NR as u32, self.jump_ticks.saturating_sub(1));
+        self.jump_ticks =
+            pick_branch_free(inputs.ok & obs.fresh_jump, NR as u32, self.jump_ticks.saturating_sub(1));
         self.transition_valid = !fault & !limited;
         self.last_measurement = inputs.x;
         self.last_reference = inputs.reference;

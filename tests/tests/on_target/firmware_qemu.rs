@@ -139,7 +139,7 @@ const ICOUNT_INSTRUCTIONS_PER_S: u64 = 1_000_000_000;
 /// Ratchets on the firmware's whole 1 kHz task and its stack (the measured figures plus 2 %,
 /// rounded up; update them with the measured numbers in the commit message), beside the
 /// deadline: measured worst task 516 SysTick counts (20 640 instructions), mean 414 counts,
-/// stack high-water mark 9 200 bytes (opt-level 3, default features).
+/// stack high-water mark 9 208 bytes (opt-level 3, default features).
 const WORST_TASK_BUDGET_COUNTS: u64 = 527;
 const MEAN_TASK_BUDGET_COUNTS: u64 = 423;
 const STACK_BUDGET_BYTES: u64 = 9_384;
