@@ -87,6 +87,10 @@ flags! {
     /// leave factor times the good cost, or a revert): learning resumes, probing at least at its
     /// floor.
     SETTLE_LEFT = 23, "settle-left";
+    /// Q-learning LQT: the good gain itself failed (its windows cost more than the revert factor
+    /// times the good cost twice in a row, while no trial was under way): it is dropped for the
+    /// configured initial gain and learning starts over (see [`crate::qlqt::supervisor`]).
+    GAIN_RESET = 24, "gain-reset";
 }
 
 impl Status {

@@ -111,6 +111,28 @@ fn where_its_model_does_not_fit_the_learner_proposes_no_gain() {
     }
 }
 
+#[test]
+fn a_good_gain_that_destabilises_the_loop_is_dropped_and_learning_starts_over() {
+    // The calm wing tracking the uncertain scenario's two damped sinusoids (not a reference of
+    // order NR = 2, yet every window's misfit passes: docs/REPRODUCTION.md), 1 ms, 30 s: a gain
+    // that passed its trial on a window still dominated by an earlier transient destabilises
+    // the loop. Measured: its windows failed at 5.5 and 6.7 s, the learner was reset to its zero
+    // gain at 6.7 s and learned again, last-5 s RMS error 3.0 deg (without the reset the run
+    // grew to 1e41 deg). It does not stay within host-sim's 1e3 bound: the excursion before the
+    // reset passes it.
+    let s = RunSpec {
+        ts: Some(0.001),
+        reference: Some(host_sim::scenario::Reference::Uncertain),
+        duration: Some(30.0),
+        ..spec(ModeName::Qlqt)
+    };
+    let trace = simulate(&s, Record::METRICS).unwrap();
+    let resets = times_of(&trace, adaptrack::Status::GAIN_RESET);
+    assert!(!resets.is_empty() && resets[0] < 8.0, "resets at {resets:?}");
+    let rms = last_5s_rms(&trace);
+    assert!(rms <= 6.0, "last-5 s RMS {rms} deg");
+}
+
 /// Ticks whose status has `flag`, with their times.
 fn times_of(trace: &host_sim::trace::Trace, flag: adaptrack::Status) -> Vec<f64> {
     trace.t.iter().zip(&trace.out).filter(|(_, o)| o.status & flag.bits() != 0).map(|(t, _)| *t).collect()

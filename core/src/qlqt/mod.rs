@@ -206,6 +206,8 @@ struct Derived<T, const NS: usize> {
     discount: T,
     /// `1 - gamma = Ts / tau`, computed directly (not as a difference).
     forgetting: T,
+    /// `1 - gamma` at the start of the annealing, `Ts / horizon_start` (again after a reset).
+    start_forgetting: T,
     inverse_step: T,
     /// Divisor of each entry of the physical augmented state.
     scale: SVector<T, NS>,
@@ -359,6 +361,7 @@ impl<
         Derived {
             discount: config.discount(),
             forgetting: config.sample_time / config.horizon,
+            start_forgetting: config.sample_time / config.horizon_start,
             inverse_step: T::one() / (config.reference_frequency * config.sample_time),
             scale,
             cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
@@ -570,6 +573,8 @@ impl<
             // Each adopted gain doubles the horizon, up to the configured one.
             let longer = (self.forgetting * c(0.5)).max(self.derived.forgetting);
             self.forgetting = pick(verdict.adopted, longer, self.forgetting);
+            // A reset starts the learning over, the annealing too.
+            self.forgetting = pick(verdict.reset, self.derived.start_forgetting, self.forgetting);
             let p = &cfg.probing;
             // Converged: decay to the floor; settled: on, down to the settled floor (a decay never
             // raises an amplitude already below them, as behind a fallback controller).
@@ -654,7 +659,7 @@ impl<
             + cfg.command_weight * command * command
             + pick(NI > 0, cfg.integral_weight * xi * xi, T::zero());
         self.last_cost = cost / self.derived.cost_scale;
-        self.supervisor.record_cost(self.last_cost, inputs.ok);
+        self.supervisor.record_cost(self.last_cost, inputs.ok, obs.jump);
         let step = cfg.sample_time * obs.error;
         // The step's effect on the next request: K_i (scaled) * step / xi_scale * u_scale.
         let integral_gain = el(&self.supervisor.gain().transpose(), NS - 1) * cfg.command_scale
@@ -684,6 +689,8 @@ impl<
         self.evaluator = QrEvaluator::new(self.config.prior);
         self.supervisor.cost_sum = T::zero();
         self.supervisor.cost_count = 0;
+        self.supervisor.failures = 0;
+        self.supervisor.jumped = false;
         let neutral = el(&self.config.safety.neutral_command, 0);
         self.latch = SafeCommand::start(neutral, neutral);
     }

@@ -22,7 +22,17 @@
 //!    window's cost exceeds [`SupervisorConfig::leave_factor`] times the settled cost (the plant
 //!    or the reference changed), or on a revert. The settled cost is the running maximum of the
 //!    settled windows' costs, forgetting like the good cost, from the first settled window on
-//!    (not the good cost, which remembers the windows that were probed at the floor).
+//!    (not the good cost, which remembers the windows that were probed at the floor);
+//! 4. a good gain is judged too: when the gain in force was not on trial and its window cost
+//!    more than `revert_factor` times the good cost, [`FAILING_WINDOWS`] times in a row, its cost
+//!    is growing window after window, as a gain that destabilises the loop makes it (an accepted
+//!    trial in between ends the row, a reverted one does not; a window in which the reference
+//!    jumped is not judged: its transient is the reference's), and it is dropped: the configured initial gain
+//!    (and whether the learner acted with it) becomes the gain in force and the good one, the
+//!    good and settled costs are forgotten and learning starts over ([`Status::GAIN_RESET`] with
+//!    [`Status::GAIN_REVERTED`]). A plant that changes raises the cost once, not again and again
+//!    (the good cost takes the costlier window in), so it does not reset the gain; the settled
+//!    state's leave factor answers that.
 //!
 //! Flight autotuners work the same way: a gain that makes things worse is reverted, and only gains
 //! that have passed their trial are good (and may be persisted: [`Supervisor::good_gain`]).
@@ -33,6 +43,10 @@ use nalgebra::SMatrix;
 use crate::linalg::pick;
 use crate::qlqt::config::SupervisorConfig;
 use crate::status::Status;
+
+/// Consecutive failing windows of a good gain (step 4 of the [module docs](self)) that reset the
+/// learner to its initial gain: one may be a plant change, the second is growth.
+pub const FAILING_WINDOWS: u32 = 2;
 
 /// What the end of a window decided.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,6 +64,8 @@ pub struct WindowVerdict {
     pub settled: bool,
     /// The settled state was left at this window's end.
     pub left: bool,
+    /// The good gain failed and the initial gain was restored (step 4 of the [module docs](self)).
+    pub reset: bool,
 }
 
 /// The gains and the cost bookkeeping (see the [module docs](self)).
@@ -71,6 +87,14 @@ pub struct Supervisor<T, const NS: usize> {
     /// window must exceed by the leave factor to release the gain; the largest finite value
     /// until the first settled window has ended.
     pub(crate) settled_cost: T,
+    /// The gain the learner started with (scaled units), and whether it acted from the start:
+    /// what a reset restores.
+    pub(crate) initial: SMatrix<T, 1, NS>,
+    pub(crate) initial_engaged: bool,
+    /// Consecutive failing windows of the good gain (step 4 of the [module docs](self)).
+    pub(crate) failures: u32,
+    /// The reference jumped in this window (see [`Self::record_cost`]).
+    pub(crate) jumped: bool,
 }
 
 impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
@@ -89,6 +113,10 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
             settled: false,
             agreements: 0,
             settled_cost: T::max_finite(),
+            initial,
+            initial_engaged: engaged,
+            failures: 0,
+            jumped: false,
         }
     }
 
@@ -117,10 +145,12 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         self.settled
     }
 
-    /// Adds one tick's stage cost to the window's mean (when `counted`).
-    pub fn record_cost(&mut self, cost: T, counted: bool) {
+    /// Adds one tick's stage cost to the window's mean (when `counted`); `jump` marks a tick of a
+    /// reference jump (the window is then not judged for a failing good gain).
+    pub fn record_cost(&mut self, cost: T, counted: bool, jump: bool) {
         self.cost_sum += pick(counted, cost, T::zero());
         self.cost_count = self.cost_count.saturating_add(u32::from(counted));
+        self.jumped |= jump;
     }
 
     /// Reverts a gain on trial at once, before its window ends, when the window's cost so far
@@ -146,6 +176,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         self.agreements = pick(revert, 0, self.agreements);
         self.cost_sum = pick(revert, T::zero(), self.cost_sum);
         self.cost_count = pick(revert, 0, self.cost_count);
+        self.jumped &= !revert;
         revert
     }
 
@@ -174,6 +205,13 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         let acceptable = cost <= config.revert_factor * self.good_cost;
         let worse = !acceptable;
         let reverted = self.on_trial & worse;
+        // Step 4: the good gain's own window (no trial under way, no reference jump) adds to the
+        // row of failing windows or ends it; an accepted trial ends it, a reverted one does not.
+        let judged_good = !self.on_trial & !self.jumped;
+        let failures = pick(worse, self.failures.saturating_add(1), 0);
+        self.failures = pick(judged_good, failures, self.failures);
+        self.failures = pick(self.on_trial & !worse, 0, self.failures);
+        let reset = self.failures >= FAILING_WINDOWS;
         // Settled for the whole window: hold the gain unless its cost rose past the leave factor.
         let holding = self.settled;
         let fresh = self.settled_cost == T::max_finite();
@@ -192,7 +230,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         }
         self.on_trial = false;
         status.set_if(Status::GAIN_REVERTED, reverted);
-        let learning = !reverted & !holding;
+        let learning = !reverted & !holding & !reset;
         let adopt = learning & healthy & excited;
         status.set_if(Status::GAIN_REFUSED, learning & !healthy);
         status.set_if(Status::EXCITATION_LOW, learning & healthy & !excited);
@@ -213,11 +251,34 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         self.agreements = pick(holding & !left, self.agreements, counted);
         let settles = self.agreements >= config.settle_windows;
         self.settled = pick(holding, !left, settles);
+        let left = left | (holding & reset);
+        if reset {
+            self.in_force = self.initial;
+            self.good = self.initial;
+            self.engaged = self.initial_engaged;
+            self.good_engaged = self.initial_engaged;
+            self.good_cost = T::max_finite();
+            self.settled_cost = T::max_finite();
+            self.on_trial = false;
+            self.settled = false;
+            self.agreements = 0;
+            self.failures = 0;
+        }
         status.set_if(Status::GAIN_SETTLED, self.settled);
         status.set_if(Status::SETTLE_LEFT, left);
+        status.set_if(Status::GAIN_REVERTED | Status::GAIN_RESET, reset);
         self.cost_sum = T::zero();
         self.cost_count = 0;
-        WindowVerdict { status, adopted: adopt, converged, reverted, settled: self.settled, left }
+        self.jumped = false;
+        WindowVerdict {
+            status,
+            adopted: adopt,
+            converged,
+            reverted: reverted | reset,
+            settled: self.settled,
+            left,
+            reset,
+        }
     }
 }
 
@@ -241,9 +302,9 @@ mod tests {
 
     fn window(s: &mut Supervisor<f64, 2>, cost: f64, ticks: u32) {
         for _ in 0..ticks {
-            s.record_cost(cost, true);
+            s.record_cost(cost, true, false);
         }
-        s.record_cost(1e9, false);
+        s.record_cost(1e9, false, false);
     }
 
     #[test]
@@ -311,15 +372,73 @@ mod tests {
         window(&mut s, 1.0, 10);
         s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 0.0), true, true, true);
         // Budget: 2 x 1 x 10 ticks = 20.
-        s.record_cost(15.0, true);
+        s.record_cost(15.0, true, false);
         assert!(!s.check_trial(&config(), 10));
-        s.record_cost(6.0, true);
+        s.record_cost(6.0, true, false);
         assert!(s.check_trial(&config(), 10));
         assert_eq!(*s.gain(), k0);
         assert!(!s.on_trial());
         // The trial's cost does not count for the window that follows.
         assert_eq!(s.window_cost(), f64::MAX);
         assert!(!s.check_trial(&config(), 10));
+    }
+
+    #[test]
+    fn a_good_gain_whose_cost_keeps_growing_is_dropped_for_the_initial_gain() {
+        let k0 = Matrix1x2::new(0.5, 0.0);
+        let k1 = Matrix1x2::new(-1.0, 0.5);
+        let k2 = Matrix1x2::new(3.0, 3.0);
+        let mut s = Supervisor::new(k0, true);
+        // Window 1 (cost 4) adopts k1; window 2 (cost 5 <= 2 x 4) accepts it: good cost 5.
+        window(&mut s, 4.0, 10);
+        s.end_window(&config(), 0.0, &k1, true, true, true);
+        window(&mut s, 5.0, 10);
+        s.end_window(&config(), 0.0, &k1, false, true, true);
+        assert!(!s.on_trial() && *s.good_gain() == k1 && s.good_cost == 5.0);
+        // k1's own window costs 11 > 2 x 5: one failing window. The gain is kept (a plant change
+        // looks the same once), the good cost becomes 11, and a candidate may still be adopted.
+        window(&mut s, 11.0, 10);
+        let v = s.end_window(&config(), 0.0, &k2, true, true, true);
+        assert!(!v.reset && v.adopted && s.failures == 1 && s.good_cost == 11.0);
+        // k2's trial costs 30 > 2 x 11: reverted to k1; a trial's window leaves the count alone.
+        window(&mut s, 30.0, 10);
+        let v = s.end_window(&config(), 0.0, &k2, false, true, true);
+        assert!(v.reverted && !v.reset && *s.gain() == k1 && s.failures == 1);
+        // k1's next window costs 23 > 2 x 11: the second failing window of the good gain. Reset
+        // to the initial gain: good and settled costs forgotten, no candidate adopted, flagged.
+        window(&mut s, 23.0, 10);
+        let v = s.end_window(&config(), 0.0, &k2, true, true, true);
+        assert!(v.reset && v.reverted && !v.adopted);
+        assert_eq!(v.status, Status::GAIN_REVERTED | Status::GAIN_RESET);
+        assert!(*s.gain() == k0 && *s.good_gain() == k0 && s.engaged() && !s.on_trial());
+        assert!(s.good_cost == f64::MAX && s.failures == 0);
+        // A failing window followed by an acceptable one starts the count again, and so does an
+        // accepted trial; a window with a reference jump is not judged. Behind a fallback the
+        // reset hands the command back to it.
+        let mut s = Supervisor::new(k0, false);
+        for cost in [1.0, 2.5, 4.0] {
+            window(&mut s, cost, 10);
+            s.end_window(&config(), 0.0, &k1, false, true, true);
+        }
+        // 2.5 > 2 x 1 fails, 4 <= 2 x 2.5 does not: no failure in a row.
+        assert_eq!(s.failures, 0);
+        // 9 > 2 x 4 fails, and its window adopts k2; k2's trial is accepted at 10 <= 2 x 9.
+        window(&mut s, 9.0, 10);
+        assert!(s.end_window(&config(), 0.0, &k2, true, true, true).adopted && s.failures == 1);
+        window(&mut s, 10.0, 10);
+        assert!(!s.end_window(&config(), 0.0, &k2, false, true, true).reverted);
+        assert_eq!(s.failures, 0);
+        // 21 > 2 x 10 fails, then 43 > 2 x 21 with a reference jump in it is not judged.
+        window(&mut s, 21.0, 10);
+        s.end_window(&config(), 0.0, &k2, false, true, true);
+        window(&mut s, 43.0, 10);
+        s.record_cost(0.0, false, true);
+        assert!(!s.end_window(&config(), 0.0, &k2, false, true, true).reset);
+        assert_eq!(s.failures, 1);
+        // 87 > 2 x 43: the second failing window in a row.
+        s.engaged = true;
+        window(&mut s, 87.0, 10);
+        assert!(s.end_window(&config(), 0.0, &k2, false, true, true).reset && !s.engaged());
     }
 
     #[test]
@@ -362,14 +481,16 @@ mod tests {
         window(&mut s, 1.4, 1);
         let v = s.end_window(&config(), 0.9, &far, true, true, true);
         assert!(v.settled && !v.left && s.settled_cost == 1.4);
-        // Window 5: cost 3.9 < 3 x 1.4 = 4.2 is still held (the settled cost becomes 3.9); window
-        // 6: a cost of 12 > 3 x 3.9 releases the gain (the gain stays; learning resumes).
-        window(&mut s, 3.9, 1);
+        // Window 5: cost 2.7 < 3 x 1.4 = 4.2 is still held (the settled cost becomes 2.7); window
+        // 6: a cost of 12 > 3 x 2.7 releases the gain (the gain stays; learning resumes). It is
+        // the good gain's first failing window (12 > 2 x 2.7), not a reset.
+        window(&mut s, 2.7, 1);
         assert!(!s.end_window(&config(), 0.9, &far, true, true, true).left);
-        assert_eq!(s.settled_cost, 3.9);
+        assert_eq!(s.settled_cost, 2.7);
         window(&mut s, 12.0, 1);
         let v = s.end_window(&config(), 0.9, &far, true, true, true);
         assert!(v.left && !v.settled && !s.settled() && !v.adopted && *s.gain() == k);
+        assert!(!v.reset && s.failures == 1);
         assert_eq!(v.status, Status::SETTLE_LEFT);
         assert_eq!(s.settled_cost, f64::MAX);
         // Learning again: a healthy, excited candidate is adopted; two agreements settle again.
@@ -395,7 +516,7 @@ mod tests {
         assert!(s.end_window(&config(), 0.0, &k, true, true, true).settled);
         // The gain adopted on entering is on trial: a cost above 3 x the good cost (1.0) reverts
         // it within the window and releases the settled state.
-        s.record_cost(4.0, true);
+        s.record_cost(4.0, true, false);
         assert!(s.check_trial(&config(), 1));
         assert!(!s.settled() && s.agreements == 0 && *s.gain() == Matrix1x2::new(10.05, -10.0));
     }
