@@ -49,8 +49,8 @@ struct Image {
 ///
 /// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
 /// | --- | ---: | ---: | ---: | ---: | ---: | --- |
-/// | firmware-template, default features (`log`) | 115 804 | 3 960 | 424 | 119 764 | 4 384 | 256 KiB / 48 KiB |
-/// | the timing rig | 135 504 | 0 | 6 520 | 135 504 | 6 520 | 256 KiB / 64 KiB |
+/// | firmware-template, default features (`log`) | 115 828 | 3 960 | 424 | 119 788 | 4 384 | 256 KiB / 48 KiB |
+/// | the timing rig | 135 600 | 0 | 6 520 | 135 600 | 6 520 | 256 KiB / 64 KiB |
 /// | the fixed-point rig, Cortex-M0 | 159 020 | 0 | 264 | 159 020 | 264 | 256 KiB / 16 KiB |
 /// | the fixed-point rig, Cortex-M3 | 121 700 | 0 | 264 | 121 700 | 264 | 256 KiB / 64 KiB |
 /// | board example STM32F429I-DISC1 | 99 728 | 56 | 2 504 | 99 784 | 2 560 | 1 792 KiB / 192 KiB |
