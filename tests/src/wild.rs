@@ -260,7 +260,7 @@ fn gain_within<T: Scalar>(g: &PolicyGain<T, 5, 2, 0>, limit: f64) -> bool {
 /// case's events, checking every tick: the command finite and within the limit, the gain in force
 /// and the good gain finite (and, physical, within the supervisor's limit times the largest unit
 /// scale), the probing amplitude finite; a window whose gain was refused or not excited enough
-/// keeps the gain, a revert restores the last good gain.
+/// keeps the gain, a revert restores the last good gain, a reset (`GAIN_RESET`) the initial one.
 pub fn learner_loop<T: Scalar>(
     case: &LearnerCase,
     ticks: usize,
@@ -276,6 +276,7 @@ pub fn learner_loop<T: Scalar>(
     let gain_limit = config.supervisor.gain_limit.to_f64() * 50.0;
     let mut learner = WingLearner::<T>::try_new(config).map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
     let mut wing = flexwing::Wing::nominal();
+    let initial = learner.gain();
     for k in 0..ticks {
         let (mut x, mut r) = (wing.state(), reference(k));
         corrupt(&case.events, k, &mut x, &mut r);
@@ -292,7 +293,13 @@ pub fn learner_loop<T: Scalar>(
         );
         prop_assert!(learner.probing_amplitude().is_finite(), "probing amplitude at {}", at());
         let gain = learner.gain();
-        if s.contains(Status::GAIN_REVERTED) {
+        if s.contains(Status::GAIN_RESET) {
+            prop_assert!(
+                gain == initial && learner.good_gain() == initial,
+                "a reset did not restore the initial gain at {}",
+                at()
+            );
+        } else if s.contains(Status::GAIN_REVERTED) {
             prop_assert!(gain == good_before, "a revert did not restore the good gain at {}", at());
         } else if s.intersects(Status::GAIN_REFUSED | Status::EXCITATION_LOW) {
             prop_assert!(gain == gain_before, "a refused gain changed the gain at {}", at());

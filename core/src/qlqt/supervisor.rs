@@ -27,10 +27,10 @@
 //!    more than `revert_factor` times the good cost, [`FAILING_WINDOWS`] times in a row, its cost
 //!    is growing window after window, as a gain that destabilises the loop makes it (an accepted
 //!    trial in between ends the row, a reverted one does not; a window in which the reference
-//!    jumped is not judged: its transient is the reference's), and it is dropped: the configured initial gain
-//!    (and whether the learner acted with it) becomes the gain in force and the good one, the
-//!    good and settled costs are forgotten and learning starts over ([`Status::GAIN_RESET`] with
-//!    [`Status::GAIN_REVERTED`]). A plant that changes raises the cost once, not again and again
+//!    jumped is not judged: its transient is the reference's), and it is dropped: the
+//!    configured initial gain (and whether the learner acted with it) becomes the gain in force
+//!    and the good one, the good and settled costs are forgotten and learning starts over
+//!    ([`Status::GAIN_RESET`] with [`Status::GAIN_REVERTED`]). A plant that changes raises the cost once, not again and again
 //!    (the good cost takes the costlier window in), so it does not reset the gain; the settled
 //!    state's leave factor answers that.
 //!
