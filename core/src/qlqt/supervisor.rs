@@ -30,9 +30,9 @@
 //!    jumped is not judged: its transient is the reference's), and it is dropped: the
 //!    configured initial gain (and whether the learner acted with it) becomes the gain in force
 //!    and the good one, the good and settled costs are forgotten and learning starts over
-//!    ([`Status::GAIN_RESET`] with [`Status::GAIN_REVERTED`]). A plant that changes raises the cost once, not again and again
-//!    (the good cost takes the costlier window in), so it does not reset the gain; the settled
-//!    state's leave factor answers that.
+//!    ([`Status::GAIN_RESET`] with [`Status::GAIN_REVERTED`]). A plant that changes raises the
+//!    cost once, not again and again (the good cost takes the costlier window in), so it does
+//!    not reset the gain; the settled state's leave factor answers that.
 //!
 //! Flight autotuners work the same way: a gain that makes things worse is reverted, and only gains
 //! that have passed their trial are good (and may be persisted: [`Supervisor::good_gain`]).
