@@ -687,10 +687,7 @@ impl<
         self.window_tick = 0;
         self.jump_ticks = 0;
         self.evaluator = QrEvaluator::new(self.config.prior);
-        self.supervisor.cost_sum = T::zero();
-        self.supervisor.cost_count = 0;
-        self.supervisor.failures = 0;
-        self.supervisor.jumped = false;
+        self.supervisor.restart();
         let neutral = el(&self.config.safety.neutral_command, 0);
         self.latch = SafeCommand::start(neutral, neutral);
     }

@@ -180,6 +180,15 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         revert
     }
 
+    /// Forgets the window in progress and the row of failing windows (the gains and the good
+    /// cost are kept): for a learner that restarts.
+    pub fn restart(&mut self) {
+        self.cost_sum = T::zero();
+        self.cost_count = 0;
+        self.failures = 0;
+        self.jumped = false;
+    }
+
     /// The mean stage cost of the window so far (the largest finite value if it has no sample).
     pub fn window_cost(&self) -> T {
         let n = T::from_f64(f64::from(self.cost_count.max(1)));
@@ -253,16 +262,8 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         self.settled = pick(holding, !left, settles);
         let left = left | (holding & reset);
         if reset {
-            self.in_force = self.initial;
-            self.good = self.initial;
-            self.engaged = self.initial_engaged;
-            self.good_engaged = self.initial_engaged;
-            self.good_cost = T::max_finite();
-            self.settled_cost = T::max_finite();
-            self.on_trial = false;
-            self.settled = false;
-            self.agreements = 0;
-            self.failures = 0;
+            // Back to the start: the initial gain in force and good, every cost forgotten.
+            *self = Self::new(self.initial, self.initial_engaged);
         }
         status.set_if(Status::GAIN_SETTLED, self.settled);
         status.set_if(Status::SETTLE_LEFT, left);
