@@ -131,11 +131,13 @@ fn the_learner_on_its_defaults_converges_on_plants_it_was_not_tuned_for() {
     for (seed, sine) in (0..12).map(|s| (s, false)).chain((0..8).map(|s| (s, true))) {
         let text = random_plant(seed, sine);
         let spec = PlantSpec::parse(&text, "random").unwrap_or_else(|e| panic!("{e}\n{text}"));
-        // Measured: frozen / LQT - 1 from -1.20e-2 (a frozen law can beat the discounted optimum
-        // on the undiscounted jtrk) to 1.56e-6 (the gain settled after two converged windows and
-        // held: 4.3e-10 when it kept being adopted), converged by 6 to 16 s, last steady-state
-        // errors 7e-6 to 6.9e-4 of the reference scale; held to about twice that.
-        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 2.4e-2..=1.0 + 3.2e-6, 24.0, 0.0016);
+        // Measured: frozen / LQT - 1 from -7.4e-7 to 4.1e-4 (random-7-sine: the gain settled
+        // after two converged windows and held, not refined further; -1.2e-2 to 1.6e-6 before the
+        // reference memory waited for its samples after the restart, when both policies' first
+        // ticks kicked the plant and the kick dominated the cost of the sines with an offset),
+        // converged by 6 to 16 s, last steady-state errors 7e-6 to 6.9e-4 of the reference scale;
+        // held to about twice that.
+        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 1.5e-6..=1.0 + 8.2e-4, 24.0, 0.0016);
     }
 }
 

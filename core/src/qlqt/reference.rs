@@ -5,7 +5,14 @@
 //! differences, `w_j = Delta^j r_k / (omega Ts)^j` for j = 0..NR: a level and a rate for NR = 2
 //! (one sinusoid of angular frequency near `omega`, or a ramp), a level alone for NR = 1 (steps).
 //! Any reference that a linear generator of order NR produces is then a linear function of
-//! `w_{k+1} = F w_k` for some F the learner never needs to know. Differences rather than raw
+//! `w_{k+1} = F w_k` for some F the learner never needs to know.
+//!
+//! After a restart (the first sample, or the first after a fault) the memory knows one sample;
+//! a difference of order j needs j + 1 of them, so until it has them it is taken as zero (the
+//! history extrapolated by the polynomial through the known samples) rather than computed from
+//! the constant history the restart fills in: from that history the third difference of a
+//! sinusoid would be its first difference scaled by `1 / (omega Ts)^3`, a kick of thousands of
+//! the reference's scale into a policy with NR = 4. Differences rather than raw
 //! samples keep the learner's regressor well conditioned at a short sample time: two successive
 //! samples of a slow reference are nearly equal, their scaled difference is of the same order as
 //! the level.
@@ -21,12 +28,15 @@ pub struct ReferenceMemory<T, const NR: usize> {
     samples: SVector<T, NR>,
     /// The sample before the oldest of `samples` (for the order-NR difference of [`Self::jump`]).
     older: T,
+    /// How many of the newest samples were measured since the restart (at most NR): the
+    /// differences of order `known` and above are not known yet.
+    known: usize,
 }
 
 impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
     /// An empty memory (every sample zero).
     pub fn new() -> Self {
-        Self { samples: SVector::zeros(), older: T::zero() }
+        Self { samples: SVector::zeros(), older: T::zero(), known: 0 }
     }
 
     /// The samples, newest first.
@@ -42,7 +52,8 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
             pick(restart, reference, shifted)
         });
         let older = pick(restart, reference, el(&self.samples, NR.saturating_sub(1)));
-        Self { samples, older }
+        let known = pick(restart, 1, (self.known + 1).min(NR));
+        Self { samples, older, known }
     }
 
     /// The order-NR difference `Delta^NR r_k / (omega Ts)^NR`, with `inverse_step` as in
@@ -70,7 +81,7 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
     }
 
     /// The state `w` (module docs): `w_j = Delta^j r_k / (omega Ts)^j`, where `inverse_step` is
-    /// `1 / (omega Ts)`.
+    /// `1 / (omega Ts)`; zero for the orders the memory has too few samples for since its restart.
     pub fn state(&self, inverse_step: T) -> SVector<T, NR> {
         // Repeated backward differences of the samples, in place: after pass j, entry j holds
         // Delta^j r_k (entries below j are final).
@@ -79,7 +90,7 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
         let mut factor = T::one();
         for j in 0..NR {
             if let Some(slot) = w.get_mut(j) {
-                *slot = el(&d, 0) * factor;
+                *slot = pick(j < self.known, el(&d, 0) * factor, T::zero());
             }
             for i in 0..NR.saturating_sub(j + 1) {
                 let next = el(&d, i) - el(&d, i + 1);
@@ -131,6 +142,24 @@ mod tests {
         // Order 1, by hand: (3 - 1) * 10.
         let m = ReferenceMemory::<f64, 1>::new().after(1.0, true).after(3.0, false);
         assert_eq!(m.jump(10.0), 20.0);
+    }
+
+    #[test]
+    fn differences_wait_for_their_samples_after_a_restart() {
+        // Samples 1, 2, 4, 8 after a restart at 1 (inverse step 10): at the second sample only the
+        // first difference is known (the constant history would make the second 1 * 100 and the
+        // third 1 * 1000), at the fourth all three: 8 - 4 = 4, 4 - 2 = 2, 2 - 1 = 1.
+        let m = ReferenceMemory::<f64, 4>::new().after(1.0, true);
+        assert_eq!(m.state(10.0), SVector::<f64, 4>::new(1.0, 0.0, 0.0, 0.0));
+        let m = m.after(2.0, false);
+        assert_eq!(m.state(10.0), SVector::<f64, 4>::new(2.0, 10.0, 0.0, 0.0));
+        let m = m.after(4.0, false);
+        assert_eq!(m.state(10.0), SVector::<f64, 4>::new(4.0, 20.0, 100.0, 0.0));
+        let m = m.after(8.0, false);
+        // Delta^2 = 4 - 2 = 2, Delta^3 = 2 - 1 = 1.
+        assert_eq!(m.state(10.0), SVector::<f64, 4>::new(8.0, 40.0, 200.0, 1000.0));
+        // A fault's restart forgets them again.
+        assert_eq!(m.after(3.0, true).state(10.0), SVector::<f64, 4>::new(3.0, 0.0, 0.0, 0.0));
     }
 
     #[test]
