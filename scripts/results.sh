@@ -49,6 +49,16 @@ paper_ota2=-0.0422,-0.1487,-0.3479,-0.4356,-0.1217
 # The 1000-seed sweep of the uncertain scenario (its JSON is sweep_robust_1000.json).
 sweep_1000=(sweep --seeds 1000 --mode sta1 --mode sta2 --mode ota1 --mode ota2 --mode lqt --mode pid)
 qlqt_sweep_1000=(sweep --seeds 1000 --mode qlqt --mode qlqt-ota)
+# The second flight in rough air: the uncertain scenario's 1000 seeds, each started from the
+# snapshot of a first flight on the calm wing with the same reference and sample time
+# (table_runs' calm_uncertain_MODE.snapshot), the learner with four reference states.
+qlqt_restored_sweep() { # dir
+  local mode
+  for mode in qlqt qlqt-ota; do
+    "$hs" sweep --seeds 1000 --mode "$mode" --reference-order 4 --restore "$1/calm_uncertain_$mode.snapshot" \
+      --json "$1/sweep_${mode}_restored_1000.json" >/dev/null
+  done
+}
 rls_sweep_100=(sweep --preset rls --seeds 100)
 # As results-tables writes them (QLQT_INITIAL_GAINS), without the brackets.
 qlqt_initial_gains=(0,0,0,-20,0,20,0 0.2,-2,-1,-50,0,50,3)
@@ -114,6 +124,12 @@ table_runs() {
     i=$((i + 1))
     "$hs" run --mode qlqt "--initial-gain=$g" --out "$r/qlqt_gain_$i" >/dev/null
   done
+  # The first flight: the calm wing tracking the uncertain scenario's reference at its sample
+  # time, with four reference states (two sinusoids); its snapshot starts the second flight.
+  for mode in qlqt qlqt-ota; do
+    "$hs" run --mode "$mode" --reference uncertain --ts 0.005 --reference-order 4 --duration 30 \
+      --save "$r/calm_uncertain_$mode.snapshot" --out "$r/calm_uncertain_$mode" >/dev/null
+  done
   for change in b=0.5@5 a=1.5@5; do
     for mode in qlqt qlqt-ota pid lqt; do
       "$hs" run --mode "$mode" --duration 30 --change "$change" --out "$r/change_${change%%=*}_$mode" >/dev/null
@@ -130,6 +146,7 @@ if [ "$check" = 1 ]; then
   if [ "$sweep" = 1 ]; then
     "$hs" "${sweep_1000[@]}" --json "$tmp/sweep_robust_1000.json" >/dev/null
     "$hs" "${qlqt_sweep_1000[@]}" --json "$tmp/sweep_qlqt_1000.json" >/dev/null
+    qlqt_restored_sweep "$tmp"
     "$hs" "${rls_sweep_100[@]}" --json "$tmp/sweep_rls_100.json" >/dev/null
     skip=()
     note=""
@@ -197,5 +214,6 @@ cp out/fault-saturation/roll.png "$f/fault_saturation_roll.png"
 mkdir -p "$r/tables"
 table_runs "$r/tables"
 cp "$r/sweep_robust_1000.json" "$r/sweep_qlqt_1000.json" "$r/sweep_rls_100.json" "$r/tables/"
+qlqt_restored_sweep "$r/tables"
 "$tables" "$r/tables" "${docs[@]}"
 echo "results in $r, figures in $f, tables in ${docs[*]}"

@@ -27,8 +27,19 @@ pub fn config<T: Scalar>(
     window: f64,
     initial_gain: Option<&[f64; 7]>,
 ) -> Result<LearnerConfig<T, 5, 2, 0>, ConfigError> {
+    config_of_order::<T, 2>(ts, omega, window, initial_gain.map(|k| &k[..]))
+}
+
+/// [`config`] with `NR` reference states (2 for one sinusoid, 4 for two: the reference's order),
+/// the initial gain `[K_x (5); K_w (NR)]` (missing entries zero).
+pub fn config_of_order<T: Scalar, const NR: usize>(
+    ts: f64,
+    omega: f64,
+    window: f64,
+    initial_gain: Option<&[f64]>,
+) -> Result<LearnerConfig<T, 5, NR, 0>, ConfigError> {
     let t = T::from_f64;
-    let mut builder = LearnerConfig::<T, 5, 2, 0>::builder(t(ts), 3)
+    let mut builder = LearnerConfig::<T, 5, NR, 0>::builder(t(ts), 3)
         .state_scales([t(40.0), t(2.0), t(1.0), t(0.5), t(0.5)])
         .reference_scale(t(25.0 * crate::RAD_PER_DEG))
         .reference_frequency(t(omega))

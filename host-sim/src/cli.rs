@@ -120,6 +120,10 @@ pub struct SweepArgs {
     /// Start every run of the Q-learning LQT modes from this learner snapshot (`run --save`).
     #[arg(long, value_name = "FILE")]
     pub restore: Option<PathBuf>,
+    /// The Q-learning LQT learner's reference states NR, 2 (default) or 4 (as `run
+    /// --reference-order`; a snapshot restores only into a learner of its own order).
+    #[arg(long, value_name = "NR", value_parser = reference_order)]
+    pub reference_order: Option<usize>,
     /// Shared options.
     #[command(flatten)]
     pub batch: BatchArgs,
@@ -253,7 +257,7 @@ pub struct RunArgs {
     pub save: Option<PathBuf>,
     /// A plant file (docs/TUNING.md; examples in docs/plants/) instead of the paper's wing:
     /// `--mode qlqt` (the learner on defaults derived from the file), `lqt` or `pid`.
-    #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "ts", "reference", "config", "fault", "change", "restore", "save"])]
+    #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "ts", "reference", "config", "fault", "change", "restore", "reference_order", "save"])]
     pub plant: Option<PathBuf>,
 }
 
@@ -261,9 +265,15 @@ pub struct RunArgs {
 #[derive(Args, Debug, Clone, Default)]
 pub struct LearnerArgs {
     /// The learner's initial policy gain over [x; w] = [v_l, p, r, phi, psi, phi_d, rate]:
-    /// seven numbers K1,...,K7 (default zero).
+    /// seven numbers K1,...,K7 (default zero); with `--reference-order 4` nine, w = [phi_d and
+    /// its scaled differences up to the third].
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "K1,...,K7")]
     pub initial_gain: Option<Vec<f64>>,
+    /// The learner's reference states NR: 2 (default; a level and a rate, exact for one
+    /// sinusoid) or 4 (the level and three scaled differences, exact for two sinusoids such as
+    /// the uncertain scenario's reference).
+    #[arg(long, value_name = "NR", value_parser = reference_order)]
+    pub reference_order: Option<usize>,
     /// At time T seconds, scale the plant's continuous B (`b=F@T`: an actuator losing
     /// effectiveness) or A (`a=F@T`: the dynamics changing in flight) by F.
     #[arg(long, value_parser = crate::run::PlantChange::parse, value_name = "a=F@T|b=F@T")]
@@ -273,16 +283,34 @@ pub struct LearnerArgs {
     pub restore: Option<PathBuf>,
 }
 
+/// `--reference-order`: one of [`crate::qlqt::REFERENCE_ORDERS`].
+fn reference_order(value: &str) -> std::result::Result<usize, String> {
+    match value.parse::<usize>() {
+        Ok(nr) if crate::qlqt::REFERENCE_ORDERS.contains(&nr) => Ok(nr),
+        _ => Err(format!("the wing's learner has {:?} reference states", crate::qlqt::REFERENCE_ORDERS)),
+    }
+}
+
 impl LearnerArgs {
     fn apply(&self, spec: RunSpec) -> Result<RunSpec> {
         let restore = match &self.restore {
             Some(path) => Some(std::fs::read(path).with_context(|| format!("reading {}", path.display()))?),
             None => None,
         };
-        if (self.initial_gain.is_some() || restore.is_some()) && !spec.mode.is_qlqt() {
-            anyhow::bail!("--initial-gain and --restore apply to --mode qlqt and qlqt-ota only");
+        if (self.initial_gain.is_some() || restore.is_some() || self.reference_order.is_some())
+            && !spec.mode.is_qlqt()
+        {
+            anyhow::bail!(
+                "--initial-gain, --reference-order and --restore apply to --mode qlqt and qlqt-ota only"
+            );
         }
-        Ok(RunSpec { initial_gain: self.initial_gain.clone(), change: self.change, restore, ..spec })
+        Ok(RunSpec {
+            initial_gain: self.initial_gain.clone(),
+            reference_order: self.reference_order,
+            change: self.change,
+            restore,
+            ..spec
+        })
     }
 }
 
@@ -493,6 +521,7 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
     if let Some(path) = &args.restore {
         spec.restore = Some(std::fs::read(path).with_context(|| format!("reading {}", path.display()))?);
     }
+    spec.reference_order = args.reference_order;
     let result = experiments::sweep(&spec, &modes, args.seeds as usize)?;
     println!(
         "{} scenario, seeds 0..{}, {} preset, {} precision: {:.1} s on {} threads",
@@ -647,8 +676,10 @@ mod plant_commands {
 
     /// `sweep --plant`.
     pub fn sweep(args: &SweepArgs, path: &Path) -> Result<()> {
-        if args.restore.is_some() {
-            return Err(usage("--restore applies to the wing's learner, not to --plant".into()));
+        if args.restore.is_some() || args.reference_order.is_some() {
+            return Err(usage(
+                "--restore and --reference-order apply to the wing's learner, not to --plant".into(),
+            ));
         }
         let modes = if args.modes.is_empty() { vec![ModeName::Qlqt] } else { args.modes.clone() };
         for m in &modes {

@@ -11,7 +11,7 @@
 //! | 3. the loop | [`run`] | a [`run::RunSpec`], its plant, and [`run::drive`], which ticks a given controller and the plant together |
 //! | 4. recording | [`trace`] | [`trace::simulate_with`]: a run with a given controller recorded into a [`trace::Trace`] |
 //! | 5. metrics | [`metrics`] | RMS, NACI, jtrk, settling, bounds, poles: the [`metrics::Summary`] of a trace or of a streamed run |
-//! | 6. baselines | [`baselines`] | model-based LQT, PID and fixed taps (and their tuning), policy iteration |
+//! | 6. baselines | [`baselines`] | model-based LQT (also over a learner's augmented state), PID and fixed taps (and their tuning), policy iteration |
 //! | 7. the learner | [`qlqt`] | the Q-learning LQT learner on the wing: configuration, policy, the model-based gain it is measured against |
 //! | 8. the registry | [`registry`] | which controller a spec names ([`registry::build_policy`]), and [`registry::simulate`] / [`registry::summarize_run`] with it |
 //! | 9. analyses and outputs | [`plots`], [`output`], [`qlqt_report`], [`experiments`], [`table`], [`plant_file`] | figures, CSV/JSON, the learner's report, comparisons and sweeps, tables, any linear plant from a TOML file |

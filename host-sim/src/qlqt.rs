@@ -4,28 +4,39 @@
 //! convergence time).
 //!
 //! The learner's augmented state is `[x; w]`, `w = [phi_d, (phi_d,k - phi_d,k-1) / (omega Ts)]`
-//! (rad), the 8 x 8 critic of the wing; its stage cost is the tracker cost jtrk's
+//! (rad), the 8 x 8 critic of the wing, exact for a reference of one sinusoid; with
+//! `--reference-order 4` `w` has 4 entries, the level and its scaled differences up to the third,
+//! exact for two sinusoids (the uncertain scenario's reference), a 10 x 10 critic. Its stage cost is the tracker cost jtrk's
 //! (`3 S e_deg^2 + M u^2`), discounted with the LQT baseline's `gamma = 1 - Ts / 10 s`.
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{DMatrix, SVector};
+use nalgebra::{DMatrix, DVector, SVector};
 
-use adaptrack::qlqt::{LearnerConfig, PolicyGain, reference::ReferenceMemory};
+use adaptrack::qlqt::{LearnerConfig, PolicyGain, QLearner, reference::ReferenceMemory};
 use adaptrack::{RateScale, Scalar, SnapshotScalar};
 pub use flexwing::learner::WingLearner;
 use flexwing::presets::{self, WingController};
 
+use crate::baselines::augmented::{Augmented, generator_in_differences};
 use crate::baselines::lqt::components;
-use crate::linalg::{dare, lqr_gain};
 use crate::metrics::{JTRK_M, JTRK_S};
 use crate::plant::{ContinuousWing, State};
 use crate::policy::{Output, Policy};
 use crate::scenario::Reference;
 
-/// Reference states of the wing's learner (a level and a rate: one sinusoid).
+/// Reference states of the wing's learner on a reference of one sinusoid (or a constant): a
+/// level and a rate.
 pub const NR: usize = 2;
-/// Entries of the learner's policy gain, `[K_x (5); K_w (2)]`.
+/// Entries of the learner's policy gain on such a reference, `[K_x (5); K_w (2)]`.
 pub const GAIN_LEN: usize = 5 + NR;
+/// The reference orders the wing's learner is built for: 2 (one sinusoid, or a constant; an
+/// 8 x 8 critic) and 4 (two sinusoids, the uncertain scenario's reference; a 10 x 10 critic).
+pub const REFERENCE_ORDERS: [usize; 2] = [2, 4];
+
+/// The learner's reference states for `spec`: its `reference_order`, or [`NR`].
+pub fn learner_reference_order(spec: &crate::run::RunSpec) -> usize {
+    spec.reference_order.unwrap_or(NR)
+}
 
 /// The angular frequency that scales the reference's rate: the fastest component of the
 /// reference, or 2 pi / 10 s (the nominal reference's) when it has none.
@@ -34,45 +45,43 @@ pub fn reference_frequency(reference: &Reference) -> f64 {
     if fastest > 0.0 { fastest } else { 2.0 * std::f64::consts::PI / 10.0 }
 }
 
-/// The learner's configuration on the wing at `ts` ([`flexwing::learner::config`], 1 s
-/// evaluation windows), with an optional initial gain `[K_x; K_w]` (physical units).
-pub fn wing_config<T: Scalar>(
+/// The learner's configuration on the wing at `ts` with `NR` reference states
+/// ([`flexwing::learner::config_of_order`], 1 s evaluation windows), with an optional initial
+/// gain `[K_x; K_w]` (physical units).
+pub fn wing_config<T: Scalar, const NR: usize>(
     ts: f64,
     reference: &Reference,
     initial_gain: Option<&[f64]>,
 ) -> Result<LearnerConfig<T, 5, NR, 0>> {
-    let initial: Option<[f64; GAIN_LEN]> = match initial_gain {
-        Some(k) => {
-            let k: [f64; GAIN_LEN] = k.try_into().map_err(|_| {
-                anyhow::anyhow!(
-                    "--initial-gain takes {GAIN_LEN} numbers ([K_x (5); K_w (2)]), got {}",
-                    k.len()
-                )
-            })?;
-            if k.iter().any(|v| !v.is_finite()) {
-                bail!("--initial-gain takes finite numbers");
-            }
-            Some(k)
+    if let Some(k) = initial_gain {
+        if k.len() != 5 + NR {
+            bail!("--initial-gain takes {} numbers ([K_x (5); K_w ({NR})]), got {}", 5 + NR, k.len());
         }
-        None => None,
-    };
-    flexwing::learner::config::<T>(ts, reference_frequency(reference), 1.0, initial.as_ref())
+        if k.iter().any(|v| !v.is_finite()) {
+            bail!("--initial-gain takes finite numbers");
+        }
+    }
+    flexwing::learner::config_of_order::<T, NR>(ts, reference_frequency(reference), 1.0, initial_gain)
         .map_err(|e| anyhow::anyhow!("invalid learner configuration: {e}"))
 }
 
 /// The gain `[K_x; K_w]` as a vector of f64.
-pub fn gain_vec<T: Scalar>(g: &PolicyGain<T, 5, NR, 0>) -> Vec<f64> {
+pub fn gain_vec<T: Scalar, const NR: usize>(g: &PolicyGain<T, 5, NR, 0>) -> Vec<f64> {
     g.state.iter().chain(g.reference.iter()).map(|v| v.to_f64()).collect()
 }
 
 /// The learner alone, or (`with_tracker`) behind the paper's tracker (STA2, robust preset) until
-/// its first gain is adopted.
-pub struct QlqtPolicy<T: Scalar> {
-    learner: WingLearner<T>,
+/// its first gain is adopted; `NR` reference states (the other sizes follow from it, as
+/// `adaptrack::learner_type!` computes them).
+pub struct QlqtPolicy<T: Scalar, const NR: usize, const NS: usize, const NZ: usize, const P: usize> {
+    learner: QLearner<T, 5, NR, 0, NS, NZ, P>,
     tracker: Option<WingController<T>>,
 }
 
-impl<T: Scalar + nalgebra::RealField + SnapshotScalar> QlqtPolicy<T> {
+impl<T, const NR: usize, const NS: usize, const NZ: usize, const P: usize> QlqtPolicy<T, NR, NS, NZ, P>
+where
+    T: Scalar + nalgebra::RealField + SnapshotScalar,
+{
     /// Builds the policy.
     pub fn new(config: LearnerConfig<T, 5, NR, 0>, with_tracker: bool) -> Result<Self> {
         let invalid = |e: adaptrack::ConfigError| anyhow::anyhow!("invalid configuration: {e}");
@@ -83,16 +92,20 @@ impl<T: Scalar + nalgebra::RealField + SnapshotScalar> QlqtPolicy<T> {
             ))
             .map_err(invalid)?;
             Ok(Self {
-                learner: WingLearner::<T>::try_new_behind_fallback(config).map_err(invalid)?,
+                learner: QLearner::try_new_behind_fallback(config).map_err(invalid)?,
                 tracker: Some(tracker),
             })
         } else {
-            Ok(Self { learner: WingLearner::<T>::try_new(config).map_err(invalid)?, tracker: None })
+            Ok(Self { learner: QLearner::try_new(config).map_err(invalid)?, tracker: None })
         }
     }
 }
 
-impl<T: Scalar + nalgebra::RealField + SnapshotScalar> Policy for QlqtPolicy<T> {
+impl<T, const NR: usize, const NS: usize, const NZ: usize, const P: usize> Policy
+    for QlqtPolicy<T, NR, NS, NZ, P>
+where
+    T: Scalar + nalgebra::RealField + SnapshotScalar,
+{
     fn tick(&mut self, x: &State, reference_rad: f64, _rates: RateScale<f64>) -> Output {
         let xt = SVector::<T, 5>::from_fn(|i, _| <T as Scalar>::from_f64(x[i]));
         let r = <T as Scalar>::from_f64(reference_rad);
@@ -124,7 +137,7 @@ impl<T: Scalar + nalgebra::RealField + SnapshotScalar> Policy for QlqtPolicy<T> 
         [0, 1, 2, 3, 4].map(|i| g.state[i].to_f64())
     }
     fn snapshot(&self) -> Option<Vec<u8>> {
-        let mut image = vec![0u8; WingLearner::<T>::SNAPSHOT_LEN];
+        let mut image = vec![0u8; QLearner::<T, 5, NR, 0, NS, NZ, P>::SNAPSHOT_LEN];
         self.learner.snapshot(&mut image).ok()?;
         Some(image)
     }
@@ -133,10 +146,39 @@ impl<T: Scalar + nalgebra::RealField + SnapshotScalar> Policy for QlqtPolicy<T> 
     }
 }
 
-/// A frozen policy `u = K_x x + K_w w` with the learner's reference state.
+/// The wing's learner policy in `T` with `nr` reference states (one of [`REFERENCE_ORDERS`]),
+/// alone or behind the tracker.
+pub fn wing_policy<T>(
+    nr: usize,
+    ts: f64,
+    reference: &Reference,
+    initial_gain: Option<&[f64]>,
+    with_tracker: bool,
+) -> Result<Box<dyn Policy>>
+where
+    T: Scalar + nalgebra::RealField + SnapshotScalar,
+{
+    macro_rules! policy {
+        ($nr:literal) => {{
+            let config = wing_config::<T, $nr>(ts, reference, initial_gain)?;
+            Box::new(QlqtPolicy::<T, $nr, { 5 + $nr }, { 6 + $nr }, { (6 + $nr) * (7 + $nr) / 2 }>::new(
+                config,
+                with_tracker,
+            )?)
+        }};
+    }
+    Ok(match nr {
+        2 => policy!(2),
+        4 => policy!(4),
+        other => bail!("the wing's learner has {REFERENCE_ORDERS:?} reference states, not {other}"),
+    })
+}
+
+/// A frozen policy `u = K_x x + K_w w` with the learner's reference state (of the order the
+/// gain's length says, `5 + NR` entries).
 pub struct FrozenPolicy {
     gain: Vec<f64>,
-    memory: ReferenceMemory<f64, NR>,
+    memory: ReferenceMemory<f64, 4>,
     inverse_step: f64,
     started: bool,
 }
@@ -157,9 +199,10 @@ impl Policy for FrozenPolicy {
     fn tick(&mut self, x: &State, reference_rad: f64, _rates: RateScale<f64>) -> Output {
         self.memory = self.memory.after(reference_rad, !self.started);
         self.started = true;
+        // The first NR entries of the order-4 state are the order-NR state.
         let w = self.memory.state(self.inverse_step);
-        let u: f64 =
-            (0..5).map(|i| self.gain[i] * x[i]).sum::<f64>() + self.gain[5] * w[0] + self.gain[6] * w[1];
+        let feedback: f64 = (0..5).map(|i| self.gain[i] * x[i]).sum();
+        let u = self.gain.iter().skip(5).zip(w.iter()).fold(feedback, |u, (k, wj)| u + k * wj);
         Output { command: u, optimizer: u, ..Output::default() }
     }
     fn tracker_gain(&self) -> Vec<f64> {
@@ -167,49 +210,67 @@ impl Policy for FrozenPolicy {
     }
 }
 
-/// The model-based discounted LQT gain `[K_x; K_w]` over the learner's augmented state for the
-/// wing `model` at `ts` and a reference that is one sinusoid (or a constant): the reference state
-/// `w` then evolves exactly linearly. None for references that NR = 2 cannot represent exactly.
-pub fn lqt_gain(model: &ContinuousWing, ts: f64, reference: &Reference) -> Result<Option<Vec<f64>>> {
-    let comps = components(reference);
-    if comps.len() > 1 || comps.iter().any(|c| c.decay != 0.0) {
+/// The model-based discounted LQT gain `[K_x; K_w]` over the learner's augmented state with
+/// `nr` reference states, for the wing `model` at `ts` and `reference`, whose generator (a
+/// product of one second-order factor per sinusoid, damped or not, or `z - 1` for a constant)
+/// makes `w` evolve exactly linearly. None for references that `nr` states cannot represent.
+pub fn lqt_gain(
+    model: &ContinuousWing,
+    ts: f64,
+    reference: &Reference,
+    nr: usize,
+) -> Result<Option<Vec<f64>>> {
+    let Some(c) = reference_recursion(reference, ts, nr) else {
         return Ok(None);
-    }
+    };
     let (a, b) = model.discretize(ts);
     let omega = reference_frequency(reference);
-    let h = omega * ts;
-    let cs = h.cos();
-    let n = 5 + NR;
-    let mut aa = DMatrix::<f64>::zeros(n, n);
-    for i in 0..5 {
-        for j in 0..5 {
-            aa[(i, j)] = a[(i, j)];
+    let augmented = Augmented {
+        n: 5,
+        nr,
+        ni: 0,
+        tracked: 3,
+        omega,
+        ts,
+        weights: [3.0 * JTRK_S * flexwing::DEG_PER_RAD * flexwing::DEG_PER_RAD, JTRK_M, 0.0],
+        discount: crate::baselines::lqt::discount(ts),
+    };
+    let a = DMatrix::from_fn(5, 5, |i, j| a[(i, j)]);
+    let b = DVector::from_fn(5, |i, _| b[i]);
+    let (k, _) = augmented
+        .lqt_gain_for(&a, &b, &generator_in_differences(&c, omega, ts))
+        .context("the augmented LQT of the wing")?;
+    Ok(Some(k))
+}
+
+/// The coefficients `c` of `r_{k+1} = sum_j c_j r_{k-j}` (j < nr) that `reference` obeys at
+/// `ts`: its generator's characteristic polynomial padded with poles at zero up to degree
+/// `nr`. None when the reference needs more than `nr` states.
+fn reference_recursion(reference: &Reference, ts: f64, nr: usize) -> Option<Vec<f64>> {
+    // Monic polynomial, highest power first.
+    let mut poly = vec![1.0];
+    let multiply = |poly: &[f64], factor: &[f64]| {
+        let mut out = vec![0.0; poly.len() + factor.len() - 1];
+        for (i, p) in poly.iter().enumerate() {
+            for (j, f) in factor.iter().enumerate() {
+                out[i + j] += p * f;
+            }
         }
+        out
+    };
+    let comps = components(reference);
+    if comps.is_empty() || comps.iter().all(|c| c.omega == 0.0) {
+        poly = multiply(&poly, &[1.0, -1.0]);
     }
-    if comps.iter().all(|c| c.omega == 0.0) {
-        // A constant: w0' = w0, w1' = 0.
-        aa[(5, 5)] = 1.0;
-    } else {
-        // r_{k+1} = 2 cos(h) r_k - r_{k-1}, r_{k-1} = w0 - h w1:
-        // w0' = (2 cos h - 1) w0 + h w1, w1' = (w0' - w0) / h.
-        aa[(5, 5)] = 2.0 * cs - 1.0;
-        aa[(5, 6)] = h;
-        aa[(6, 5)] = (2.0 * cs - 2.0) / h;
-        aa[(6, 6)] = 1.0;
+    for c in comps.iter().filter(|c| c.omega > 0.0) {
+        let rho = (-c.decay * ts).exp();
+        poly = multiply(&poly, &[1.0, -2.0 * rho * (c.omega * ts).cos(), rho * rho]);
     }
-    let mut bb = DMatrix::<f64>::zeros(n, 1);
-    for i in 0..5 {
-        bb[(i, 0)] = b[i];
+    if poly.len() > nr + 1 {
+        return None;
     }
-    let mut c = DMatrix::<f64>::zeros(1, n);
-    c[(0, 3)] = -flexwing::DEG_PER_RAD;
-    c[(0, 5)] = flexwing::DEG_PER_RAD;
-    let q = c.transpose() * &c * (3.0 * JTRK_S);
-    let r = DMatrix::from_element(1, 1, JTRK_M);
-    let gamma = crate::baselines::lqt::discount(ts);
-    let p = dare(&aa, &bb, &q, &r, gamma).context("the augmented LQT Riccati equation did not converge")?;
-    let k = lqr_gain(&aa, &bb, &r, &p, gamma).context("singular augmented LQT gain")?;
-    Ok(Some((0..n).map(|j| k[(0, j)]).collect()))
+    poly.resize(nr + 1, 0.0);
+    Some(poly[1..].iter().map(|p| -p).collect())
 }
 
 /// `|a - b| / |b|`.
@@ -233,4 +294,42 @@ pub fn converged_time(t: &[f64], gains: &[Vec<f64>], target: &[f64], band: f64, 
         }
     }
     since
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_recursion_reproduces_two_damped_sinusoids() {
+        // r_{k+1} = sum_j c_j r_{k-j} with the uncertain scenario's reference at 5 ms: the
+        // recursion, started from four samples, continues the samples for 10 s.
+        let ts = 0.005;
+        let c = reference_recursion(&Reference::Uncertain, ts, 4).expect("order 4");
+        let r = |k: usize| flexwing::reference::uncertain_deg(k as f64 * ts);
+        let mut worst: f64 = 0.0;
+        for k in 3..2000 {
+            let next: f64 = (0..4).map(|j| c[j] * r(k - j)).sum();
+            worst = worst.max((next - r(k + 1)).abs());
+        }
+        // Degrees of a 40-degree reference, rounding only.
+        assert!(worst < 1e-9, "{worst}");
+        // Two sinusoids are not of order 2.
+        assert_eq!(reference_recursion(&Reference::Uncertain, ts, 2), None);
+        // One sinusoid at order 2: 2 cos(h), -1; a constant: 1, then the padding.
+        let h = reference_frequency(&Reference::Nominal) * 0.001;
+        assert_eq!(reference_recursion(&Reference::Nominal, 0.001, 2), Some(vec![2.0 * h.cos(), -1.0]));
+        assert_eq!(reference_recursion(&Reference::Zero, 0.001, 2), Some(vec![1.0, 0.0]));
+    }
+
+    #[test]
+    fn the_lqt_gain_of_one_sinusoid_is_the_same_at_either_order() {
+        // At order 4 the extra reference states of a single sinusoid carry nothing the first two
+        // do not: the feedback part is the same gain.
+        let (paper, ts) = (ContinuousWing::paper(), 0.005);
+        let two = lqt_gain(&paper, ts, &Reference::Nominal, 2).unwrap().unwrap();
+        let four = lqt_gain(&paper, ts, &Reference::Nominal, 4).unwrap().unwrap();
+        assert_eq!((two.len(), four.len()), (7, 9));
+        assert!(relative_error(&four[..5], &two[..5]) < 1e-9, "{two:?} {four:?}");
+    }
 }

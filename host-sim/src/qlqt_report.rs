@@ -17,9 +17,10 @@ pub fn report(spec: &crate::run::RunSpec, trace: &crate::trace::Trace) -> Result
     use crate::trace::{Record, simulate_with};
     let (_, ts, _, _, reference) = timing(spec)?;
     let paper = ContinuousWing::paper();
-    let before = lqt_gain(&paper, ts, &reference)?;
+    let nr = crate::qlqt::learner_reference_order(spec);
+    let before = lqt_gain(&paper, ts, &reference, nr)?;
     let after = match spec.change {
-        Some(change) => lqt_gain(&change.apply(&paper), ts, &reference)?,
+        Some(change) => lqt_gain(&change.apply(&paper), ts, &reference, nr)?,
         None => before.clone(),
     };
     let policy_gain = trace.tracker_gain.last().cloned().unwrap_or_default();

@@ -108,12 +108,14 @@ fn build_qlqt<T: RealField + Copy + adaptrack::SnapshotScalar>(
     ts: f64,
     reference: &Reference,
 ) -> Result<Box<dyn Policy>> {
-    let config = crate::qlqt::wing_config::<T>(ts, reference, spec.initial_gain.as_deref())?;
-    let mut policy = crate::qlqt::QlqtPolicy::<T>::new(config, spec.mode == ModeName::QlqtOta)?;
+    let nr = crate::qlqt::learner_reference_order(spec);
+    let with_tracker = spec.mode == ModeName::QlqtOta;
+    let mut policy =
+        crate::qlqt::wing_policy::<T>(nr, ts, reference, spec.initial_gain.as_deref(), with_tracker)?;
     if let Some(image) = &spec.restore {
         policy.restore(image)?;
     }
-    Ok(Box::new(policy))
+    Ok(policy)
 }
 
 /// The controller of a spec: a learned mode in the spec's precision, or a baseline (always f64).

@@ -52,6 +52,8 @@ pub struct RunSpec {
     pub change: Option<PlantChange>,
     /// A learner snapshot to start from.
     pub restore: Option<Vec<u8>>,
+    /// The Q-learning LQT learner's reference states (2, a level and a rate, if None).
+    pub reference_order: Option<usize>,
 }
 
 /// Which continuous matrix a [`PlantChange`] scales.
@@ -153,6 +155,7 @@ impl RunSpec {
             overrides: Overrides::default(),
             fault: None,
             initial_gain: None,
+            reference_order: None,
             change: None,
             restore: None,
         }

@@ -360,3 +360,41 @@ fn compare_and_sweep_take_a_plant_file() {
     let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(rows[0]["seeds"], 3);
 }
+
+#[test]
+fn the_wings_learner_options_are_checked() {
+    fails(&["run", "--mode", "qlqt", "--reference-order", "3"], "reference states");
+    fails(&["run", "--mode", "qlqt", "--initial-gain", "1,2", "--duration", "0.1"], "takes 7 numbers");
+    fails(
+        &[
+            "run",
+            "--mode",
+            "qlqt",
+            "--reference-order",
+            "4",
+            "--initial-gain",
+            "0,0,0,0,0,0,0",
+            "--duration",
+            "0.1",
+        ],
+        "takes 9 numbers",
+    );
+    fails(&["run", "--mode", "sta2", "--reference-order", "4"], "apply to --mode qlqt");
+    fails(&["sweep", "--mode", "qlqt", "--reference-order", "5"], "reference states");
+    // A snapshot restores only into a learner of its own order.
+    let dir = tempfile::tempdir().unwrap();
+    let snapshot = dir.path().join("nr4.snapshot");
+    let snap = snapshot.to_str().unwrap();
+    let out = dir.path().join("run");
+    host_sim()
+        .args(["run", "--mode", "qlqt", "--reference-order", "4", "--duration", "0.1", "--save", snap])
+        .args(["--out", out.to_str().unwrap()])
+        .assert()
+        .success();
+    fails(&["run", "--mode", "qlqt", "--duration", "0.1", "--restore", snap], "cannot restore");
+    host_sim()
+        .args(["run", "--mode", "qlqt", "--reference-order", "4", "--duration", "0.1", "--restore", snap])
+        .args(["--out", out.to_str().unwrap()])
+        .assert()
+        .success();
+}

@@ -133,6 +133,67 @@ fn a_good_gain_that_destabilises_the_loop_is_dropped_and_learning_starts_over() 
     assert!(rms <= 6.0, "last-5 s RMS {rms} deg");
 }
 
+/// The calm wing tracking the uncertain scenario's reference at its 5 ms with four reference
+/// states (two damped sinusoids, exactly represented), 30 s: the first flight of
+/// [`a_first_flights_snapshot_starts_the_second_in_rough_air`].
+fn first_flight() -> RunSpec {
+    RunSpec {
+        ts: Some(0.005),
+        reference: Some(host_sim::scenario::Reference::Uncertain),
+        reference_order: Some(4),
+        duration: Some(30.0),
+        ..spec(ModeName::Qlqt)
+    }
+}
+
+#[test]
+fn with_the_references_order_the_learner_converges_on_two_sinusoids() {
+    // The reference that defeats NR = 2 above, with NR = 4 (a 10 x 10 critic). Measured at 5 ms:
+    // converged from 6.0 s, gain error 4e-4, frozen policy 1.0001 x the LQT's, no revert; at
+    // 1 ms (the run above): bounded throughout, frozen 1.0041 x (the third difference's weights
+    // are poorly excited by a reference that decays: gain error 6.8 % at 30 s).
+    let s = first_flight();
+    let trace = simulate(&s, Record::METRICS).unwrap();
+    assert!(host_sim::metrics::bounded(&trace));
+    let q = report(&s, &trace).unwrap();
+    assert_eq!(q.lqt_gain.as_ref().map(Vec::len), Some(9), "an LQT gain over [x; w], w of 4");
+    assert!(q.converged_s.is_some_and(|c| c <= 10.0), "{:?}", q.converged_s);
+    assert!(q.gain_error_rel.unwrap() < 1e-3, "{:?}", q.gain_error_rel);
+    assert!(q.frozen_jtrk_ratio.unwrap() < 1.0003, "{:?}", q.frozen_jtrk_ratio);
+    assert_eq!(q.reverted, 0);
+    let fast = RunSpec { ts: Some(0.001), ..first_flight() };
+    let trace = simulate(&fast, Record::METRICS).unwrap();
+    assert!(host_sim::metrics::bounded(&trace));
+    let frozen = report(&fast, &trace).unwrap().frozen_jtrk_ratio.unwrap();
+    assert!(frozen < 1.01, "frozen / LQT {frozen}");
+}
+
+#[test]
+fn a_first_flights_snapshot_starts_the_second_in_rough_air() {
+    // The uncertain scenario (A and B perturbed every tick) from the first flight's snapshot,
+    // seeds 0..20 (the generated table has 1000): every run bounded and within 0.3 % of the LQT's
+    // cost on the same seed. Measured: 100 % bounded, median 1.000 x the LQT's over 1000 seeds;
+    // over these 20 the costliest is 1.0011 x.
+    let first = first_flight();
+    let mut policy = build_policy(&first).unwrap();
+    simulate_with(&first, policy.as_mut(), Record::METRICS).unwrap();
+    let image = policy.snapshot().expect("the learner has a snapshot");
+    let mut worst: f64 = 0.0;
+    for seed in 0..20 {
+        let rough = |mode| RunSpec { seed, ..RunSpec::new(mode, ScenarioName::Uncertain) };
+        let second =
+            RunSpec { restore: Some(image.clone()), reference_order: Some(4), ..rough(ModeName::Qlqt) };
+        let trace = simulate(&second, Record::METRICS).unwrap();
+        assert!(host_sim::metrics::bounded(&trace), "seed {seed}");
+        let lqt = simulate(&rough(ModeName::Lqt), Record::METRICS).unwrap();
+        worst = worst.max(host_sim::metrics::jtrk(&trace) / host_sim::metrics::jtrk(&lqt));
+    }
+    assert!(worst < 1.003, "restored / LQT jtrk {worst}");
+    // A learner of the other order refuses the snapshot.
+    let other = RunSpec { restore: Some(image), ..RunSpec::new(ModeName::Qlqt, ScenarioName::Uncertain) };
+    assert!(build_policy(&other).is_err());
+}
+
 /// Ticks whose status has `flag`, with their times.
 fn times_of(trace: &host_sim::trace::Trace, flag: adaptrack::Status) -> Vec<f64> {
     trace.t.iter().zip(&trace.out).filter(|(_, o)| o.status & flag.bits() != 0).map(|(t, _)| *t).collect()

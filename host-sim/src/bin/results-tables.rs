@@ -662,6 +662,26 @@ fn qlqt(inp: &Inputs) -> Result<String> {
         ),
         met(ratio <= 1.03),
     ]);
+    let calm = |mode: &str| summary(inp, &format!("calm_uncertain_{mode}"));
+    let (calm_alone, calm_combined) = (calm("qlqt")?, calm("qlqt-ota")?);
+    ensure!(calm_alone["ts"] == 0.005 && calm_alone["ticks"] == 6001, "unexpected first-flight run");
+    let first_flight = |v: &Value| -> Result<String> {
+        Ok(format!(
+            "{}, `converged_s` {}, frozen ratio {}",
+            boundedness(v)?,
+            v["converged_s"].as_f64().map_or("none".into(), |c| format!("{} s", fixed(c, 1))),
+            fixed(num(v, "frozen_jtrk_ratio")?, 4)
+        ))
+    };
+    s += &table_row(&[
+        "first flight for the restore below (not an issue target): the calm wing tracking the uncertain scenario's reference (two damped sinusoids) at its 5 ms, `--reference-order 4` (a 10 x 10 critic), 30 s".into(),
+        format!(
+            "learner alone: {}; combined: {}",
+            first_flight(&calm_alone)?,
+            first_flight(&calm_combined)?
+        ),
+        "-".into(),
+    ]);
     for change in ["b=0.5@5", "a=1.5@5"] {
         let key = &change[..1];
         let run = |mode: &str| summary(inp, &format!("change_{key}_{mode}"));
@@ -740,6 +760,35 @@ fn qlqt_sweep(inp: &Inputs) -> Result<String> {
             bounded("qlqt-ota")?
         ),
         if all { "yes (alone: bounded, not learning)".into() } else { met(false) },
+    ]);
+    let restored = |mode: &str| -> Result<(f64, f64)> {
+        let sw = inp.json(&format!("sweep_{mode}_restored_1000.json"))?;
+        ensure!(
+            sw["scenario"] == "uncertain" && sw["seeds"] == 1000,
+            "unexpected restored sweep {}",
+            short(&sw)
+        );
+        let row = mode_row(sweep_modes(&sw)?.as_slice(), mode)?.clone();
+        Ok((num(&row, "fraction_bounded")?, stat(&row, "jtrk", "median")?))
+    };
+    let (lqt, pid) = (median(&robust, "lqt")?, median(&robust, "pid")?);
+    let ((ba, ja), (bc, jc)) = (restored("qlqt")?, restored("qlqt-ota")?);
+    let percent = |b: f64| if b == 1.0 { "100 %".to_string() } else { format!("{} %", fixed(100.0 * b, 1)) };
+    s += &table_row(&[
+        "uncertain, 1000 seeds from `--restore` of a first flight (the calm wing, same reference and sample time, `--reference-order 4`): 100 % bounded, median jtrk <= 1.10 x the LQT's".into(),
+        format!(
+            "learner alone {} bounded, median {} ({} x the LQT's); combined {}, {} ({} x); LQT {}, PID {}, STA2 {} (cold)",
+            percent(ba),
+            sig(ja, 4),
+            fixed(ja / lqt, 3),
+            percent(bc),
+            sig(jc, 4),
+            fixed(jc / lqt, 3),
+            sig(lqt, 4),
+            sig(pid, 4),
+            sig(sta2, 4)
+        ),
+        met(ba == 1.0 && bc == 1.0 && ja.max(jc) <= 1.10 * lqt),
     ]);
     Ok(s)
 }

@@ -12,8 +12,9 @@ use adaptrack::qlqt::{LearnerConfig, PolicyGain, QLearner};
 use crate::scenario::Precision;
 
 use super::defaults::LearnerSetup;
-use super::model::{Augmented, reference_omega};
+use super::model::reference_omega;
 use super::spec::PlantSpec;
+use crate::baselines::augmented::Augmented;
 
 /// One controller in a plant-file run.
 pub trait PlantController: Send {

@@ -14,8 +14,9 @@ use crate::scenario::{ModeName, Precision};
 
 use super::control::{LinearPolicy, PlantController, PlantPid, learner};
 use super::defaults::{LearnerSetup, setup};
-use super::model::{Augmented, SampledPlant};
+use super::model::SampledPlant;
 use super::spec::PlantSpec;
+use crate::baselines::augmented::Augmented;
 
 /// A run counts as unbounded when a state leaves 1000 times its scale, or the command 1000 times
 /// the command scale.
