@@ -90,7 +90,9 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
         let mut factor = T::one();
         for j in 0..NR {
             if let Some(slot) = w.get_mut(j) {
-                *slot = pick(j < self.known, el(&d, 0) * factor, T::zero());
+                // The first difference of a filled history is zero already (no selection needed,
+                // none compiled for NR = 2).
+                *slot = pick(j < 2 || j < self.known, el(&d, 0) * factor, T::zero());
             }
             for i in 0..NR.saturating_sub(j + 1) {
                 let next = el(&d, i) - el(&d, i + 1);
