@@ -3,8 +3,10 @@
 //! firmware.
 //!
 //! Augmented state `[x; w]` with `w = [phi_d, (phi_d,k - phi_d,k-1) / (omega Ts)]` (rad): an 8 x 8
-//! critic. Stage cost `3 S e_deg^2 + M u^2` with S = M = 1e-4 (the paper's tracker cost, twice
-//! host-sim's jtrk stage), horizon 10 s (host-sim's LQT baseline discounts alike), state scales
+//! critic ([`config`]); with NR reference states, the level and its scaled differences up to
+//! order NR - 1 ([`config_of_order`]; NR = 4, a 10 x 10 critic, for two sinusoids). Stage cost
+//! `3 S e_deg^2 + M u^2` with S = M = 1e-4 (the paper's tracker cost, twice host-sim's jtrk
+//! stage), horizon 10 s (host-sim's LQT baseline discounts alike), state scales
 //! `[40, 2, 1, 0.5, 0.5]`, reference scale 25 deg, command scale 20, tracking `phi`.
 
 use adaptrack::qlqt::{LearnerConfig, PolicyGain};
@@ -31,7 +33,8 @@ pub fn config<T: Scalar>(
 }
 
 /// [`config`] with `NR` reference states (2 for one sinusoid, 4 for two: the reference's order),
-/// the initial gain `[K_x (5); K_w (NR)]` (missing entries zero).
+/// the initial gain `[K_x (5); K_w (NR)]` (missing entries zero, entries beyond 5 + NR ignored:
+/// callers that take it from a user check its length, as host-sim does).
 pub fn config_of_order<T: Scalar, const NR: usize>(
     ts: f64,
     omega: f64,

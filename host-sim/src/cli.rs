@@ -267,7 +267,7 @@ pub struct LearnerArgs {
     /// The learner's initial policy gain over [x; w] = [v_l, p, r, phi, psi, phi_d, rate]:
     /// seven numbers K1,...,K7 (default zero); with `--reference-order 4` nine, w = [phi_d and
     /// its scaled differences up to the third].
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "K1,...,K7")]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "K1,...,K7|K9")]
     pub initial_gain: Option<Vec<f64>>,
     /// The learner's reference states NR: 2 (default; a level and a rate, exact for one
     /// sinusoid) or 4 (the level and three scaled differences, exact for two sinusoids such as
@@ -520,6 +520,9 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
     let mut spec = batch_spec(args.scenario, 0, &args.batch)?;
     if let Some(path) = &args.restore {
         spec.restore = Some(std::fs::read(path).with_context(|| format!("reading {}", path.display()))?);
+    }
+    if (spec.restore.is_some() || args.reference_order.is_some()) && !modes.iter().any(|m| m.is_qlqt()) {
+        anyhow::bail!("--reference-order and --restore apply to --mode qlqt and qlqt-ota only");
     }
     spec.reference_order = args.reference_order;
     let result = experiments::sweep(&spec, &modes, args.seeds as usize)?;

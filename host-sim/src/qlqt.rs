@@ -6,8 +6,9 @@
 //! The learner's augmented state is `[x; w]`, `w = [phi_d, (phi_d,k - phi_d,k-1) / (omega Ts)]`
 //! (rad), the 8 x 8 critic of the wing, exact for a reference of one sinusoid; with
 //! `--reference-order 4` `w` has 4 entries, the level and its scaled differences up to the third,
-//! exact for two sinusoids (the uncertain scenario's reference), a 10 x 10 critic. Its stage cost is the tracker cost jtrk's
-//! (`3 S e_deg^2 + M u^2`), discounted with the LQT baseline's `gamma = 1 - Ts / 10 s`.
+//! exact for two sinusoids (the uncertain scenario's reference), a 10 x 10 critic. Its stage
+//! cost is the tracker cost jtrk's (`3 S e_deg^2 + M u^2`), discounted with the LQT baseline's
+//! `gamma = 1 - Ts / 10 s`.
 
 use anyhow::{Context, Result, bail};
 use nalgebra::{DMatrix, DVector, SVector};
@@ -27,8 +28,6 @@ use crate::scenario::Reference;
 /// Reference states of the wing's learner on a reference of one sinusoid (or a constant): a
 /// level and a rate.
 pub const NR: usize = 2;
-/// Entries of the learner's policy gain on such a reference, `[K_x (5); K_w (2)]`.
-pub const GAIN_LEN: usize = 5 + NR;
 /// The reference orders the wing's learner is built for: 2 (one sinusoid, or a constant; an
 /// 8 x 8 critic) and 4 (two sinusoids, the uncertain scenario's reference; a 10 x 10 critic).
 pub const REFERENCE_ORDERS: [usize; 2] = [2, 4];
@@ -184,14 +183,18 @@ pub struct FrozenPolicy {
 }
 
 impl FrozenPolicy {
-    /// The policy with gain `[K_x; K_w]` at sample time `ts` for `reference`.
-    pub fn new(gain: &[f64], ts: f64, reference: &Reference) -> Self {
-        Self {
+    /// The policy with gain `[K_x; K_w]` (5 + NR entries, NR one of [`REFERENCE_ORDERS`]) at
+    /// sample time `ts` for `reference`.
+    pub fn new(gain: &[f64], ts: f64, reference: &Reference) -> Result<Self> {
+        if !REFERENCE_ORDERS.iter().any(|nr| gain.len() == 5 + nr) {
+            bail!("a frozen wing policy has 5 + {REFERENCE_ORDERS:?} gains, not {}", gain.len());
+        }
+        Ok(Self {
             gain: gain.to_vec(),
             memory: ReferenceMemory::new(),
             inverse_step: 1.0 / (reference_frequency(reference) * ts),
             started: false,
-        }
+        })
     }
 }
 
@@ -212,7 +215,7 @@ impl Policy for FrozenPolicy {
 
 /// The model-based discounted LQT gain `[K_x; K_w]` over the learner's augmented state with
 /// `nr` reference states, for the wing `model` at `ts` and `reference`, whose generator (a
-/// product of one second-order factor per sinusoid, damped or not, or `z - 1` for a constant)
+/// product of one second-order factor per sinusoid, damped or not, and `z - rho` per level)
 /// makes `w` evolve exactly linearly. None for references that `nr` states cannot represent.
 pub fn lqt_gain(
     model: &ContinuousWing,
@@ -259,12 +262,18 @@ fn reference_recursion(reference: &Reference, ts: f64, nr: usize) -> Option<Vec<
         out
     };
     let comps = components(reference);
-    if comps.is_empty() || comps.iter().all(|c| c.omega == 0.0) {
+    if comps.is_empty() {
+        // A zero reference: a constant.
         poly = multiply(&poly, &[1.0, -1.0]);
     }
-    for c in comps.iter().filter(|c| c.omega > 0.0) {
+    for c in &comps {
         let rho = (-c.decay * ts).exp();
-        poly = multiply(&poly, &[1.0, -2.0 * rho * (c.omega * ts).cos(), rho * rho]);
+        poly = if c.omega > 0.0 {
+            multiply(&poly, &[1.0, -2.0 * rho * (c.omega * ts).cos(), rho * rho])
+        } else {
+            // A level (a step), decaying or not.
+            multiply(&poly, &[1.0, -rho])
+        };
     }
     if poly.len() > nr + 1 {
         return None;
@@ -312,8 +321,8 @@ mod tests {
             let next: f64 = (0..4).map(|j| c[j] * r(k - j)).sum();
             worst = worst.max((next - r(k + 1)).abs());
         }
-        // Degrees of a 40-degree reference, rounding only.
-        assert!(worst < 1e-9, "{worst}");
+        // Degrees of a 40-degree reference, rounding only (measured 1.7e-13).
+        assert!(worst < 1e-12, "{worst}");
         // Two sinusoids are not of order 2.
         assert_eq!(reference_recursion(&Reference::Uncertain, ts, 2), None);
         // One sinusoid at order 2: 2 cos(h), -1; a constant: 1, then the padding.
@@ -323,13 +332,30 @@ mod tests {
     }
 
     #[test]
-    fn the_lqt_gain_of_one_sinusoid_is_the_same_at_either_order() {
+    fn the_lqt_gain_of_one_sinusoid_is_the_same_law_at_either_order() {
         // At order 4 the extra reference states of a single sinusoid carry nothing the first two
-        // do not: the feedback part is the same gain.
+        // do not: along the sinusoid (full history) the feedforward K_w w of both gains is the
+        // same command. Measured: at most 7.1e-15 apart (one unit in the last place of its largest
+        // value, 41.6).
         let (paper, ts) = (ContinuousWing::paper(), 0.005);
         let two = lqt_gain(&paper, ts, &Reference::Nominal, 2).unwrap().unwrap();
         let four = lqt_gain(&paper, ts, &Reference::Nominal, 4).unwrap().unwrap();
         assert_eq!((two.len(), four.len()), (7, 9));
+        let inverse_step = 1.0 / (reference_frequency(&Reference::Nominal) * ts);
+        let mut memory = ReferenceMemory::<f64, 4>::new();
+        let (mut worst, mut largest) = (0.0f64, 0.0f64);
+        for k in 0..4000 {
+            memory = memory.after(flexwing::reference::nominal_deg(k as f64 * ts).to_radians(), k == 0);
+            if k < 4 {
+                continue;
+            }
+            let w = memory.state(inverse_step);
+            let feedforward = |gain: &[f64]| gain[5..].iter().zip(w.iter()).map(|(g, w)| g * w).sum::<f64>();
+            worst = worst.max((feedforward(&two) - feedforward(&four)).abs());
+            largest = largest.max(feedforward(&two).abs());
+        }
+        assert!(worst <= 4.0 * f64::EPSILON * largest, "{worst} of {largest}");
+        // The feedback part is the plain LQR's either way.
         assert!(relative_error(&four[..5], &two[..5]) < 1e-9, "{two:?} {four:?}");
     }
 }

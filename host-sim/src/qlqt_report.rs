@@ -39,7 +39,7 @@ pub fn report(spec: &crate::run::RunSpec, trace: &crate::trace::Trace) -> Result
         }
         _ => None,
     };
-    let mut frozen = FrozenPolicy::new(&policy_gain, ts, &reference);
+    let mut frozen = FrozenPolicy::new(&policy_gain, ts, &reference)?;
     let frozen_trace = simulate_with(spec, &mut frozen, Record::METRICS)?;
     let lqt_spec = crate::run::RunSpec { mode: crate::scenario::ModeName::Lqt, ..spec.clone() };
     let lqt_trace = simulate(&lqt_spec, Record::METRICS)?;

@@ -381,6 +381,7 @@ fn the_wings_learner_options_are_checked() {
     );
     fails(&["run", "--mode", "sta2", "--reference-order", "4"], "apply to --mode qlqt");
     fails(&["sweep", "--mode", "qlqt", "--reference-order", "5"], "reference states");
+    fails(&["sweep", "--seeds", "1", "--reference-order", "4"], "apply to --mode qlqt");
     // A snapshot restores only into a learner of its own order.
     let dir = tempfile::tempdir().unwrap();
     let snapshot = dir.path().join("nr4.snapshot");

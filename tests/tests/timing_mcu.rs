@@ -65,7 +65,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 421 | 3 429 | 0.23 % | 3 494 | 168 000 |
 /// | rls-sta | 3 626 | 3 637 | 0.30 % | 3 698 | 168 000 |
 /// | rls-ota | 28 751 | 28 760 | 0.03 % | 29 324 | 168 000 |
-/// | qlqt | 11 778 | 12 169 | 3.21 % | 12 359 | 15 000 |
+/// | qlqt | 11 822 | 12 220 | 3.26 % | 12 359 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy

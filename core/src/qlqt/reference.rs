@@ -5,17 +5,17 @@
 //! differences, `w_j = Delta^j r_k / (omega Ts)^j` for j = 0..NR: a level and a rate for NR = 2
 //! (one sinusoid of angular frequency near `omega`, or a ramp), a level alone for NR = 1 (steps).
 //! Any reference that a linear generator of order NR produces is then a linear function of
-//! `w_{k+1} = F w_k` for some F the learner never needs to know.
+//! `w_{k+1} = F w_k` for some F the learner never needs to know. Differences rather than raw
+//! samples keep the learner's regressor well conditioned at a short sample time: two successive
+//! samples of a slow reference are nearly equal, their scaled difference is of the same order as
+//! the level.
 //!
 //! After a restart (the first sample, or the first after a fault) the memory knows one sample;
 //! a difference of order j needs j + 1 of them, so until it has them it is taken as zero (the
 //! history extrapolated by the polynomial through the known samples) rather than computed from
 //! the constant history the restart fills in: from that history the third difference of a
-//! sinusoid would be its first difference scaled by `1 / (omega Ts)^3`, a kick of thousands of
-//! the reference's scale into a policy with NR = 4. Differences rather than raw
-//! samples keep the learner's regressor well conditioned at a short sample time: two successive
-//! samples of a slow reference are nearly equal, their scaled difference is of the same order as
-//! the level.
+//! sinusoid would be, in the scaled coordinates, its scaled first difference times
+//! `1 / (omega Ts)^2`, a kick of thousands of the reference's scale into a policy with NR = 4.
 
 use crate::Scalar;
 use nalgebra::SVector;
@@ -61,6 +61,11 @@ impl<T: Scalar, const NR: usize> ReferenceMemory<T, NR> {
     /// order NR and frequency near omega produces, and huge at a step. The learner treats a value
     /// beyond its threshold as a jump of the reference, which no such generator explains, and
     /// learns nothing from the transitions it touches (up to 2 NR after a step).
+    ///
+    /// After a restart it is computed from the filled-in constant history (not masked as
+    /// [`Self::state`] is): for a moving reference it stands out on the next NR ticks, so the
+    /// learner does not learn from the transitions whose state had orders still masked. The
+    /// learner relies on that: a masked `w` does not evolve by the generator.
     pub fn jump(&self, inverse_step: T) -> T {
         // Binomial weights: Delta^NR r_k = sum_j (-1)^j C(NR, j) r_{k-j}, j = 0..=NR.
         let mut sum = T::zero();
@@ -160,8 +165,15 @@ mod tests {
         let m = m.after(8.0, false);
         // Delta^2 = 4 - 2 = 2, Delta^3 = 2 - 1 = 1.
         assert_eq!(m.state(10.0), SVector::<f64, 4>::new(8.0, 40.0, 200.0, 1000.0));
+        // Past NR samples the count stays at NR: 16 - 8 = 8, 8 - 4 = 4, 4 - 2 = 2.
+        let m = m.after(16.0, false);
+        assert_eq!(m.state(10.0), SVector::<f64, 4>::new(16.0, 80.0, 400.0, 2000.0));
         // A fault's restart forgets them again.
         assert_eq!(m.after(3.0, true).state(10.0), SVector::<f64, 4>::new(3.0, 0.0, 0.0, 0.0));
+        // A memory that was never restarted knows no difference (the learner always restarts it
+        // on its first sample).
+        let fresh = ReferenceMemory::<f64, 4>::new().after(2.0, false);
+        assert_eq!(fresh.state(10.0), SVector::<f64, 4>::new(2.0, 20.0, 0.0, 0.0));
     }
 
     #[test]

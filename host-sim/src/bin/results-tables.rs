@@ -664,7 +664,14 @@ fn qlqt(inp: &Inputs) -> Result<String> {
     ]);
     let calm = |mode: &str| summary(inp, &format!("calm_uncertain_{mode}"));
     let (calm_alone, calm_combined) = (calm("qlqt")?, calm("qlqt-ota")?);
-    ensure!(calm_alone["ts"] == 0.005 && calm_alone["ticks"] == 6001, "unexpected first-flight run");
+    for run in [&calm_alone, &calm_combined] {
+        let order_4 = gain_vector(run, "tracker_gains")?.len() == 9;
+        ensure!(
+            run["ts"] == 0.005 && run["ticks"] == 6001 && order_4,
+            "unexpected first-flight run {}",
+            short(run)
+        );
+    }
     let first_flight = |v: &Value| -> Result<String> {
         Ok(format!(
             "{}, `converged_s` {}, frozen ratio {}",
