@@ -1286,6 +1286,10 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
     let more_or_less = |x: f64| {
         if x >= 0.0 { format!("{} % more", fixed(x, 2)) } else { format!("{} % less", fixed(-x, 2)) }
     };
+    let restored = sweep_modes(&inp.json("sweep_qlqt_restored_1000.json")?)?;
+    let restored_row = mode_row(&restored, "qlqt")?;
+    let restored_bounded = num(restored_row, "fraction_bounded")?;
+    let restored_ratio = stat(restored_row, "jtrk", "median")? / lqt_median;
     Ok(format!(
         "- **Reproduced:** the trackers converge within {} to {} s and track (last-5 s RMS {} deg for\n  \
          Algorithm 2, {} deg for Algorithm 1); Algorithm 2 tracks better than Algorithm 1; every one of\n  \
@@ -1308,8 +1312,10 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
          first gains are gentle. On the nominal wing in f64 it reaches the model-based LQT gain within\n  \
          5 % from {} s and its frozen policy costs {} x the LQT's; behind the paper's tracker\n  \
          (`--mode qlqt-ota`) it takes over once converged. Not yet: f32 on the wing (it refuses to adopt\n  \
-         what it cannot resolve), the uncertain scenario (its quadratic model does not fit there, so it\n  \
-         proposes no gain: bounded, but it does not learn), and the combined mode costs {} than\n  \
+         what it cannot resolve), the uncertain scenario from a cold start (its quadratic model does not\n  \
+         fit there, so it proposes no gain: bounded, but it does not learn; a second flight started from\n  \
+         the snapshot of a calm first flight, with four reference states, is {} bounded at {} x the\n  \
+         LQT's median), and the combined mode costs {} than\n  \
          STA2 over the nominal 10 s ({} in the uncertain median). Once its gains agree it settles: it\n  \
          holds the gain and stops probing (last 5 s within 3 x the LQT's RMS error).\n",
         fixed(settle[1], 2),
@@ -1331,6 +1337,12 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
         fixed(rls_uncertain, 3),
         fixed(num(&q10, "converged_s")?, 1),
         fixed(num(&q10, "frozen_jtrk_ratio")?, 4),
+        if restored_bounded == 1.0 {
+            "100 %".to_string()
+        } else {
+            format!("{} %", fixed(100.0 * restored_bounded, 1))
+        },
+        fixed(restored_ratio, 3),
         more_or_less(combined),
         more_or_less(combined_median),
     ))
