@@ -65,7 +65,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 421 | 3 429 | 0.23 % | 3 494 | 168 000 |
 /// | rls-sta | 3 626 | 3 637 | 0.30 % | 3 698 | 168 000 |
 /// | rls-ota | 28 751 | 28 760 | 0.03 % | 29 324 | 168 000 |
-/// | qlqt | 11 822 | 12 220 | 3.26 % | 12 359 | 15 000 |
+/// | qlqt | 13 331 | 13 751 | 3.05 % | 14 027 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
@@ -78,6 +78,12 @@ use std::time::Instant;
 /// instructions before the tick was split into phases, 13 with the sanitize phase's branch on
 /// faulty ticks, 9 now, the commit having become 2 instructions cheaper.)
 ///
+/// (The `qlqt` row rose from 12 220 (budget 12 359) when the rotations' norms became correctly
+/// rounded square roots, three Newton steps and an exact integer rounding instead of five Newton
+/// steps: about 42 instructions more per rotation, 36 rotations, but two divisions (14 cycles
+/// each on the M4F) fewer, so about the same in cycles; the host's roots became its `sqrtss`, the
+/// same bits, and its tick 37 % faster. The budget is the new worst plus 2 %.)
+///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)
 const BUDGETS: [(&str, u64, u64); 8] = [
@@ -88,7 +94,7 @@ const BUDGETS: [(&str, u64, u64); 8] = [
     ("critic8x8", 3_494, M4F_1MS),
     ("rls-sta", 3_698, M4F_1MS),
     ("rls-ota", 29_324, M4F_1MS),
-    ("qlqt", 12_359, QLQT_GOAL),
+    ("qlqt", 14_027, QLQT_GOAL),
 ];
 
 /// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.

@@ -135,7 +135,7 @@ pub struct LearnerConfig<T, const N: usize, const NR: usize, const NI: usize> {
     pub horizon_start: T,
     /// Length of one policy-evaluation window, seconds.
     pub window: T,
-    /// Prior weight epsilon of the least-squares evaluation (tiny, > 0).
+    /// Prior weight epsilon of the least-squares evaluation (tiny, at least 1e-37).
     pub prior: T,
     /// The exploration signal.
     pub probing: ProbingSchedule<T>,
@@ -226,6 +226,11 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
             ));
         }
         positive(self.prior, "prior")?;
+        // The rotations' square roots are exact for normal arguments only (single precision's
+        // smallest normal is 1.2e-38), and the prior is their least argument.
+        if self.prior < c(1e-37) {
+            return Err(ConfigError::OutOfRange("prior (at least 1e-37)"));
+        }
         let p = &self.probing;
         non_negative(p.amplitude, "probing.amplitude")?;
         non_negative(p.floor, "probing.floor")?;

@@ -96,7 +96,7 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
             let Some(column) = r.get_mut(i * P..(i + 1) * P) else { continue };
             let pivot = choose([prior, column.get(i).copied().unwrap_or(prior)], keep);
             let b = el(&row, i);
-            let norm = hypot(pivot, b);
+            let norm = T::hypot_uniform(pivot, b);
             let cos = pivot / norm;
             let sin = b / norm;
             if let Some(slot) = column.get_mut(i) {
@@ -183,23 +183,6 @@ impl<T: Scalar, const P: usize> QrEvaluator<T, P> {
     }
 }
 
-/// `sqrt(a^2 + b^2)` with the same work for every input (for a positive pivot `a`): five Newton
-/// steps `r <- (r + s / r) / 2` from `r_0 = |a| + |b|`, which lies within a factor sqrt 2 above
-/// the root, so that the relative error is below 6e-25 after the fifth (1.5e-6, 1e-12 after the
-/// third and fourth): exact to the last bit in f32 and f64 alike. A library square root branches
-/// on its input on targets without a hardware one in reach of `no_std` (the M4F's `vsqrt` is not:
-/// libm's software routine made the ticks of zero rows 300 instructions cheaper, a 6 % spread).
-#[inline]
-fn hypot<T: Scalar>(a: T, b: T) -> T {
-    let s = a * a + b * b;
-    let half: T = c(0.5);
-    let mut r = a.abs() + b.abs();
-    for _ in 0..5 {
-        r = half * (r + s / r);
-    }
-    r
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,16 +221,6 @@ mod tests {
         let info = e.r_transposed * e.r_transposed.transpose();
         let want = phi.transpose() * phi + nalgebra::SMatrix::<f64, 3, 3>::identity() * 1e-12;
         assert!((info - want).abs().max() < 1e-12);
-    }
-
-    #[test]
-    fn the_fixed_work_hypot_is_exact() {
-        for (a, b) in [(3.0f64, 4.0), (1.0, 0.0), (1e-15, 2.0), (5.0, -1e-9), (0.3, 0.3)] {
-            let want = (a * a + b * b).sqrt();
-            assert!((hypot(a, b) - want).abs() <= 4.0 * f64::EPSILON * want, "{a} {b}");
-        }
-        let h = hypot(3.0f32, 4.0f32);
-        assert!((h - 5.0).abs() <= 2.0 * f32::EPSILON * 5.0, "{h}");
     }
 
     #[test]

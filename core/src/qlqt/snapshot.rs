@@ -162,8 +162,10 @@ mod tests {
     use crate::qlqt::LearnerConfig;
     use nalgebra::SVector;
 
-    /// The image and the configuration hash of a trained learner, as format version 2's first
-    /// implementation wrote them (its checksums, taken before the layout became one walk).
+    /// The image and the configuration hash of a trained learner, as format version 2 writes
+    /// them (the hash as its first implementation wrote it, taken before the layout became one
+    /// walk; the image's checksum since the rotations' norms became correctly rounded roots, which
+    /// changed what the learner has learned by tick 3000 and not the layout: 0x769f_f343 before).
     #[test]
     fn the_image_and_the_hash_are_those_of_format_version_2() {
         type Lag = crate::learner_type!(f64, 1, 1, 0);
@@ -181,6 +183,6 @@ mod tests {
         let mut image = [0u8; Lag::SNAPSHOT_LEN];
         learner.snapshot(&mut image).unwrap();
         let body_crc = crate::snapshot::crc32(&image[..image.len() - super::CRC_LEN]);
-        assert_eq!((body_crc, learner.config_hash()), (0x769f_f343, 0x55dc_ca6c));
+        assert_eq!((body_crc, learner.config_hash()), (0x53cc_ad8b, 0x55dc_ca6c));
     }
 }

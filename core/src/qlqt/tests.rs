@@ -298,6 +298,11 @@ fn builder_validation_names_the_field() {
     bad.probing.settled_floor = bad.probing.floor * 2.0;
     assert_eq!(bad.validate(), Err(ConfigError::InvalidRange("probing.settled_floor (above probing.floor)")));
     bad.probing.settled_floor = 0.0;
+    // The square roots of the rotations are exact for normal arguments, the prior the least.
+    bad.prior = 1e-38;
+    assert_eq!(bad.validate(), Err(ConfigError::OutOfRange("prior (at least 1e-37)")));
+    bad.prior = 1e-37;
+    assert_eq!(bad.validate(), Ok(()));
     bad.probing.behind_fallback = bad.probing.amplitude * 2.0;
     assert_eq!(
         bad.validate(),
