@@ -25,6 +25,12 @@
 //! one instruction below the worst tick and a spread limit below the measured spread, and made-up
 //! ticks over each goal, and require every one to fail.
 //!
+//! The firmware also prints a digest of each segment's commands (their bit patterns, FNV-1a), and
+//! the host computes the same segments' digests (the rig's library, ticked without markers): they
+//! must be equal, so that every run, the Q-learning learner's included, computes on the M4F the
+//! bits it computes on the host (measured: all 24 equal; with the learner's rotations' roots left
+//! to a plain Newton iteration on the target, `qlqt/steady` differed).
+//!
 //! Counts are instructions, not cycles: QEMU models no pipeline, flash wait states or FPU
 //! latencies. They repeat exactly from run to run. As a cross-check independent of the plugin,
 //! the firmware also reads SysTick around each tick: with `-icount shift=0` one count of the
@@ -174,6 +180,8 @@ struct Measurement {
     calibration: u64,
     segments: Vec<String>,
     runs: BTreeMap<String, Vec<Tick>>,
+    /// The digest of each segment's commands (`adaptrack_timing::digest`), by `run/segment`.
+    digests: BTreeMap<String, u32>,
 }
 
 /// Builds the plugin and the firmware, runs QEMU once, and parses both outputs. Cached: every test
@@ -270,6 +278,7 @@ fn parse(stdout: &str, counts: &[u64]) -> Measurement {
     let mut segments = Vec::new();
     let mut runs: BTreeMap<String, Vec<Tick>> = BTreeMap::new();
     let mut current: Option<(String, usize)> = None;
+    let mut digests = BTreeMap::new();
     let mut done = false;
     for line in lines {
         let words: Vec<&str> = line.split_whitespace().collect();
@@ -296,6 +305,11 @@ fn parse(stdout: &str, counts: &[u64]) -> Measurement {
                     });
                 }
             }
+            ["digest", hex] => {
+                let segment = segments.last().cloned().unwrap_or_else(|| panic!("a digest before a segment"));
+                let value = u32::from_str_radix(hex, 16).unwrap_or_else(|e| panic!("digest {hex}: {e}"));
+                digests.insert(segment, value);
+            }
             ["done"] => done = true,
             _ => {}
         }
@@ -307,7 +321,7 @@ fn parse(stdout: &str, counts: &[u64]) -> Measurement {
         "the plugin counted {} regions, the firmware printed {next}",
         counts.len()
     );
-    Measurement { calibration, segments, runs }
+    Measurement { calibration, segments, runs, digests }
 }
 
 /// Worst and cheapest tick of a run.
@@ -387,6 +401,34 @@ fn every_tick_fits_its_budget_and_the_spread_is_at_most_5_percent() {
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+#[test]
+fn every_run_computes_on_the_m4f_the_commands_it_computes_on_the_host() {
+    // Each segment's digest of its commands' bit patterns, on QEMU and on the host (the same
+    // controllers, plants and fault schedule, ticked without markers): equal, so that the M4F's
+    // single-precision arithmetic (and the Q-learning learner's fixed-work correctly rounded
+    // square roots, against the host's `sqrtss`) gives the host's bits in every run.
+    let Some(m) = measurement() else { return };
+    let mut mismatches = Vec::new();
+    for run in adaptrack_timing::Run::ALL {
+        for segment in adaptrack_timing::Segment::ALL {
+            let name = format!("{}/{}", run.label(), segment.label());
+            let host =
+                adaptrack_timing::segment_digest(run, segment).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let target = m.digests.get(&name).copied();
+            if target != Some(host) {
+                mismatches.push(format!("{name}: M4F {target:08x?}, host {host:08x}"));
+            }
+        }
+    }
+    eprintln!("timing_mcu: {} segment digests compared", m.digests.len());
+    assert_eq!(m.digests.len(), 3 * BUDGETS.len());
+    assert!(
+        mismatches.is_empty(),
+        "the target's commands differ from the host's:\n{}",
+        mismatches.join("\n")
+    );
 }
 
 #[test]

@@ -571,6 +571,34 @@ pub fn with_segment<V: SegmentVisitor>(
     Ok(())
 }
 
+/// Folds one tick's command into a segment's digest (FNV-1a over the command's bit pattern, from
+/// [`DIGEST_START`]): the firmware prints the digest of each segment, and the host's digest of
+/// the same segment ([`segment_digest`]) must be equal, so that the tests see the target compute
+/// the commands the host computes, bit for bit, in every run.
+pub fn digest(fold: u32, report: &TickReport<f32, 1>) -> u32 {
+    let bits = report.command.get(0).copied().unwrap_or(f32::NAN).to_bits();
+    (fold ^ bits).wrapping_mul(0x0100_0193)
+}
+
+/// The digest of no tick (FNV-1a's offset basis).
+pub const DIGEST_START: u32 = 0x811c_9dc5;
+
+/// The digest of one segment of a run, ticked without markers (on the host).
+pub fn segment_digest(run: Run, segment: Segment) -> Result<u32, ConfigError> {
+    struct Digesting(u32);
+    impl SegmentVisitor for Digesting {
+        fn visit<const N: usize, C: RunController<N>, P: Plant<N>>(&mut self, mut c: C, mut plant: P) {
+            let fold = &mut self.0;
+            drive(&mut c, &mut plant, &mut |c, x, r| c.tick(x, r), &mut |_k, report| {
+                *fold = digest(*fold, report);
+            });
+        }
+    }
+    let mut digesting = Digesting(DIGEST_START);
+    with_segment(run, segment, &mut digesting)?;
+    Ok(digesting.0)
+}
+
 /// How many ticks showed each status flag, and how many were steady (no flag at all).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Tally {

@@ -41,7 +41,8 @@ mod firmware {
     use adaptrack::TickReport;
     use adaptrack_timing::markers::measured;
     use adaptrack_timing::{
-        Plant, Run, RunController, SEGMENT_TICKS, Segment, SegmentVisitor, drive, with_segment,
+        DIGEST_START, Plant, Run, RunController, SEGMENT_TICKS, Segment, SegmentVisitor, digest, drive,
+        with_segment,
     };
     use cortex_m::peripheral::SYST;
     use cortex_m::peripheral::syst::SystClkSource;
@@ -78,10 +79,12 @@ mod firmware {
     /// A line of output, built in RAM and written with one semihosting call.
     type Line = adaptrack_semihosting::Line<512>;
 
-    /// The per-tick record of a segment: status bits and SysTick counts.
+    /// The per-tick record of a segment: status bits and SysTick counts, and the digest of its
+    /// commands.
     struct Records {
         status: [u16; SEGMENT_TICKS as usize],
         systick: [u32; SEGMENT_TICKS as usize],
+        digest: u32,
     }
 
     fn print_segment(line: &mut Line, run: Run, segment: Segment, records: &Records) {
@@ -96,6 +99,8 @@ mod firmware {
             }
             line.flush();
         }
+        let _ = write!(line, "digest {:08x}", records.digest);
+        line.flush();
     }
 
     /// The firmware's [`SegmentVisitor`]: measures each segment it is handed into the records.
@@ -114,6 +119,7 @@ mod firmware {
         records: &mut Records,
     ) {
         let counts = Cell::new(0u32);
+        records.digest = DIGEST_START;
         drive(
             &mut controller,
             &mut plant,
@@ -132,6 +138,7 @@ mod firmware {
                 if let Some(s) = records.systick.get_mut(k) {
                     *s = counts.get();
                 }
+                records.digest = digest(records.digest, report);
             },
         );
     }
@@ -139,7 +146,7 @@ mod firmware {
     #[entry]
     fn main() -> ! {
         static mut RECORDS: Records =
-            Records { status: [0; SEGMENT_TICKS as usize], systick: [0; SEGMENT_TICKS as usize] };
+            Records { status: [0; SEGMENT_TICKS as usize], systick: [0; SEGMENT_TICKS as usize], digest: 0 };
         static mut LINE: Line = Line::new();
         let records: &mut Records = RECORDS;
         let line: &mut Line = LINE;
