@@ -78,8 +78,8 @@ pub trait Scalar:
     }
 
     /// `sqrt(a^2 + b^2)` for a positive `a` (a Givens rotation's norm) with the same work for
-    /// every input. This default, used by fixed point and by float types on targets without a
-    /// square-root instruction for them: five Newton steps `r <- (r + s / r) / 2` from
+    /// every input. This default is fixed point's (floats override it with the correctly rounded
+    /// root, see the float impl): five Newton steps `r <- (r + s / r) / 2` from
     /// `r_0 = |a| + |b|`, which lies within a factor sqrt 2 above the root, so that the relative
     /// error is below 6e-25 after the fifth in exact arithmetic (1.5e-6, 1e-12 after the third
     /// and fourth); in floating point the result is within one unit in the last place of the
@@ -150,9 +150,9 @@ impl<T: RealField + Copy> Scalar for T {
     /// The correctly rounded root (so that every target gives the same bits): by the target's
     /// instruction where it has one (`sqrtss` / `sqrtsd` on x86 with SSE2, `fsqrt` on AArch64,
     /// through libm's `arch` routines); in single precision on a hard-float Arm (the
-    /// Cortex-M4F), by [`square_root::single_fixed_work`], whose work does not depend on the
-    /// value; elsewhere libm's software root (on targets without an FPU for the type, whose
-    /// soft-float arithmetic branches on the data anyway).
+    /// Cortex-M4F), by the crate's `square_root::single_fixed_work`, whose work does not depend
+    /// on the value; elsewhere libm's software root (on targets without an FPU for the type,
+    /// whose soft-float arithmetic branches on the data anyway).
     #[inline(always)]
     fn hypot_uniform(a: Self, b: Self) -> Self {
         let s = a * a + b * b;
@@ -251,7 +251,7 @@ mod tests {
 
     #[test]
     fn the_fixed_work_root_is_correctly_rounded_on_every_positive_normal() {
-        // All 2^31 - 2^24 positive normals take 40 s in release; every 61st here (a prime stride
+        // All 2^31 - 2^24 positive normals take 16 s in release; every 61st here (a prime stride
         // through every exponent and mantissa pattern), plus the binade edges. Measured on all of
         // them (2026-12-22): no difference from the hardware's `sqrtss`.
         let check = |bits: u32| {
