@@ -147,21 +147,21 @@ impl<T: RealField + Copy> Scalar for T {
         <T as RealField>::max_value().unwrap_or_else(|| nalgebra::convert(1e30))
     }
 
-    /// The correctly rounded root (so that every target gives the same bits): by the target's
-    /// instruction where it has one (`sqrtss` / `sqrtsd` on x86 with SSE2, `fsqrt` on AArch64,
-    /// through libm's `arch` routines); in single precision on a hard-float Arm (the
-    /// Cortex-M4F), by the crate's `square_root::single_fixed_work`, whose work does not depend
-    /// on the value; elsewhere libm's software root (on targets without an FPU for the type,
-    /// whose soft-float arithmetic branches on the data anyway).
+    /// The correctly rounded root (so that every target gives the same bits): [`Scalar::sqrt`]
+    /// (the target's instruction where it has one, `sqrtss` / `sqrtsd` on x86, `fsqrt` on
+    /// AArch64; libm's software root elsewhere, whose soft-float targets branch on the data
+    /// anyway), except in single precision on a hard-float Arm (the Cortex-M4F, where `f32::sqrt`
+    /// is not in `core` and libm's root branches): the crate's `square_root::single_fixed_work`,
+    /// whose work does not depend on the value.
     #[inline(always)]
     fn hypot_uniform(a: Self, b: Self) -> Self {
         let s = a * a + b * b;
-        let root = if core::mem::size_of::<T>() == 4 {
-            f64::from(square_root::single(Scalar::to_f64(s) as f32))
-        } else {
-            libm::sqrt(Scalar::to_f64(s))
-        };
-        <Self as Scalar>::from_f64(root)
+        #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+        if core::mem::size_of::<T>() == 4 {
+            let root = square_root::single_fixed_work(Scalar::to_f64(s) as f32);
+            return <Self as Scalar>::from_f64(f64::from(root));
+        }
+        Scalar::sqrt(s)
     }
 
     #[inline]
@@ -170,21 +170,8 @@ impl<T: RealField + Copy> Scalar for T {
     }
 }
 
-/// Correctly rounded square roots, as [`Scalar::hypot_uniform`] uses them.
+/// The fixed-work correctly rounded square root of [`Scalar::hypot_uniform`] on the M4F.
 pub(crate) mod square_root {
-    /// `sqrt(x)` in single precision, correctly rounded.
-    #[inline(always)]
-    pub fn single(x: f32) -> f32 {
-        #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
-        {
-            single_fixed_work(x)
-        }
-        #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
-        {
-            libm::sqrtf(x)
-        }
-    }
-
     /// `sqrt(x)` correctly rounded for every positive normal `x` (checked against the
     /// hardware's root on all 2 130 706 432 of them, see the tests) and for `+inf`, with the same
     /// work for every input: no branch, no table (about 45 instructions on the Cortex-M4F).
