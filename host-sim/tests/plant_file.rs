@@ -42,12 +42,11 @@ fn check_learner(run: &PlantRun, frozen: std::ops::RangeInclusive<f64>, converge
 #[test]
 fn the_learner_on_its_defaults_converges_on_every_shipped_plant() {
     for name in ["dc-motor-speed", "mass-spring-damper", "aircraft-pitch", "wing"] {
-        // Measured: frozen / LQT - 1 from -1.7e-8 (the wing: its gain settled, held from then on,
-        // a settled law a little off the discounted optimum does better on the undiscounted jtrk)
-        // to 5.3e-15 (above 0 by rounding only; 1.13e-6 before the settled state), converged by
-        // 8 to 12 s, last steady-state errors 0 to 1.9e-3 of the reference scale; held to about
-        // twice that.
-        check_learner(&shipped(name), 1.0 - 3.4e-8..=1.0 + 1e-10, 24.0, 0.004);
+        // Measured: frozen / LQT - 1 from -3.3e-14 to 5.1e-8 (the wing: its gain settled and
+        // held from then on, a little off the discounted optimum), converged by 5.8 to 9.5 s
+        // (8 to 12 s before the window grew with the annealed horizon), last steady-state errors
+        // 0 to 1.9e-3 of the reference scale; held to about twice that.
+        check_learner(&shipped(name), 1.0 - 1e-10..=1.0 + 1.1e-7, 19.0, 0.004);
     }
 }
 
@@ -131,13 +130,13 @@ fn the_learner_on_its_defaults_converges_on_plants_it_was_not_tuned_for() {
     for (seed, sine) in (0..12).map(|s| (s, false)).chain((0..8).map(|s| (s, true))) {
         let text = random_plant(seed, sine);
         let spec = PlantSpec::parse(&text, "random").unwrap_or_else(|e| panic!("{e}\n{text}"));
-        // Measured: frozen / LQT - 1 from -7.4e-7 to 4.1e-4 (random-7-sine: the gain settled
-        // after two converged windows and held, not refined further; -1.2e-2 to 1.6e-6 before the
-        // reference memory waited for its samples after the restart, when both policies' first
-        // ticks kicked the plant and the kick dominated the cost of the sines with an offset),
-        // converged by 6 to 16 s, last steady-state errors 7e-6 to 6.9e-4 of the reference scale;
-        // held to about twice that.
-        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 1.5e-6..=1.0 + 8.2e-4, 24.0, 0.0016);
+        // Measured: frozen / LQT - 1 from -1.6e-6 (random-7-sine: the gain settled after two
+        // converged windows and held, not refined further; a frozen law a little off the
+        // discounted optimum can do better on the undiscounted jtrk) to 7.0e-10, converged by
+        // 3.5 to 12.5 s, last steady-state errors 6.8e-6 to 7.7e-4 of the reference scale; held
+        // to about twice that. Before the window grew with the annealed horizon: -7.4e-7 to
+        // 4.1e-4, converged by 6 to 16 s.
+        check_learner(&PlantRun::new(spec, None).unwrap(), 1.0 - 3.2e-6..=1.0 + 1.4e-9, 25.0, 0.0016);
     }
 }
 
@@ -146,8 +145,8 @@ fn a_scale_off_by_ten_costs_conditioning_and_a_command_scale_off_by_1000_adopts_
     use host_sim::scenario::Precision;
     // docs/TUNING.md, "What each knob does", on the DC motor in f32 (its defaults: state scales about
     // [2.4, 24], command scale 24). Measured: state scales ten times too large or too small and a
-    // command scale ten times too large converge by 10 s with frozen / LQT - 1 below 3.2e-7 (held
-    // to 20 s and 1e-6); a command scale 1000 times too large adopts no gain.
+    // command scale ten times too large converge by 7.0 s with frozen / LQT - 1 below 1.0e-7 (held
+    // to 14 s and 2e-7); a command scale 1000 times too large adopts no gain.
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/plants/dc-motor-speed.toml");
     let file = std::fs::read_to_string(&path).unwrap();
     let run = |learner: &str| {
@@ -165,8 +164,8 @@ fn a_scale_off_by_ten_costs_conditioning_and_a_command_scale_off_by_1000_adopts_
     };
     for learner in ["state_scales = [24.0, 240.0]", "state_scales = [0.24, 2.4]", "command_scale = 240.0"] {
         let q = run(learner);
-        assert!(q.converged_s.is_some_and(|c| c <= 20.0), "{learner}: converged {:?}", q.converged_s);
-        assert!((q.frozen_jtrk_ratio.unwrap() - 1.0).abs() <= 1e-6, "{learner}: {:?}", q.frozen_jtrk_ratio);
+        assert!(q.converged_s.is_some_and(|c| c <= 14.0), "{learner}: converged {:?}", q.converged_s);
+        assert!((q.frozen_jtrk_ratio.unwrap() - 1.0).abs() <= 2e-7, "{learner}: {:?}", q.frozen_jtrk_ratio);
     }
     assert_eq!(run("command_scale = 24000.0").adopted, 0);
 }
@@ -175,13 +174,13 @@ fn a_scale_off_by_ten_costs_conditioning_and_a_command_scale_off_by_1000_adopts_
 fn in_f32_the_learner_converges_where_it_can_resolve_and_adopts_nothing_where_it_cannot() {
     use host_sim::scenario::Precision;
     // Measured: the DC motor and the mass-spring-damper converge in f32 (frozen / LQT - 1 =
-    // -4.1e-7 and 5.9e-5, converged by 10 and 16 s; held per plant to about twice that: bounds on
+    // 4.9e-8 and -9.3e-8, converged by 7.0 and 15.4 s; held per plant to about twice that: bounds on
     // `(|frozen / LQT - 1|, converged_s)`); the aircraft's pitch and the wing are too poorly
     // excited for f32 to resolve (the excitation floor refuses every window): the learner keeps
     // its zero gain and stays bounded.
     let plants: [(&str, Option<(f64, f64)>); 4] = [
-        ("dc-motor-speed", Some((1e-6, 20.0))),
-        ("mass-spring-damper", Some((1.2e-4, 32.0))),
+        ("dc-motor-speed", Some((1e-7, 14.0))),
+        ("mass-spring-damper", Some((2e-7, 31.0))),
         ("aircraft-pitch", None),
         ("wing", None),
     ];

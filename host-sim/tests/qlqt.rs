@@ -17,11 +17,11 @@ fn the_learner_alone_reaches_the_lqt_gain_within_ten_seconds() {
     let s = spec(ModeName::Qlqt);
     let trace = simulate(&s, Record::METRICS).unwrap();
     let q = report(&s, &trace).unwrap();
-    // Measured: converged from 5.0 s (annealed from a 0.25 s horizon), gain error 4e-7 (the gain
-    // settled at 8 s), frozen policy 1.00001 x the LQT's.
+    // Measured: converged from 3.7 s (annealed from a 0.25 s horizon, the window growing with it
+    // from 0.25 s), gain error 4e-5 (the gain settled at 6.7 s), frozen policy 1.00001 x the LQT's.
     let converged = q.converged_s.expect("never within 5 % of the LQT gain");
-    assert!(converged <= 8.0, "converged at {converged} s");
-    assert!(q.gain_error_rel.unwrap() < 7e-4, "{:?}", q.gain_error_rel);
+    assert!(converged <= 7.5, "converged at {converged} s");
+    assert!(q.gain_error_rel.unwrap() < 1e-4, "{:?}", q.gain_error_rel);
     assert!(q.frozen_jtrk_ratio.unwrap() < 1.00003, "{:?}", q.frozen_jtrk_ratio);
     assert_eq!(q.reverted, 0);
 }
@@ -112,25 +112,43 @@ fn where_its_model_does_not_fit_the_learner_proposes_no_gain() {
 }
 
 #[test]
-fn a_good_gain_that_destabilises_the_loop_is_dropped_and_learning_starts_over() {
+fn with_a_reference_of_another_order_the_learner_alone_stays_bounded() {
     // The calm wing tracking the uncertain scenario's two damped sinusoids (not a reference of
-    // order NR = 2, yet every window's misfit passes: docs/REPRODUCTION.md), 1 ms, 30 s: a gain
-    // that passed its trial on a window still dominated by an earlier transient destabilises
-    // the loop. Measured: its windows failed at 5.5 and 6.7 s, the learner was reset to its zero
-    // gain at 6.7 s and learned again, last-5 s RMS error 3.0 deg (without the reset the run
-    // grew to 1e41 deg). It does not stay within host-sim's 1e3 bound: the excursion before the
-    // reset passes it.
-    let s = RunSpec {
-        ts: Some(0.001),
-        reference: Some(host_sim::scenario::Reference::Uncertain),
-        duration: Some(30.0),
-        ..spec(ModeName::Qlqt)
-    };
-    let trace = simulate(&s, Record::METRICS).unwrap();
+    // order NR = 2, yet every window's misfit passes: docs/REPRODUCTION.md), 30 s, at 1 ms and
+    // 5 ms. Until the window grew with the annealed horizon a gain that passed its trial on a
+    // window still dominated by an earlier transient destabilised the loop: both runs passed the
+    // 1e3 bound (at 5.05 and 21.9 s) and were saved, late, by the reset. Measured now: bounded
+    // throughout, no reset, last-5 s RMS error 0.094 and 0.16 deg (held to about twice that).
+    for (ts, most) in [(0.001, 0.19), (0.005, 0.33)] {
+        let s = RunSpec {
+            ts: Some(ts),
+            reference: Some(host_sim::scenario::Reference::Uncertain),
+            duration: Some(30.0),
+            ..spec(ModeName::Qlqt)
+        };
+        let trace = simulate(&s, Record::METRICS).unwrap();
+        assert!(host_sim::metrics::bounded(&trace), "{ts}");
+        let rms = last_5s_rms(&trace);
+        assert!(rms <= most, "{ts}: last-5 s RMS {rms} deg");
+    }
+}
+
+#[test]
+fn a_good_gain_that_destabilises_the_loop_is_dropped_for_the_initial_gain() {
+    // The actuator reversed at 15 s (b times -1) under the settled gain: the window holding the
+    // change releases it (15.75 s), the next fails too and the learner is reset to its initial
+    // (zero) gain at its end (16.75 s). Measured: so, at those ticks. It does not save this loop:
+    // the reversed loop leaves host-sim's 1e3 bound 0.43 s after the change, within the window
+    // that holds it.
+    let change = PlantChange { matrix: ChangedMatrix::B, factor: -1.0, at_s: 15.0 };
+    let trace = simulate(&over_30_s(ModeName::Qlqt, Some(change)), Record::METRICS).unwrap();
+    let left = times_of(&trace, adaptrack::Status::SETTLE_LEFT);
     let resets = times_of(&trace, adaptrack::Status::GAIN_RESET);
-    assert!(!resets.is_empty() && resets[0] < 8.0, "resets at {resets:?}");
-    let rms = last_5s_rms(&trace);
-    assert!(rms <= 6.0, "last-5 s RMS {rms} deg");
+    assert!(left.len() == 1 && (15.0..16.0).contains(&left[0]), "left at {left:?}");
+    assert!(resets.len() == 1 && (left[0]..=left[0] + 1.01).contains(&resets[0]), "reset at {resets:?}");
+    let after = trace.t.iter().position(|t| *t > resets[0]).unwrap();
+    let gain = &trace.tracker_gain[after];
+    assert!(!gain.is_empty() && gain.iter().all(|k| *k == 0.0), "{gain:?}");
 }
 
 /// The calm wing tracking the uncertain scenario's reference at its 5 ms with four reference
@@ -150,7 +168,7 @@ fn first_flight() -> RunSpec {
 fn with_the_references_order_the_learner_converges_on_two_sinusoids() {
     // The reference that defeats NR = 2 above, with NR = 4 (a 10 x 10 critic). Measured at 5 ms:
     // converged from 6.0 s, gain error 4e-4, frozen policy 1.0001 x the LQT's, no revert; at
-    // 1 ms (the run above): bounded throughout, frozen 1.0041 x (the third difference's weights
+    // 1 ms: bounded throughout, frozen 1.0041 x (the third difference's weights
     // are poorly excited by a reference that decays: gain error 6.8 % at 30 s).
     let s = first_flight();
     let trace = simulate(&s, Record::METRICS).unwrap();
@@ -207,14 +225,6 @@ fn last_5s_rms(trace: &host_sim::trace::Trace) -> f64 {
     )
 }
 
-/// Every state and the command within host-sim's 1e3 bound after `from_s` seconds. The learner
-/// alone passes it only at its first gain, at 1.0 s (docs/REPRODUCTION.md, "Why the misses").
-fn bounded_after(trace: &host_sim::trace::Trace, from_s: f64) -> bool {
-    let inside = |v: f64| v.is_finite() && v.abs() <= 1e3;
-    let within = |x: &host_sim::plant::State, u: f64| x.iter().all(|v| inside(*v)) && inside(u);
-    trace.t.iter().zip(trace.x.iter().zip(&trace.out)).all(|(t, (x, o))| *t < from_s || within(x, o.command))
-}
-
 fn over_30_s(mode: ModeName, change: Option<PlantChange>) -> RunSpec {
     RunSpec { duration: Some(30.0), change, ..spec(mode) }
 }
@@ -224,15 +234,14 @@ fn a_settled_gain_stops_probing_and_tracks_as_the_lqt_over_30_s() {
     let lqt = simulate(&over_30_s(ModeName::Lqt, None), Record::METRICS).unwrap();
     for mode in [ModeName::Qlqt, ModeName::QlqtOta] {
         let trace = simulate(&over_30_s(mode, None), Record::METRICS).unwrap();
-        let from = if mode == ModeName::Qlqt { 1.1 } else { 0.0 };
-        assert!(bounded_after(&trace, from), "{mode:?}");
-        // Settled by 12 s (measured: both at 8 s), held to the end, nothing adopted after it.
+        assert!(host_sim::metrics::bounded(&trace), "{mode:?}");
+        // Settled by 12 s (measured: at 6.7 s and 8.0 s), held to the end, nothing adopted after it.
         let settled = times_of(&trace, adaptrack::Status::GAIN_SETTLED);
         assert!(settled.first().is_some_and(|t| *t <= 12.0) && settled.len() >= 18, "{mode:?}: {settled:?}");
         let last_adopted = times_of(&trace, adaptrack::Status::GAIN_ADOPTED).last().copied().unwrap();
         assert!(last_adopted <= settled[0], "{mode:?}: adopted at {last_adopted} s");
         assert!(times_of(&trace, adaptrack::Status::SETTLE_LEFT).is_empty(), "{mode:?}");
-        // Issue 13's target: the last 5 s within 3 x the LQT's RMS error. Measured 0.98 x
+        // Issue 13's target: the last 5 s within 3 x the LQT's RMS error. Measured 1.03 x
         // (learner) and 1.00 x (combined); with the floor's probing never stopping, 93 x and 94 x.
         let ratio = last_5s_rms(&trace) / last_5s_rms(&lqt);
         assert!(ratio <= 2.0, "{mode:?}: last-5 s RMS {ratio} x the LQT's");
@@ -241,12 +250,12 @@ fn a_settled_gain_stops_probing_and_tracks_as_the_lqt_over_30_s() {
 
 #[test]
 fn a_change_after_settling_releases_the_gain_and_it_settles_again() {
-    // b halved at 15 s, after the gain settled (8 s): the window that holds the change costs more
-    // than 3 x the settled cost, the gain is released at its end (16 s), learning resumes with the
-    // probing at its floor and the new gain settles again (measured 20 s).
+    // b halved at 15 s, after the gain settled (6.7 s): the window that holds the change costs
+    // more than 3 x the settled cost, the gain is released at its end (15.7 s), learning resumes
+    // with the probing at its floor and the new gain settles again (measured 19.7 s).
     let change = PlantChange { matrix: ChangedMatrix::B, factor: 0.5, at_s: 15.0 };
     let trace = simulate(&over_30_s(ModeName::Qlqt, Some(change)), Record::METRICS).unwrap();
-    assert!(bounded_after(&trace, 1.1));
+    assert!(host_sim::metrics::bounded(&trace));
     let left = times_of(&trace, adaptrack::Status::SETTLE_LEFT);
     assert!(left.len() == 1 && left[0] > 15.0 && left[0] <= 17.0, "left at {left:?}");
     let settled_again = times_of(&trace, adaptrack::Status::GAIN_SETTLED).into_iter().find(|t| *t > left[0]);
@@ -254,7 +263,27 @@ fn a_change_after_settling_releases_the_gain_and_it_settles_again() {
     let adopted_between =
         times_of(&trace, adaptrack::Status::GAIN_ADOPTED).iter().filter(|t| **t > left[0]).count();
     assert!(adopted_between >= 2, "{adopted_between}");
-    // Measured 0.0034 deg over the last 5 s (the nominal gain held: 0.10 deg).
+    // Measured 0.0022 deg over the last 5 s (the nominal gain held: 0.10 deg).
     let rms = last_5s_rms(&trace);
-    assert!(rms < 0.007, "last-5 s RMS {rms} deg");
+    assert!(rms < 0.0045, "last-5 s RMS {rms} deg");
+}
+
+#[test]
+fn the_learner_alone_stays_bounded_and_reconverges_after_a_change_before_it_settles() {
+    // Issue 13's `--change b=0.5@5` and `--change a=1.5@5` over 30 s, from the zero gain. The
+    // first gain comes at 0.25 s (the window grows with the annealed horizon), before the error
+    // has grown. Measured: bounded in both (largest command 808, at the first gain; it was 1e3 and
+    // more at 1.0 s with a 1 s first window), gain within 5 % of the changed plant's LQT gain from
+    // the change on (`reconverged_s` 0.0: the LQT gain moves by less than 5 % here), settled again
+    // by 9.7 and 8.7 s, gain error 7e-4 and 1.3e-5 at 30 s.
+    for (matrix, factor) in [(ChangedMatrix::B, 0.5), (ChangedMatrix::A, 1.5)] {
+        let s = over_30_s(ModeName::Qlqt, Some(PlantChange { matrix, factor, at_s: 5.0 }));
+        let trace = simulate(&s, Record::METRICS).unwrap();
+        assert!(host_sim::metrics::bounded(&trace), "{matrix:?}");
+        let q = report(&s, &trace).unwrap();
+        assert!(q.reconverged_s.is_some_and(|r| r <= 10.0), "{matrix:?}: {:?}", q.reconverged_s);
+        assert!(q.gain_error_rel.unwrap() < 1.5e-3, "{matrix:?}: {:?}", q.gain_error_rel);
+        let settled = times_of(&trace, adaptrack::Status::GAIN_SETTLED);
+        assert!(settled.iter().any(|t| (5.0..=20.0).contains(t)), "{matrix:?}: {settled:?}");
+    }
 }

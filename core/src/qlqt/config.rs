@@ -133,7 +133,10 @@ pub struct LearnerConfig<T, const N: usize, const NR: usize, const NI: usize> {
     /// a short horizon its first gains are gentle and each doubling starts near the last optimum.
     /// Equal to `horizon`: no annealing (the right choice when starting from a good gain).
     pub horizon_start: T,
-    /// Length of one policy-evaluation window, seconds.
+    /// Length of one policy-evaluation window, seconds. While the discount is annealed the
+    /// window is shorter: as long as the horizon in force (at least 4 P ticks), doubling with it,
+    /// so that a poor initial policy is replaced early; behind a fallback controller it is this
+    /// length from the start.
     pub window: T,
     /// Prior weight epsilon of the least-squares evaluation (tiny, at least 1e-37).
     pub prior: T,

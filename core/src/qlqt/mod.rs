@@ -16,7 +16,8 @@
 //! the state plus feedforward of the reference (the LQT gain).
 //!
 //! # How it learns (policy iteration, evaluated by least squares)
-//! - **Evaluate** the policy in force, `K_j`, over a window of ticks: every transition gives one
+//! - **Evaluate** the policy in force, `K_j`, over a window of ticks (as long as the annealed
+//!   horizon in force, growing with it to the configured window): every transition gives one
 //!   row of the Bellman equation `w . (basis(z_k) - gamma basis(z'_{k+1})) = c_k`, linear in the
 //!   P = NZ (NZ + 1) / 2 entries `w` of H. `z_k` holds the command as applied (with probing),
 //!   `z'_{k+1} = [s_{k+1}; K_j s_{k+1}]` the policy's: this is Q-learning, so the probing excites
@@ -214,6 +215,8 @@ struct Derived<T, const NS: usize> {
     /// Divisor of the stage cost (`S r_scale^2`).
     cost_scale: T,
     window_ticks: u32,
+    /// The window at the start of the annealing ([`QLearner::window_for`] of `start_forgetting`).
+    start_window_ticks: u32,
     /// The supervisor's forgetting factor of the good cost per window, `1 - window / horizon`.
     cost_memory: T,
 }
@@ -246,6 +249,9 @@ pub struct QLearner<
     pub(crate) memory_valid: bool,
     pub(crate) transition_valid: bool,
     pub(crate) window_tick: u32,
+    /// Length in ticks of the evaluation window in progress: it grows with the annealed horizon
+    /// ([`Self::window_for`]), doubling with each adopted gain up to the configured window.
+    pub(crate) window_length: u32,
     /// `1 - gamma` of the discount in force: from `Ts / horizon_start`, halved after each adopted
     /// gain down to `Ts / horizon` ([`LearnerConfig::horizon_start`]).
     pub(crate) forgetting: T,
@@ -313,6 +319,7 @@ impl<
             memory_valid: false,
             transition_valid: false,
             window_tick: 0,
+            window_length: derived.start_window_ticks,
             forgetting: config.sample_time / config.horizon_start,
             behind_fallback: false,
             jump_ticks: 0,
@@ -342,6 +349,10 @@ impl<
         let initial = learner.supervisor.in_force;
         learner.supervisor = Supervisor::new(initial, false);
         learner.behind_fallback = true;
+        // Behind a fallback nothing grows while the learner evaluates: full windows from the
+        // start (they excite better than short ones at the low probing used there).
+        learner.derived.start_window_ticks = learner.derived.window_ticks;
+        learner.window_length = learner.derived.window_ticks;
         // The fallback's own motion excites the plant: probe at `behind_fallback` (half the
         // floor by default), and harder only when a window turns out not excited enough.
         learner.amplitude = learner.config.probing.behind_fallback;
@@ -358,16 +369,32 @@ impl<
                 config.integral_scale
             }
         });
+        let window_ticks = config.window_ticks();
+        let start_forgetting = config.sample_time / config.horizon_start;
         Derived {
+            start_window_ticks: Self::window_for(window_ticks, start_forgetting),
             discount: config.discount(),
             forgetting: config.sample_time / config.horizon,
-            start_forgetting: config.sample_time / config.horizon_start,
+            start_forgetting,
             inverse_step: T::one() / (config.reference_frequency * config.sample_time),
             scale,
             cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
-            window_ticks: config.window_ticks(),
+            window_ticks,
             cost_memory: (T::one() - config.window / config.horizon).max(T::zero()),
         }
+    }
+
+    /// The evaluation window for the discount's forgetting `1 - gamma = Ts / tau` in force: the
+    /// horizon's length in ticks, `1 / (1 - gamma)`, within at least 4 P ticks (twice the rows
+    /// an adoption needs) and at most the configured window (`full` ticks). While the discount is
+    /// annealed the first policies are judged over as short a horizon as they are evaluated
+    /// with, so the first gain comes before a poor initial policy has let the error grow.
+    fn window_for(full: u32, forgetting: T) -> u32 {
+        let horizon = 1.0 / forgetting.to_f64();
+        let ticks =
+            if horizon.is_finite() && horizon >= 1.0 { libm::round(horizon.min(4.0e9)) as u32 } else { 1 };
+        let least = u32::try_from(P.saturating_mul(4)).unwrap_or(u32::MAX);
+        ticks.max(least).min(full)
     }
 
     /// A physical gain in the learner's scaled units: `K_s = K D / u_scale`.
@@ -555,7 +582,7 @@ impl<
         // instructions more, measured on the Cortex-M4F).
         let (healthy, excited) = core::hint::black_box((healthy, excited));
 
-        let end = self.window_tick.saturating_add(1) >= self.derived.window_ticks;
+        let end = self.window_tick.saturating_add(1) >= self.window_length;
         let learn = inputs_ok & self.transition_valid & !obs.jump;
         let mut status = Status::NONE;
         status.set_if(Status::LEARNING_SKIPPED, !learn);
@@ -575,6 +602,12 @@ impl<
             self.forgetting = pick(verdict.adopted, longer, self.forgetting);
             // A reset starts the learning over, the annealing too.
             self.forgetting = pick(verdict.reset, self.derived.start_forgetting, self.forgetting);
+            // The window grows with the horizon (and starts over with it).
+            let full = self.derived.window_ticks;
+            let doubled = self.window_length.saturating_mul(2).min(full);
+            self.window_length = pick_branch_free(verdict.adopted, doubled, self.window_length);
+            let first = self.derived.start_window_ticks;
+            self.window_length = pick_branch_free(verdict.reset, first, self.window_length);
             let p = &cfg.probing;
             // Converged: decay to the floor; settled: on, down to the settled floor (a decay never
             // raises an amplitude already below them, as behind a fallback controller).
@@ -591,7 +624,7 @@ impl<
             self.amplitude = pick(verdict.left, self.amplitude.max(p.floor), self.amplitude);
             self.amplitude = pick(verdict.reverted, p.amplitude, self.amplitude);
         }
-        let cut_short = self.supervisor.check_trial(&cfg.supervisor, self.derived.window_ticks);
+        let cut_short = self.supervisor.check_trial(&cfg.supervisor, self.window_length);
         status.set_if(Status::GAIN_REVERTED, cut_short);
         self.amplitude = pick(cut_short, cfg.probing.amplitude, self.amplitude);
         // A revert cut short starts a new window too: its rows were of the dropped gain.

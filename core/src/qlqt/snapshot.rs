@@ -152,6 +152,8 @@ impl<
         self.probe.rng = learned.rng;
         self.amplitude = learned.amplitude;
         self.forgetting = learned.forgetting;
+        let annealed_window = Self::window_for(self.derived.window_ticks, learned.forgetting);
+        self.window_length = if self.behind_fallback { self.derived.window_ticks } else { annealed_window };
         self.restart();
         Ok(())
     }
@@ -164,8 +166,9 @@ mod tests {
 
     /// The image and the configuration hash of a trained learner, as format version 2 writes
     /// them (the hash as its first implementation wrote it, taken before the layout became one
-    /// walk; the image's checksum since the rotations' norms became correctly rounded roots, which
-    /// changed what the learner has learned by tick 3000 and not the layout: 0x769f_f343 before).
+    /// walk; the image's checksum since the evaluation window grew with the annealed horizon,
+    /// which changed what the learner has learned by tick 3000 and not the layout: 0x53cc_ad8b
+    /// before, and 0x769f_f343 before the rotations' norms became correctly rounded roots).
     #[test]
     fn the_image_and_the_hash_are_those_of_format_version_2() {
         type Lag = crate::learner_type!(f64, 1, 1, 0);
@@ -183,6 +186,6 @@ mod tests {
         let mut image = [0u8; Lag::SNAPSHOT_LEN];
         learner.snapshot(&mut image).unwrap();
         let body_crc = crate::snapshot::crc32(&image[..image.len() - super::CRC_LEN]);
-        assert_eq!((body_crc, learner.config_hash()), (0x53cc_ad8b, 0x55dc_ca6c));
+        assert_eq!((body_crc, learner.config_hash()), (0x0e51_42e7, 0x55dc_ca6c));
     }
 }

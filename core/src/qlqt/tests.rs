@@ -119,8 +119,10 @@ fn converges_on_a_marginally_stable_integrator_at_another_sample_time() {
     // x' = 0.5 u (an integrator) at 2 ms: the same settings in seconds.
     let (got, want, _) = converge_on_lag(-1e-9, 0.5, 0.002, 40.0);
     let err = relative_error(got, want);
-    // Measured 3e-14.
-    assert!(err < 1e-9, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
+    // Measured 1.0e-9: its gain settles (two successive gains within the convergence
+    // tolerance) one policy-iteration step earlier since the window grows with the annealed
+    // horizon (3e-14 before).
+    assert!(err < 2e-9, "learned {got:?}, DARE {want:?}, relative error {err:.2e}");
 }
 
 #[test]
@@ -145,7 +147,7 @@ fn the_supervisor_reverts_a_gain_that_does_worse() {
     assert!(learner.engaged());
     // Put a poor gain on trial (it ignores the reference and pushes the state away), as a
     // window's candidate would be.
-    let window = learner.derived.window_ticks as usize;
+    let window = learner.window_length as usize;
     let pending = window - learner.window_tick as usize;
     run(&mut learner, pending); // the current window's end
     let good_now = *learner.supervisor.gain();
@@ -325,26 +327,42 @@ fn builder_validation_names_the_field() {
 #[test]
 fn the_discount_anneals_by_halving_one_minus_gamma_after_each_adopted_gain() {
     // Ts = 10 ms, horizon 5 s from 0.5 s: 1 - gamma = 0.02, 0.01, 0.005, 0.0025, then 0.002.
+    // The window (2 s, 200 ticks) grows with the horizon: 50 ticks (the start horizon's 0.5 s,
+    // above 4 P = 24), then 100, then 200 from the horizon of 2 s on.
     let ts = 0.01;
     let config = lag_config(ts);
     let mut learner = Lag::try_new(config).unwrap();
     let (a, b) = ((-ts).exp(), 1.0 - (-ts).exp());
     let mut x = 0.0;
-    let mut seen = vec![learner.forgetting];
+    let mut seen = vec![(learner.forgetting, learner.window_length)];
+    let mut ends = vec![];
     let mut adopted = 0;
     for k in 0..(40.0 / ts) as usize {
         let report = learner.tick(&SVector::<f64, 1>::new(x), level(k, ts, 0.7));
         x = a * x + b * report.command;
         if report.status.contains(Status::GAIN_ADOPTED) {
             adopted += 1;
-            seen.push(learner.forgetting);
+            seen.push((learner.forgetting, learner.window_length));
+            ends.push(k);
         }
     }
     assert!(adopted >= 5, "adopted {adopted}");
-    let want = [0.02, 0.01, 0.005, 0.0025, 0.002, 0.002];
+    let want = [(0.02, 50), (0.01, 100), (0.005, 200), (0.0025, 200), (0.002, 200), (0.002, 200)];
     for (got, want) in seen.iter().zip(want) {
-        assert!((got - want).abs() < 1e-15, "{seen:?}");
+        assert!((got.0 - want.0).abs() < 1e-15 && got.1 == want.1, "{seen:?}");
     }
+    // The first windows end after 50 and 100 more ticks (the tick of a window's end is its last).
+    assert_eq!(ends.get(..2), Some(&[49, 149][..]), "{ends:?}");
+    // A snapshot taken mid-annealing restores the window of its horizon.
+    let mut fresh = Lag::try_new(config).unwrap();
+    let mut young = Lag::try_new(config).unwrap();
+    young.forgetting = 0.01;
+    let mut image = [0u8; Lag::SNAPSHOT_LEN];
+    young.snapshot(&mut image).unwrap();
+    fresh.restore(&image).unwrap();
+    assert_eq!((fresh.forgetting, fresh.window_length), (0.01, 100));
+    // Behind a fallback controller the windows are full from the start.
+    assert_eq!(Lag::try_new_behind_fallback(config).unwrap().window_length, 200);
     // With an initial gain the builder does not anneal (the horizon starts at its target).
     let warm = LearnerConfig::<f64, 1, 1, 0>::builder(ts, 0)
         .horizon(5.0)
@@ -356,7 +374,8 @@ fn the_discount_anneals_by_halving_one_minus_gamma_after_each_adopted_gain() {
         .build()
         .unwrap();
     assert_eq!(warm.horizon_start, 5.0);
-    assert_eq!(Lag::try_new(warm).unwrap().forgetting, ts / 5.0);
+    let warm = Lag::try_new(warm).unwrap();
+    assert_eq!((warm.forgetting, warm.window_length), (ts / 5.0, 200));
 }
 
 #[test]

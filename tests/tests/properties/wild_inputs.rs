@@ -183,10 +183,14 @@ fn learner_minimum(verdicts: [f64; 5]) -> [(Path, f64); 7] {
 /// reverted and excitation-low, about half of the measured f64 shares: 23.1, 0.061, 0.021, 0.008,
 /// 0.010 %.
 const F64_VERDICTS: [f64; 5] = [0.11, 0.0003, 0.0001, 0.00004, 0.00005];
-/// The same for f32, whose excitation floor (1e-6: below it f32 measures rounding noise) lets it
-/// adopt a gain in few windows (docs/REPRODUCTION.md): measured 0.635 %, then 2, 42, 1 and 211
-/// ticks of 256 000 (at least one tick each required).
-const F32_VERDICTS: [f64; 5] = [0.003, 0.000004, 0.00008, 0.000003, 0.0004];
+/// The same for f32, whose excitation floor (1e-6: below it f32 measures rounding noise) refuses
+/// the wing's windows (docs/REPRODUCTION.md): measured 0 saturated, 0 adopted, 270 refused,
+/// 0 reverted and 754 excitation-low ticks of 256 000. Until the window grew with the annealed
+/// horizon the zero gain let the wing roll for a full second, and a few windows' rounding noise
+/// passed the floor (0.635 % saturated, 2 adopted, 1 reverted); now no case adopts, as in
+/// host-sim's f32 runs on the wing, so the adoption, revert and saturation paths (the same
+/// generic code) are required in f64 only.
+const F32_VERDICTS: [f64; 5] = [0.0, 0.0, 0.0005, 0.0, 0.0014];
 
 /// Closed loop on the paper's wing for `ticks`, corrupting the sensor with `corrupt(k, x, r)`;
 /// returns the RMS roll error (degrees, true plant error) over the last second.
