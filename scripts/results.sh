@@ -9,7 +9,7 @@
 # poles on the wing, the four faults, the four plant files, the Q-learning runs, the accuracy of
 # each scalar type, the example jtrk_transient: a few seconds), rewrites copies of the three files
 # and fails with a diff when the committed ones differ. The blocks that need the 1000-seed sweeps
-# (`sweep`, `compare-median`, `qlqt-sweep`, `rls-targets`, `readme-summary`) are left out of the
+# (`sweep`, `compare-median`, `qlqt-sweep`, `qlqt-probe-seeds`, `rls-targets`, `readme-summary`) are left out of the
 # check (the sweeps take 10-15 s in release, 45 s of CPU in debug); add `--sweep` to check them
 # too. `--debug` uses the debug build (what `cargo test` builds, so CI reuses it) instead of
 # building host-sim in release; the results are the same to the bit.
@@ -58,6 +58,13 @@ qlqt_restored_sweep() { # dir
     "$hs" sweep --seeds 1000 --mode "$mode" --reference-order 4 --restore "$1/calm_uncertain_$mode.snapshot" \
       --json "$1/sweep_${mode}_restored_1000.json" >/dev/null
   done
+}
+# The learner on the nominal wing over 1000 probing seeds (`--seed` seeds its probing; the
+# nominal plant and reference do not depend on it).
+qlqt_probe_sweeps() { # dir
+  "$hs" sweep --scenario nominal --seeds 1000 --duration 30 --mode qlqt --mode qlqt-ota \
+    --json "$1/sweep_qlqt_nominal_30s_1000.json" >/dev/null
+  "$hs" sweep --scenario nominal --seeds 1000 --mode qlqt-ota --json "$1/sweep_qlqt_nominal_10s_1000.json" >/dev/null
 }
 rls_sweep_100=(sweep --preset rls --seeds 100)
 # As results-tables writes them (QLQT_INITIAL_GAINS), without the brackets.
@@ -141,12 +148,13 @@ if [ "$check" = 1 ]; then
   tmp="$(mktemp -d)"
   trap 'rm -rf "$tmp"' EXIT
   table_runs "$tmp"
-  skip=(--skip sweep --skip compare-median --skip qlqt-sweep --skip rls-targets --skip readme-summary)
+  skip=(--skip sweep --skip compare-median --skip qlqt-sweep --skip qlqt-probe-seeds --skip rls-targets --skip readme-summary)
   note=" (not checked: the sweep's blocks; --sweep checks them)"
   if [ "$sweep" = 1 ]; then
     "$hs" "${sweep_1000[@]}" --json "$tmp/sweep_robust_1000.json" >/dev/null
     "$hs" "${qlqt_sweep_1000[@]}" --json "$tmp/sweep_qlqt_1000.json" >/dev/null
     qlqt_restored_sweep "$tmp"
+    qlqt_probe_sweeps "$tmp"
     "$hs" "${rls_sweep_100[@]}" --json "$tmp/sweep_rls_100.json" >/dev/null
     skip=()
     note=""
@@ -215,5 +223,6 @@ mkdir -p "$r/tables"
 table_runs "$r/tables"
 cp "$r/sweep_robust_1000.json" "$r/sweep_qlqt_1000.json" "$r/sweep_rls_100.json" "$r/tables/"
 qlqt_restored_sweep "$r/tables"
+qlqt_probe_sweeps "$r/tables"
 "$tables" "$r/tables" "${docs[@]}"
 echo "results in $r, figures in $f, tables in ${docs[*]}"

@@ -119,6 +119,8 @@ pub struct Sweep {
     pub precision: String,
     /// Seeds 0 .. seeds-1 were run.
     pub seeds: usize,
+    /// Simulated time of each run, seconds.
+    pub duration_s: f64,
     /// Wall-clock time of the sweep, seconds.
     pub elapsed_s: f64,
     /// One row per mode.
@@ -167,6 +169,7 @@ pub fn sweep(base: &RunSpec, modes: &[ModeName], seeds: usize) -> Result<Sweep> 
         preset: base.preset.label().into(),
         precision: base.precision.label().into(),
         seeds,
+        duration_s: summaries.first().map_or(0.0, |s| s.ticks.saturating_sub(1) as f64 * s.ts),
         elapsed_s: start.elapsed().as_secs_f64(),
         modes: rows,
     })

@@ -44,13 +44,20 @@ pub fn reference_frequency(reference: &Reference) -> f64 {
     if fastest > 0.0 { fastest } else { 2.0 * std::f64::consts::PI / 10.0 }
 }
 
+/// The learner's probing seed for a run's `--seed`: seed 0 is the builder's default (`0x5EED`),
+/// and different run seeds give different probing signals.
+pub fn probe_seed(seed: u64) -> u32 {
+    (seed as u32).wrapping_mul(2_654_435_761).wrapping_add(0x5EED)
+}
+
 /// The learner's configuration on the wing at `ts` with `NR` reference states
 /// ([`flexwing::learner::config_of_order`], 1 s evaluation windows), with an optional initial
-/// gain `[K_x; K_w]` (physical units).
+/// gain `[K_x; K_w]` (physical units), its probing seeded by the run's `seed` ([`probe_seed`]).
 pub fn wing_config<T: Scalar, const NR: usize>(
     ts: f64,
     reference: &Reference,
     initial_gain: Option<&[f64]>,
+    seed: u64,
 ) -> Result<LearnerConfig<T, 5, NR, 0>> {
     if let Some(k) = initial_gain {
         if k.len() != 5 + NR {
@@ -60,8 +67,11 @@ pub fn wing_config<T: Scalar, const NR: usize>(
             bail!("--initial-gain takes finite numbers");
         }
     }
-    flexwing::learner::config_of_order::<T, NR>(ts, reference_frequency(reference), 1.0, initial_gain)
-        .map_err(|e| anyhow::anyhow!("invalid learner configuration: {e}"))
+    let mut config =
+        flexwing::learner::config_of_order::<T, NR>(ts, reference_frequency(reference), 1.0, initial_gain)
+            .map_err(|e| anyhow::anyhow!("invalid learner configuration: {e}"))?;
+    config.probing.seed = probe_seed(seed);
+    Ok(config)
 }
 
 /// The gain `[K_x; K_w]` as a vector of f64.
@@ -153,13 +163,14 @@ pub fn wing_policy<T>(
     reference: &Reference,
     initial_gain: Option<&[f64]>,
     with_tracker: bool,
+    seed: u64,
 ) -> Result<Box<dyn Policy>>
 where
     T: Scalar + nalgebra::RealField + SnapshotScalar,
 {
     macro_rules! policy {
         ($nr:literal) => {{
-            let config = wing_config::<T, $nr>(ts, reference, initial_gain)?;
+            let config = wing_config::<T, $nr>(ts, reference, initial_gain, seed)?;
             Box::new(QlqtPolicy::<T, $nr, { 5 + $nr }, { 6 + $nr }, { (6 + $nr) * (7 + $nr) / 2 }>::new(
                 config,
                 with_tracker,

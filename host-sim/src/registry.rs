@@ -110,8 +110,14 @@ fn build_qlqt<T: RealField + Copy + adaptrack::SnapshotScalar>(
 ) -> Result<Box<dyn Policy>> {
     let nr = crate::qlqt::learner_reference_order(spec);
     let with_tracker = spec.mode == ModeName::QlqtOta;
-    let mut policy =
-        crate::qlqt::wing_policy::<T>(nr, ts, reference, spec.initial_gain.as_deref(), with_tracker)?;
+    let mut policy = crate::qlqt::wing_policy::<T>(
+        nr,
+        ts,
+        reference,
+        spec.initial_gain.as_deref(),
+        with_tracker,
+        spec.seed,
+    )?;
     if let Some(image) = &spec.restore {
         policy.restore(image)?;
     }

@@ -30,7 +30,8 @@ pub struct ProbeSignal<T> {
 impl<T: Scalar> ProbeSignal<T> {
     /// The generator for lowest frequency `omega` (rad/s) at sample time `ts`, seeded.
     pub fn new(seed: u32, omega: f64, ts: f64) -> Self {
-        let mut rng = seed | 1;
+        // xorshift's one forbidden state is 0: seed 0 is seed 1's stream, every other seed its own.
+        let mut rng = if seed == 0 { 1 } else { seed };
         let mut phase = SMatrix::<T, 2, SINUSOIDS>::zeros();
         let mut step = SMatrix::<T, 2, SINUSOIDS>::zeros();
         for i in 0..SINUSOIDS {
@@ -90,7 +91,8 @@ mod tests {
     fn bounded_seeded_and_periodic_parts_follow_their_rotation() {
         let mut a = ProbeSignal::<f64>::new(7, 2.0, 0.01);
         let mut b = ProbeSignal::<f64>::new(7, 2.0, 0.01);
-        let mut other = ProbeSignal::<f64>::new(8, 2.0, 0.01);
+        // Seeds 6 and 7 differ (they were one stream while the seed's low bit was forced to 1).
+        let mut other = ProbeSignal::<f64>::new(6, 2.0, 0.01);
         let mut differs = false;
         for _ in 0..10_000 {
             let v = a.sample();
@@ -99,6 +101,7 @@ mod tests {
             differs |= v != other.sample();
         }
         assert!(differs);
+        assert_eq!(ProbeSignal::<f64>::new(0, 2.0, 0.01), ProbeSignal::<f64>::new(1, 2.0, 0.01));
         // The first sinusoid after 10 000 rotations of 0.02 rad keeps unit amplitude.
         let r = (a.phase[(0, 0)].powi(2) + a.phase[(1, 0)].powi(2)).sqrt();
         assert!((r - 1.0).abs() < 1e-9, "{r}");

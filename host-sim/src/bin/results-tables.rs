@@ -729,6 +729,69 @@ fn qlqt(inp: &Inputs) -> Result<String> {
     Ok(s)
 }
 
+/// docs/REPRODUCTION.md, "A learner that converges": the nominal wing over 1000 probing seeds
+/// (`host-sim sweep --scenario nominal --seeds 1000 [--duration 30] --mode qlqt --mode qlqt-ota`;
+/// the plant, the reference and STA2 do not depend on the seed, so STA2's cost is seed 0's run).
+fn qlqt_probe_seeds(inp: &Inputs) -> Result<String> {
+    let load = |name: &str, duration: f64| -> Result<Vec<Value>> {
+        let sw = inp.json(name)?;
+        let long_enough = num(&sw, "duration_s").is_ok_and(|d| (d - duration).abs() < 1e-6);
+        ensure!(
+            sw["scenario"] == "nominal" && sw["seeds"] == 1000 && long_enough,
+            "unexpected probing-seed sweep {}",
+            short(&sw)
+        );
+        sweep_modes(&sw)
+    };
+    let (long, short_runs) =
+        (load("sweep_qlqt_nominal_30s_1000.json", 30.0)?, load("sweep_qlqt_nominal_10s_1000.json", 10.0)?);
+    let (sta10, sta30) = (num(&summary(inp, "sta2_10")?, "jtrk")?, num(&summary(inp, "sta2_30")?, "jtrk")?);
+    let percent = |b: f64| if b == 1.0 { "100 %".to_string() } else { format!("{} %", fixed(100.0 * b, 1)) };
+    let alone = mode_row(&long, "qlqt")?;
+    let combined = mode_row(&long, "qlqt-ota")?;
+    let combined10 = mode_row(&short_runs, "qlqt-ota")?;
+    let mut s = String::from(
+        "| over 1000 probing seeds (nominal wing, `--seed 0..999`) | measured | met |\n| --- | --- | --- |\n",
+    );
+    let (ba, bc) = (num(alone, "fraction_bounded")?, num(combined, "fraction_bounded")?);
+    s += &table_row(&[
+        "30 s: bounded, learner alone and combined".into(),
+        format!(
+            "learner alone {} (jtrk median {}, p90 {}, worst {}; last-5 s RMS median {} deg, worst {} deg); combined {} (jtrk median {}, worst {})",
+            percent(ba),
+            sig(stat(alone, "jtrk", "median")?, 3),
+            sig(stat(alone, "jtrk", "p90")?, 3),
+            sig(stat(alone, "jtrk", "worst")?, 3),
+            sig(stat(alone, "rms_error_last5s_deg", "median")?, 3),
+            sig(stat(alone, "rms_error_last5s_deg", "worst")?, 3),
+            percent(bc),
+            sig(stat(combined, "jtrk", "median")?, 4),
+            sig(stat(combined, "jtrk", "worst")?, 4)
+        ),
+        met(ba == 1.0 && bc == 1.0),
+    ]);
+    let (m10, p10, w10) = (
+        stat(combined10, "jtrk", "median")?,
+        stat(combined10, "jtrk", "p90")?,
+        stat(combined10, "jtrk", "worst")?,
+    );
+    s += &table_row(&[
+        "combined, 10 s: jtrk no worse than STA2's".into(),
+        format!(
+            "median {} ({}), p90 {}, worst {}, against STA2's {}; over 30 s median {} ({})",
+            sig(m10, 4),
+            percent_change(m10, sta10),
+            percent_change(p10, sta10),
+            percent_change(w10, sta10),
+            sig(sta10, 4),
+            sig(stat(combined, "jtrk", "median")?, 4),
+            percent_change(stat(combined, "jtrk", "median")?, sta30)
+        ),
+        met(w10 <= sta10),
+    ]);
+    Ok(s)
+}
+
 /// docs/REPRODUCTION.md, "A learner that converges": the uncertain scenario over 1000 seeds,
 /// `host-sim sweep --seeds 1000 --mode qlqt --mode qlqt-ota` beside the robust sweep's STA2, LQT
 /// and PID.
@@ -1406,7 +1469,7 @@ fn rls_f32(inp: &Inputs) -> Result<String> {
 
 type Generator = fn(&Inputs) -> Result<String>;
 
-const BLOCKS: [(&str, Generator); 22] = [
+const BLOCKS: [(&str, Generator); 23] = [
     ("readme-reproduce", readme_reproduce),
     ("readme-summary", readme_summary),
     ("paper-preset", paper_preset),
@@ -1426,6 +1489,7 @@ const BLOCKS: [(&str, Generator); 22] = [
     ("qlqt", qlqt),
     ("qlqt-lqt-gain", qlqt_lqt_gain),
     ("qlqt-sweep", qlqt_sweep),
+    ("qlqt-probe-seeds", qlqt_probe_seeds),
     ("rls-targets", rls_targets),
     ("precision", precision),
     ("rls-f32", rls_f32),

@@ -230,8 +230,7 @@ pub fn summarize(run: &PlantRun, mode: ModeName, seed: u64, trace: &PlantTrace) 
 
 /// The learner (seeded) and the structure of its augmented state.
 pub fn learner_of(run: &PlantRun, seed: u64) -> Result<(Box<dyn PlantController>, Augmented)> {
-    let seed = (seed as u32).wrapping_mul(2_654_435_761).wrapping_add(0x5EED);
-    learner(&run.spec, &run.setup, seed, run.precision)
+    learner(&run.spec, &run.setup, crate::qlqt::probe_seed(seed), run.precision)
 }
 
 /// The model-based discounted LQT over the learner's augmented state (same weights, discount
