@@ -10,7 +10,8 @@
 # each scalar type, the example jtrk_transient: a few seconds), rewrites copies of the three files
 # and fails with a diff when the committed ones differ. The blocks that need the 1000-seed sweeps
 # (`sweep`, `compare-median`, `qlqt-sweep`, `qlqt-probe-seeds`, `rls-targets`, `readme-summary`) are left out of the
-# check (the sweeps take 10-15 s in release, 45 s of CPU in debug); add `--sweep` to check them
+# check (each sweep takes 5-25 s on two cores in release or debug, 2026-12-22: the nominal
+# probing-seed sweep 22 s, the uncertain learner sweep 13 s in debug); add `--sweep` to check them
 # too. `--debug` uses the debug build (what `cargo test` builds, so CI reuses it) instead of
 # building host-sim in release; the results are the same to the bit.
 # Usage: bash scripts/results.sh [--check [--sweep] [--debug]]
@@ -62,9 +63,8 @@ qlqt_restored_sweep() { # dir
 # The learner on the nominal wing over 1000 probing seeds (`--seed` seeds its probing; the
 # nominal plant and reference do not depend on it).
 qlqt_probe_sweeps() { # dir
-  "$hs" sweep --scenario nominal --seeds 1000 --duration 30 --mode qlqt --mode qlqt-ota \
-    --json "$1/sweep_qlqt_nominal_30s_1000.json" >/dev/null
-  "$hs" sweep --scenario nominal --seeds 1000 --mode qlqt-ota --json "$1/sweep_qlqt_nominal_10s_1000.json" >/dev/null
+  "$hs" sweep --scenario nominal --seeds 1000 --mode qlqt --mode qlqt-ota \
+    --json "$1/sweep_qlqt_nominal_1000.json" >/dev/null
 }
 rls_sweep_100=(sweep --preset rls --seeds 100)
 # As results-tables writes them (QLQT_INITIAL_GAINS), without the brackets.

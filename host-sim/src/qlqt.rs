@@ -51,7 +51,8 @@ pub fn probe_seed(seed: u64) -> u32 {
 }
 
 /// The learner's configuration on the wing at `ts` with `NR` reference states
-/// ([`flexwing::learner::config_of_order`], 1 s evaluation windows), with an optional initial
+/// ([`flexwing::learner::config_of_order`], 1 s evaluation windows, shorter while the discount
+/// is annealed), with an optional initial
 /// gain `[K_x; K_w]` (physical units), its probing seeded by the run's `seed` ([`probe_seed`]).
 pub fn wing_config<T: Scalar, const NR: usize>(
     ts: f64,

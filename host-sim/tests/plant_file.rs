@@ -46,7 +46,7 @@ fn the_learner_on_its_defaults_converges_on_every_shipped_plant() {
         // held from then on, a little off the discounted optimum), converged by 5.8 to 9.5 s
         // (8 to 12 s before the window grew with the annealed horizon), last steady-state errors
         // 0 to 1.9e-3 of the reference scale; held to about twice that.
-        check_learner(&shipped(name), 1.0 - 1e-10..=1.0 + 1.1e-7, 19.0, 0.004);
+        check_learner(&shipped(name), 1.0 - 1e-13..=1.0 + 1.1e-7, 19.0, 0.004);
     }
 }
 

@@ -68,9 +68,10 @@ fn the_combined_mode_hands_over_once_converged_and_stays_bounded() {
 
 #[test]
 fn in_f32_the_learner_does_not_adopt_what_it_cannot_resolve() {
-    // f32 cannot resolve the command's weights at this excitation (f64 measures 1e-13 in the
-    // first window, f32 reads rounding noise, 1.7e-8, below its threshold of 1e-6): the learner
-    // keeps its initial gain rather than adopt garbage.
+    // f32 cannot resolve the command's weights at this excitation (f64 measures about 2e-18 in
+    // the first 0.25 s window and 1e-13 to 1e-11 in full 1 s windows; f32 reads rounding noise,
+    // 1e-12 to 2e-11 in its windows here, below its threshold of 1e-6, and at 2, 5 and 10 ms
+    // too): the learner keeps its initial gain rather than adopt garbage.
     let s = RunSpec { precision: Precision::F32, ..spec(ModeName::Qlqt) };
     let trace = simulate(&s, Record::METRICS).unwrap();
     assert!(host_sim::metrics::bounded(&trace));
@@ -128,6 +129,7 @@ fn with_a_reference_of_another_order_the_learner_alone_stays_bounded() {
         };
         let trace = simulate(&s, Record::METRICS).unwrap();
         assert!(host_sim::metrics::bounded(&trace), "{ts}");
+        assert!(times_of(&trace, adaptrack::Status::GAIN_RESET).is_empty(), "{ts}");
         let rms = last_5s_rms(&trace);
         assert!(rms <= most, "{ts}: last-5 s RMS {rms} deg");
     }
@@ -139,13 +141,13 @@ fn a_good_gain_that_destabilises_the_loop_is_dropped_for_the_initial_gain() {
     // change releases it (15.75 s), the next fails too and the learner is reset to its initial
     // (zero) gain at its end (16.75 s). Measured: so, at those ticks. It does not save this loop:
     // the reversed loop leaves host-sim's 1e3 bound 0.43 s after the change, within the window
-    // that holds it.
+    // that holds it (a gain learned from the diverging data later resets again, at 28.7 s).
     let change = PlantChange { matrix: ChangedMatrix::B, factor: -1.0, at_s: 15.0 };
     let trace = simulate(&over_30_s(ModeName::Qlqt, Some(change)), Record::METRICS).unwrap();
     let left = times_of(&trace, adaptrack::Status::SETTLE_LEFT);
     let resets = times_of(&trace, adaptrack::Status::GAIN_RESET);
     assert!(left.len() == 1 && (15.0..16.0).contains(&left[0]), "left at {left:?}");
-    assert!(resets.len() == 1 && (left[0]..=left[0] + 1.01).contains(&resets[0]), "reset at {resets:?}");
+    assert!(resets.first().is_some_and(|r| (left[0]..=left[0] + 1.01).contains(r)), "reset at {resets:?}");
     let after = trace.t.iter().position(|t| *t > resets[0]).unwrap();
     let gain = &trace.tracker_gain[after];
     assert!(!gain.is_empty() && gain.iter().all(|k| *k == 0.0), "{gain:?}");
@@ -284,6 +286,6 @@ fn the_learner_alone_stays_bounded_and_reconverges_after_a_change_before_it_sett
         assert!(q.reconverged_s.is_some_and(|r| r <= 10.0), "{matrix:?}: {:?}", q.reconverged_s);
         assert!(q.gain_error_rel.unwrap() < 1.5e-3, "{matrix:?}: {:?}", q.gain_error_rel);
         let settled = times_of(&trace, adaptrack::Status::GAIN_SETTLED);
-        assert!(settled.iter().any(|t| (5.0..=20.0).contains(t)), "{matrix:?}: {settled:?}");
+        assert!(settled.first().is_some_and(|t| (5.0..=20.0).contains(t)), "{matrix:?}: {settled:?}");
     }
 }

@@ -71,7 +71,7 @@ use std::time::Instant;
 /// | critic8x8 | 3 421 | 3 429 | 0.23 % | 3 494 | 168 000 |
 /// | rls-sta | 3 626 | 3 637 | 0.30 % | 3 698 | 168 000 |
 /// | rls-ota | 28 751 | 28 760 | 0.03 % | 29 324 | 168 000 |
-/// | qlqt | 13 335 | 13 777 | 3.21 % | 14 027 | 15 000 |
+/// | qlqt | 13 358 | 13 800 | 3.20 % | 14 027 | 15 000 |
 ///
 /// (The tracker-only runs' spread is 18 instructions, 17 before the gradient loops lost their
 /// covariance placeholder: the ticks that learn commit the critic through a branch around a copy
@@ -90,8 +90,9 @@ use std::time::Instant;
 /// each on the M4F) fewer, so about the same in cycles; the host's roots became its `sqrtss`, the
 /// same bits, and its tick 37 % faster. The budget is the new worst plus 2 %. Then 13 751 ->
 /// 13 777 (cheapest 13 331 -> 13 335) when the evaluation window began to grow with the annealed
-/// horizon: the window's length is a field doubled at a window's end instead of a constant; the
-/// budget was kept.)
+/// horizon (the window's length a field doubled at a window's end instead of a constant), and
+/// 13 800 (cheapest 13 358) when the good cost's forgetting became that of the window in progress
+/// (a conversion and a product on every tick); the budget was kept.)
 ///
 /// (OTA2 meets issue 6's 4 000 with room; `rls-ota` is 17 % of a 1 ms tick at 168 MHz counted as
 /// one cycle per instruction.)

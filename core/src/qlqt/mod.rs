@@ -217,8 +217,6 @@ struct Derived<T, const NS: usize> {
     window_ticks: u32,
     /// The window at the start of the annealing ([`QLearner::window_for`] of `start_forgetting`).
     start_window_ticks: u32,
-    /// The supervisor's forgetting factor of the good cost per window, `1 - window / horizon`.
-    cost_memory: T,
 }
 
 /// The Q-learning LQT controller (see the [module docs](self)).
@@ -380,7 +378,6 @@ impl<
             scale,
             cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
             window_ticks,
-            cost_memory: (T::one() - config.window / config.horizon).max(T::zero()),
         }
     }
 
@@ -395,6 +392,23 @@ impl<
             if horizon.is_finite() && horizon >= 1.0 { libm::round(horizon.min(4.0e9)) as u32 } else { 1 };
         let least = u32::try_from(P.saturating_mul(4)).unwrap_or(u32::MAX);
         ticks.max(least).min(full)
+    }
+
+    /// The window of a learner whose discount's forgetting is `forgetting`: the start window
+    /// doubled (up to the configured window) once for each halving of `1 - gamma` from its
+    /// start, as the tick does (for a restored learner; at most 2 048 halvings are replayed).
+    pub(crate) fn window_after(&self, forgetting: T) -> u32 {
+        let (mut f, mut window) = (self.derived.start_forgetting, self.derived.start_window_ticks);
+        let full = self.derived.window_ticks;
+        for _ in 0..2048 {
+            let longer = (f * c(0.5)).max(self.derived.forgetting);
+            if f <= forgetting || longer >= f {
+                break;
+            }
+            f = longer;
+            window = window.saturating_mul(2).min(full);
+        }
+        window
     }
 
     /// A physical gain in the learner's scaled units: `K_s = K D / u_scale`.
@@ -583,6 +597,10 @@ impl<
         let (healthy, excited) = core::hint::black_box((healthy, excited));
 
         let end = self.window_tick.saturating_add(1) >= self.window_length;
+        // The good cost's forgetting per window, `1 - window / horizon` for the window in
+        // progress (so that it forgets over the horizon in time whatever the window's length).
+        let window_ticks = T::from_f64(f64::from(self.window_length));
+        let cost_memory = (T::one() - window_ticks * self.derived.forgetting).max(T::zero());
         let learn = inputs_ok & self.transition_valid & !obs.jump;
         let mut status = Status::NONE;
         status.set_if(Status::LEARNING_SKIPPED, !learn);
@@ -590,7 +608,7 @@ impl<
             let annealed = self.forgetting <= self.derived.forgetting;
             let verdict = self.supervisor.end_window(
                 &cfg.supervisor,
-                self.derived.cost_memory,
+                cost_memory,
                 &candidate,
                 healthy,
                 excited,
@@ -599,13 +617,15 @@ impl<
             status |= verdict.status;
             // Each adopted gain doubles the horizon, up to the configured one.
             let longer = (self.forgetting * c(0.5)).max(self.derived.forgetting);
+            let halves = verdict.adopted & (longer < self.forgetting);
             self.forgetting = pick(verdict.adopted, longer, self.forgetting);
             // A reset starts the learning over, the annealing too.
             self.forgetting = pick(verdict.reset, self.derived.start_forgetting, self.forgetting);
-            // The window grows with the horizon (and starts over with it).
+            // The window grows with the horizon (and starts over with it): it doubles when the
+            // horizon doubles (`Self::window_after` replays this for a restored learner).
             let full = self.derived.window_ticks;
             let doubled = self.window_length.saturating_mul(2).min(full);
-            self.window_length = pick_branch_free(verdict.adopted, doubled, self.window_length);
+            self.window_length = pick_branch_free(halves, doubled, self.window_length);
             let first = self.derived.start_window_ticks;
             self.window_length = pick_branch_free(verdict.reset, first, self.window_length);
             let p = &cfg.probing;

@@ -152,8 +152,7 @@ impl<
         self.probe.rng = learned.rng;
         self.amplitude = learned.amplitude;
         self.forgetting = learned.forgetting;
-        let annealed_window = Self::window_for(self.derived.window_ticks, learned.forgetting);
-        self.window_length = if self.behind_fallback { self.derived.window_ticks } else { annealed_window };
+        self.window_length = self.window_after(learned.forgetting);
         self.restart();
         Ok(())
     }

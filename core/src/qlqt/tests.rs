@@ -363,6 +363,22 @@ fn the_discount_anneals_by_halving_one_minus_gamma_after_each_adopted_gain() {
     assert_eq!((fresh.forgetting, fresh.window_length), (0.01, 100));
     // Behind a fallback controller the windows are full from the start.
     assert_eq!(Lag::try_new_behind_fallback(config).unwrap().window_length, 200);
+    // With 4 P above the start horizon's ticks (P = 15: 60 > 50) the window starts at 60 and
+    // doubles: 120 after one halving, then the full 200; a restore replays the same doublings.
+    type Wide = crate::learner_type!(f64, 2, 1, 1);
+    let wide_config = LearnerConfig::<f64, 2, 1, 1>::builder(ts, 0).window(2.0).horizon(5.0).build().unwrap();
+    let mut wide = Wide::try_new(wide_config).unwrap();
+    assert_eq!(wide.window_length, 60);
+    let mut young = Wide::try_new(wide_config).unwrap();
+    young.forgetting = 0.01;
+    let mut image = [0u8; Wide::SNAPSHOT_LEN];
+    young.snapshot(&mut image).unwrap();
+    wide.restore(&image).unwrap();
+    assert_eq!(wide.window_length, 120);
+    young.forgetting = 0.005;
+    young.snapshot(&mut image).unwrap();
+    wide.restore(&image).unwrap();
+    assert_eq!(wide.window_length, 200);
     // With an initial gain the builder does not anneal (the horizon starts at its target).
     let warm = LearnerConfig::<f64, 1, 1, 0>::builder(ts, 0)
         .horizon(5.0)

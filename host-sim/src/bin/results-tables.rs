@@ -730,62 +730,51 @@ fn qlqt(inp: &Inputs) -> Result<String> {
 }
 
 /// docs/REPRODUCTION.md, "A learner that converges": the nominal wing over 1000 probing seeds
-/// (`host-sim sweep --scenario nominal --seeds 1000 [--duration 30] --mode qlqt --mode qlqt-ota`;
+/// (`host-sim sweep --scenario nominal --seeds 1000 --mode qlqt --mode qlqt-ota`, 10 s;
 /// the plant, the reference and STA2 do not depend on the seed, so STA2's cost is seed 0's run).
 fn qlqt_probe_seeds(inp: &Inputs) -> Result<String> {
-    let load = |name: &str, duration: f64| -> Result<Vec<Value>> {
-        let sw = inp.json(name)?;
-        let long_enough = num(&sw, "duration_s").is_ok_and(|d| (d - duration).abs() < 1e-6);
-        ensure!(
-            sw["scenario"] == "nominal" && sw["seeds"] == 1000 && long_enough,
-            "unexpected probing-seed sweep {}",
-            short(&sw)
-        );
-        sweep_modes(&sw)
-    };
-    let (long, short_runs) =
-        (load("sweep_qlqt_nominal_30s_1000.json", 30.0)?, load("sweep_qlqt_nominal_10s_1000.json", 10.0)?);
-    let (sta10, sta30) = (num(&summary(inp, "sta2_10")?, "jtrk")?, num(&summary(inp, "sta2_30")?, "jtrk")?);
+    let sw = inp.json("sweep_qlqt_nominal_1000.json")?;
+    let ten_seconds = num(&sw, "duration_s").is_ok_and(|d| (d - 10.0).abs() < 1e-6);
+    let robust_f64 = sw["preset"] == "robust" && sw["precision"] == "f64";
+    ensure!(
+        sw["scenario"] == "nominal" && sw["seeds"] == 1000 && ten_seconds && robust_f64,
+        "unexpected probing-seed sweep {}",
+        short(&sw)
+    );
+    let modes = sweep_modes(&sw)?;
+    ensure!(modes.iter().all(|m| m["seeds"] == 1000), "a mode of the probing-seed sweep ran fewer seeds");
+    let sta2 = summary(inp, "sta2_10")?;
+    ensure!(sta2["scenario"] == "nominal" && sta2["ticks"] == 10_001, "unexpected STA2 run {}", short(&sta2));
+    let sta10 = num(&sta2, "jtrk")?;
     let percent = |b: f64| if b == 1.0 { "100 %".to_string() } else { format!("{} %", fixed(100.0 * b, 1)) };
-    let alone = mode_row(&long, "qlqt")?;
-    let combined = mode_row(&long, "qlqt-ota")?;
-    let combined10 = mode_row(&short_runs, "qlqt-ota")?;
+    let (alone, combined) = (mode_row(&modes, "qlqt")?, mode_row(&modes, "qlqt-ota")?);
     let mut s = String::from(
-        "| over 1000 probing seeds (nominal wing, `--seed 0..999`) | measured | met |\n| --- | --- | --- |\n",
+        "| over 1000 probing seeds (nominal wing, 10 s, `--seed 0..999`) | measured | met |\n| --- | --- | --- |\n",
     );
     let (ba, bc) = (num(alone, "fraction_bounded")?, num(combined, "fraction_bounded")?);
     s += &table_row(&[
-        "30 s: bounded, learner alone and combined".into(),
+        "bounded, learner alone and combined".into(),
         format!(
-            "learner alone {} (jtrk median {}, p90 {}, worst {}; last-5 s RMS median {} deg, worst {} deg); combined {} (jtrk median {}, worst {})",
+            "learner alone {} (jtrk median {}, p90 {}, worst {}); combined {}",
             percent(ba),
             sig(stat(alone, "jtrk", "median")?, 3),
             sig(stat(alone, "jtrk", "p90")?, 3),
             sig(stat(alone, "jtrk", "worst")?, 3),
-            sig(stat(alone, "rms_error_last5s_deg", "median")?, 3),
-            sig(stat(alone, "rms_error_last5s_deg", "worst")?, 3),
-            percent(bc),
-            sig(stat(combined, "jtrk", "median")?, 4),
-            sig(stat(combined, "jtrk", "worst")?, 4)
+            percent(bc)
         ),
         met(ba == 1.0 && bc == 1.0),
     ]);
-    let (m10, p10, w10) = (
-        stat(combined10, "jtrk", "median")?,
-        stat(combined10, "jtrk", "p90")?,
-        stat(combined10, "jtrk", "worst")?,
-    );
+    let (m10, p10, w10) =
+        (stat(combined, "jtrk", "median")?, stat(combined, "jtrk", "p90")?, stat(combined, "jtrk", "worst")?);
     s += &table_row(&[
-        "combined, 10 s: jtrk no worse than STA2's".into(),
+        "combined: jtrk no worse than STA2's".into(),
         format!(
-            "median {} ({}), p90 {}, worst {}, against STA2's {}; over 30 s median {} ({})",
+            "median {} ({}), p90 {}, worst {}, against STA2's {}",
             sig(m10, 4),
             percent_change(m10, sta10),
             percent_change(p10, sta10),
             percent_change(w10, sta10),
-            sig(sta10, 4),
-            sig(stat(combined, "jtrk", "median")?, 4),
-            percent_change(stat(combined, "jtrk", "median")?, sta30)
+            sig(sta10, 4)
         ),
         met(w10 <= sta10),
     ]);

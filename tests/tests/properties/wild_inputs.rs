@@ -13,7 +13,8 @@
 //!   events of 1 to 4 ticks): huge finite values are accepted and reach the critic and actor
 //!   arithmetic; learned, saturated, rejected and fault ticks each reach a minimum share.
 //! - The Q-learning LQT learner on the wing likewise (32 cases of 8 s per precision): every window
-//!   verdict (adopted, refused, reverted, excitation-low) reaches a minimum share.
+//!   verdict (adopted, refused, reverted, excitation-low) reaches a minimum share (in f32, which
+//!   refuses the wing's windows, refused and excitation-low only).
 //! - Fault bursts and recovery (48 cases of 4.5 s): the last second tracks as the clean run does,
 //!   within twice the measured difference.
 //!
@@ -141,12 +142,14 @@ fn sparse_wild_values_in_closed_loop_keep_every_invariant_f32() {
     coverage.require("sparse wild values, f32", &CONTROLLER_MINIMUM);
 }
 
-/// Ticks of each learner run: 8 windows of 1 s.
+/// Ticks of each learner run: 8 s (windows of 0.25 s to 1 s: the window grows with the annealed
+/// horizon, and stays short while nothing is adopted).
 const LEARNER_TICKS: usize = 8000;
 
 /// The Q-learning LQT learner (the wing's configuration, shipped safety) in closed loop with 2 to
 /// 12 short wild events per 8 s: finite, bounded gains and command on every tick, and the
-/// supervisor's every verdict reached.
+/// supervisor's every verdict reached (in f64; f32 refuses the wing's windows, see
+/// [`F32_VERDICTS`]).
 #[test]
 fn the_q_learner_keeps_every_invariant_with_sparse_wild_values_f64() {
     let coverage = run_cases(32, 7, learner_cases(LEARNER_TICKS, 2..12), |case, coverage| {
@@ -164,12 +167,12 @@ fn the_q_learner_keeps_every_invariant_with_sparse_wild_values_f32() {
 }
 
 /// Minimum shares of the learner properties: ticks that learned and were faults, about half of
-/// what both precisions measure (f64 / f32: 76.7 / 99.1 %, 0.047 / 0.084 %), and per precision
+/// what both precisions measure (f64 / f32: 84.2 / 99.7 %, 0.047 / 0.084 %), and per precision
 /// the saturated ticks and the window verdicts (one tick in 1000).
 fn learner_minimum(verdicts: [f64; 5]) -> [(Path, f64); 7] {
     let [saturated, adopted, refused, reverted, excitation_low] = verdicts;
     [
-        (Path::Learned, 0.38),
+        (Path::Learned, 0.42),
         (Path::Saturated, saturated),
         (Path::Fault, 0.00015),
         (Path::Adopted, adopted),
@@ -180,9 +183,9 @@ fn learner_minimum(verdicts: [f64; 5]) -> [(Path, f64); 7] {
 }
 
 /// Minimum shares of saturated ticks and of ticks with each window verdict, adopted, refused,
-/// reverted and excitation-low, about half of the measured f64 shares: 23.1, 0.061, 0.021, 0.008,
-/// 0.010 %.
-const F64_VERDICTS: [f64; 5] = [0.11, 0.0003, 0.0001, 0.00004, 0.00005];
+/// reverted and excitation-low, about half of the measured f64 shares: 15.7, 0.080, 0.025, 0.012,
+/// 0.010 % (23.1, 0.061, 0.021, 0.008, 0.010 % before the window grew with the annealed horizon).
+const F64_VERDICTS: [f64; 5] = [0.078, 0.0004, 0.00012, 0.00006, 0.00005];
 /// The same for f32, whose excitation floor (1e-6: below it f32 measures rounding noise) refuses
 /// the wing's windows (docs/REPRODUCTION.md): measured 0 saturated, 0 adopted, 270 refused,
 /// 0 reverted and 754 excitation-low ticks of 256 000. Until the window grew with the annealed
