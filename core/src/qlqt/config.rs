@@ -186,7 +186,12 @@ impl<T: Scalar, const N: usize, const NR: usize, const NI: usize> LearnerConfig<
 
     /// The evaluation window in ticks (rounded, at least 1).
     pub fn window_ticks(&self) -> u32 {
-        let ticks = (self.window / self.sample_time).to_f64();
+        self.ticks_of(self.window)
+    }
+
+    /// A duration in ticks of the sample time (rounded, at least 1).
+    pub fn ticks_of(&self, seconds: T) -> u32 {
+        let ticks = (seconds / self.sample_time).to_f64();
         if ticks.is_finite() && ticks >= 1.0 { libm::round(ticks.min(4.0e9)) as u32 } else { 1 }
     }
 

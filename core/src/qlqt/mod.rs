@@ -215,7 +215,8 @@ struct Derived<T, const NS: usize> {
     /// Divisor of the stage cost (`S r_scale^2`).
     cost_scale: T,
     window_ticks: u32,
-    /// The window at the start of the annealing ([`QLearner::window_for`] of `start_forgetting`).
+    /// The window at the start of the annealing: the start horizon in ticks, at least 4 P (twice
+    /// the rows an adoption needs), at most the configured window.
     start_window_ticks: u32,
 }
 
@@ -247,8 +248,8 @@ pub struct QLearner<
     pub(crate) memory_valid: bool,
     pub(crate) transition_valid: bool,
     pub(crate) window_tick: u32,
-    /// Length in ticks of the evaluation window in progress: it grows with the annealed horizon
-    /// ([`Self::window_for`]), doubling with each adopted gain up to the configured window.
+    /// Length in ticks of the evaluation window in progress: from the start window it doubles
+    /// each time the annealed horizon doubles, up to the configured window.
     pub(crate) window_length: u32,
     /// `1 - gamma` of the discount in force: from `Ts / horizon_start`, halved after each adopted
     /// gain down to `Ts / horizon` ([`LearnerConfig::horizon_start`]).
@@ -368,30 +369,17 @@ impl<
             }
         });
         let window_ticks = config.window_ticks();
-        let start_forgetting = config.sample_time / config.horizon_start;
+        let least = u32::try_from(P.saturating_mul(4)).unwrap_or(u32::MAX);
         Derived {
-            start_window_ticks: Self::window_for(window_ticks, start_forgetting),
+            start_window_ticks: config.ticks_of(config.horizon_start).max(least).min(window_ticks),
             discount: config.discount(),
             forgetting: config.sample_time / config.horizon,
-            start_forgetting,
+            start_forgetting: config.sample_time / config.horizon_start,
             inverse_step: T::one() / (config.reference_frequency * config.sample_time),
             scale,
             cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
             window_ticks,
         }
-    }
-
-    /// The evaluation window for the discount's forgetting `1 - gamma = Ts / tau` in force: the
-    /// horizon's length in ticks, `1 / (1 - gamma)`, within at least 4 P ticks (twice the rows
-    /// an adoption needs) and at most the configured window (`full` ticks). While the discount is
-    /// annealed the first policies are judged over as short a horizon as they are evaluated
-    /// with, so the first gain comes before a poor initial policy has let the error grow.
-    fn window_for(full: u32, forgetting: T) -> u32 {
-        let horizon = 1.0 / forgetting.to_f64();
-        let ticks =
-            if horizon.is_finite() && horizon >= 1.0 { libm::round(horizon.min(4.0e9)) as u32 } else { 1 };
-        let least = u32::try_from(P.saturating_mul(4)).unwrap_or(u32::MAX);
-        ticks.max(least).min(full)
     }
 
     /// The window of a learner whose discount's forgetting is `forgetting`: the start window

@@ -519,6 +519,11 @@ fn met(ok: bool) -> String {
 }
 
 /// A relative difference as a signed percentage, `+0.24 %`.
+/// A fraction of runs as a percentage: `100 %` exactly, else to one decimal.
+fn percent(fraction: f64) -> String {
+    if fraction == 1.0 { "100 %".to_string() } else { format!("{} %", fixed(100.0 * fraction, 1)) }
+}
+
 fn percent_change(x: f64, of: f64) -> String {
     format!("{:+.2} %", 100.0 * (x / of - 1.0))
 }
@@ -746,7 +751,6 @@ fn qlqt_probe_seeds(inp: &Inputs) -> Result<String> {
     let sta2 = summary(inp, "sta2_10")?;
     ensure!(sta2["scenario"] == "nominal" && sta2["ticks"] == 10_001, "unexpected STA2 run {}", short(&sta2));
     let sta10 = num(&sta2, "jtrk")?;
-    let percent = |b: f64| if b == 1.0 { "100 %".to_string() } else { format!("{} %", fixed(100.0 * b, 1)) };
     let (alone, combined) = (mode_row(&modes, "qlqt")?, mode_row(&modes, "qlqt-ota")?);
     let mut s = String::from(
         "| over 1000 probing seeds (nominal wing, 10 s, `--seed 0..999`) | measured | met |\n| --- | --- | --- |\n",
@@ -791,10 +795,8 @@ fn qlqt_sweep(inp: &Inputs) -> Result<String> {
     ensure!(sw["scenario"] == "uncertain" && sw["seeds"] == 1000, "unexpected qlqt sweep {}", short(&sw));
     let median =
         |rows: &[Value], mode: &str| -> Result<f64> { stat(mode_row(rows, mode)?, "jtrk", "median") };
-    let bounded = |mode: &str| -> Result<String> {
-        let b = num(mode_row(&modes, mode)?, "fraction_bounded")?;
-        Ok(if b == 1.0 { "100 %".into() } else { format!("{} %", fixed(100.0 * b, 1)) })
-    };
+    let bounded =
+        |mode: &str| -> Result<String> { Ok(percent(num(mode_row(&modes, mode)?, "fraction_bounded")?)) };
     let (combined, sta2) = (median(&modes, "qlqt-ota")?, median(&robust, "sta2")?);
     let mut s = String::from("| target (uncertain scenario) | measured | met |\n| --- | --- | --- |\n");
     s += &table_row(&[
@@ -832,7 +834,6 @@ fn qlqt_sweep(inp: &Inputs) -> Result<String> {
     };
     let (lqt, pid) = (median(&robust, "lqt")?, median(&robust, "pid")?);
     let ((ba, ja), (bc, jc)) = (restored("qlqt")?, restored("qlqt-ota")?);
-    let percent = |b: f64| if b == 1.0 { "100 %".to_string() } else { format!("{} %", fixed(100.0 * b, 1)) };
     s += &table_row(&[
         "uncertain, 1000 seeds from `--restore` of a first flight (the calm wing, same reference and sample time, `--reference-order 4`): 100 % bounded, median jtrk <= 1.10 x the LQT's".into(),
         format!(
@@ -1389,11 +1390,7 @@ fn readme_summary(inp: &Inputs) -> Result<String> {
         fixed(rls_uncertain, 3),
         fixed(num(&q10, "converged_s")?, 1),
         fixed(num(&q10, "frozen_jtrk_ratio")?, 4),
-        if restored_bounded == 1.0 {
-            "100 %".to_string()
-        } else {
-            format!("{} %", fixed(100.0 * restored_bounded, 1))
-        },
+        percent(restored_bounded),
         fixed(restored_ratio, 3),
         more_or_less(combined),
         more_or_less(combined_median),
