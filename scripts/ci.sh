@@ -17,7 +17,7 @@
 #                                      and tests that otherwise run with the host tests:
 #          firmware  the template and qemu/: fmt, clippy (three feature sets), host tests, builds,
 #                    QEMU runs
-#          rigs      the icount plugin, the timing rig and the fixed-point rig (Cortex-M0 and M3):
+#          rigs      the icount plugin, the timing rig (M4F; M7 in f64) and the fixed-point rig (M0, M3):
 #                    clippy, unit tests, builds; then their QEMU tests and the wall-clock test
 #          fuzz      the cargo-fuzz targets: fmt, build, a smoke run of each from a fixed seed
 #          board     the STM32F429I-DISC1 example: clippy, release build, sizes (no run: it needs
@@ -179,7 +179,7 @@ rigs() (
   cargo clippy --target "$host" --all-targets -- -D warnings
   cargo test --target "$host"
 
-  step "timing rig: clippy for thumbv7em-none-eabihf and the host, the runs' unit tests, build"
+  step "timing rig: clippy for thumbv7em-none-eabihf (Cortex-M4F; and M7 with the f64 learner) and the host, the runs' unit tests, builds"
   cd "$rigs/timing"
   cargo clippy --release -- -D warnings
   cargo clippy --target "$host" --all-targets -- -D warnings
@@ -188,6 +188,13 @@ rigs() (
   cargo test --target "$host"
   cargo build --release
   elf_size "$CARGO_TARGET_DIR/thumbv7em-none-eabihf/release/adaptrack-timing"
+  # The f64 learner's firmware for the Cortex-M7 (double-precision FPU): its own flags and target
+  # directory, as tests/tests/on_target/timing_m7.rs builds and runs it.
+  local m7=(--release --features fpu-f64 --config 'build.rustflags = ["-C", "target-cpu=cortex-m7"]'
+    --target-dir "$CARGO_TARGET_DIR/cortex-m7")
+  cargo clippy "${m7[@]}" --bin adaptrack-qlqt-f64 -- -D warnings
+  cargo build "${m7[@]}" --bin adaptrack-qlqt-f64
+  elf_size "$CARGO_TARGET_DIR/cortex-m7/thumbv7em-none-eabihf/release/adaptrack-qlqt-f64"
 
   step "fixed-point rig: clippy (M0, M3, host), unit tests on the host"
   cd "$rigs/fixed"
@@ -213,10 +220,10 @@ rigs() (
   done
 
   if [ "$all" = 0 ]; then
-    step "rigs' tests: instructions per tick on the Cortex-M4F, M0 and M3 (QEMU + plugin), host wall clock"
+    step "rigs' tests: instructions per tick on the Cortex-M4F, M7, M0 and M3 (QEMU + plugin), host wall clock"
     cd "$root"
     unset CARGO_TARGET_DIR
-    cargo test -p adaptrack-tests --test on_target -- --nocapture timing_mcu:: fixed_firmware::
+    cargo test -p adaptrack-tests --test on_target -- --nocapture timing_mcu:: timing_m7:: fixed_firmware::
     cargo test -p adaptrack-tests --test wall_clock -- --nocapture --test-threads=1
   fi
   step "rigs' checks passed"

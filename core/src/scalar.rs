@@ -152,7 +152,9 @@ impl<T: RealField + Copy> Scalar for T {
     /// AArch64; libm's software root elsewhere, whose soft-float targets branch on the data
     /// anyway), except in single precision on a hard-float Arm (the Cortex-M4F, where `f32::sqrt`
     /// is not in `core` and libm's root branches): the crate's `square_root::single_fixed_work`,
-    /// whose work does not depend on the value.
+    /// whose work does not depend on the value; and in double precision on an Arm whose FPU has
+    /// it (the Cortex-M7's FPv5-D16, with the crate's `fpu-f64` feature), its `vsqrt.f64`
+    /// (`square_root::double_instruction`) instead of libm's software root.
     #[inline(always)]
     fn hypot_uniform(a: Self, b: Self) -> Self {
         let s = a * a + b * b;
@@ -160,6 +162,11 @@ impl<T: RealField + Copy> Scalar for T {
         if core::mem::size_of::<T>() == 4 {
             let root = square_root::single_fixed_work(Scalar::to_f64(s) as f32);
             return <Self as Scalar>::from_f64(f64::from(root));
+        }
+        #[cfg(all(target_arch = "arm", target_abi = "eabihf", feature = "fpu-f64"))]
+        if core::mem::size_of::<T>() == 8 {
+            let root = square_root::double_instruction(Scalar::to_f64(s));
+            return <Self as Scalar>::from_f64(root);
         }
         Scalar::sqrt(s)
     }
@@ -170,8 +177,35 @@ impl<T: RealField + Copy> Scalar for T {
     }
 }
 
-/// The fixed-work correctly rounded square root of [`Scalar::hypot_uniform`] on the M4F.
+/// The fixed-work correctly rounded square roots of [`Scalar::hypot_uniform`] on hard-float Arm
+/// targets: single precision on the M4F, double precision on an FPU that has it.
 pub(crate) mod square_root {
+    /// `sqrt(x)` by the FPU's `vsqrt.f64`: correctly rounded (IEEE 754, as the host's `sqrtsd`
+    /// and libm's root, so the bits do not change), one instruction whatever the value. Only with
+    /// the `fpu-f64` feature, for an FPU with double precision (built with
+    /// `-C target-cpu=cortex-m7`); for one without, it does not compile (its register class needs
+    /// a double FPU), so the feature cannot be enabled by mistake on a Cortex-M4F. Measured on
+    /// QEMU's Cortex-M7 (the timing rig's `adaptrack-qlqt-f64`): the 8 x 8 learner's worst tick
+    /// 16 091 instructions with libm's root, 12 932 with this one.
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf", feature = "fpu-f64"))]
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    pub fn double_instruction(x: f64) -> f64 {
+        let root: f64;
+        // SAFETY: one VFP instruction from a register to a register: it reads and writes no
+        // memory and uses no stack. It may set the FPU's cumulative exception flags, as any
+        // floating-point operation does, so `preserves_flags` is not claimed.
+        unsafe {
+            core::arch::asm!(
+                "vsqrt.f64 {root}, {x}",
+                root = lateout(dreg_low16) root,
+                x = in(dreg_low16) x,
+                options(pure, nomem, nostack)
+            );
+        }
+        root
+    }
+
     /// `sqrt(x)` correctly rounded for every positive normal `x` (checked against the
     /// hardware's root on all 2 130 706 432 of them, see the tests) and for `+inf`, with the same
     /// work for every input: no branch, no table (about 45 instructions on the Cortex-M4F).

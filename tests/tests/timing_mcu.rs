@@ -108,7 +108,7 @@ const BUDGETS: [(&str, u64, u64); 8] = [
 ];
 
 /// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.
-const QLQT_GOAL: u64 = 15_000;
+pub(crate) const QLQT_GOAL: u64 = 15_000;
 
 /// The runs with no per-tick guard at all (the Q-learning LQT learner: its guard segment refuses
 /// window gains instead, checked by the timing rig's host test).
@@ -119,7 +119,7 @@ const TRACKER_ONLY: [&str; 3] = ["sta1", "sta2", "rls-sta"];
 
 /// Largest allowed spread, `(dearest - cheapest) / dearest`, over all the ticks of a run: the
 /// goal (issue 17), for every run.
-const MAX_SPREAD: f64 = 0.05;
+pub(crate) const MAX_SPREAD: f64 = 0.05;
 
 /// Each run's own spread limit, about twice its measured spread (the table above), so that a
 /// spread that grows is caught well before [`MAX_SPREAD`]: `(run, limit)`.
@@ -150,7 +150,7 @@ const SYSTICK_TOLERANCE: i64 = 40 + 80;
 
 /// Upper bound for building the firmware or the plugin (a cold release build with fat LTO takes
 /// about half a minute).
-const BUILD_TIMEOUT_S: u32 = 1200;
+pub(crate) const BUILD_TIMEOUT_S: u32 = 1200;
 /// Upper bound for the QEMU run (it takes about 10 s, most of it the rls-ota run).
 const RUN_TIMEOUT_S: u32 = 300;
 
@@ -168,24 +168,24 @@ mod bits {
 
 /// One measured tick.
 #[derive(Clone, Copy, Debug)]
-struct Tick {
-    segment: usize,
-    status: u16,
+pub(crate) struct Tick {
+    pub(crate) segment: usize,
+    pub(crate) status: u16,
     /// Instructions of the tick, net of the markers.
-    instructions: u64,
+    pub(crate) instructions: u64,
     /// The same region's raw count and the SysTick counts around it (cross-check).
-    raw: u64,
-    systick: u64,
+    pub(crate) raw: u64,
+    pub(crate) systick: u64,
 }
 
 /// Everything one QEMU run measured: the markers' own cost and, per run, its ticks in order.
 #[derive(Debug)]
-struct Measurement {
-    calibration: u64,
-    segments: Vec<String>,
-    runs: BTreeMap<String, Vec<Tick>>,
+pub(crate) struct Measurement {
+    pub(crate) calibration: u64,
+    pub(crate) segments: Vec<String>,
+    pub(crate) runs: BTreeMap<String, Vec<Tick>>,
     /// The digest of each segment's commands (`adaptrack_timing::digest`), by `run/segment`.
-    digests: BTreeMap<String, u32>,
+    pub(crate) digests: BTreeMap<String, u32>,
 }
 
 /// Builds the plugin and the firmware, runs QEMU once, and parses both outputs. Cached: every test
@@ -226,15 +226,31 @@ fn measure() -> Measurement {
     let elf = target_dir().join("thumbv7em-none-eabihf/release/adaptrack-timing");
     let built = started.elapsed();
 
-    let counts_path =
-        std::env::temp_dir().join(format!("adaptrack-timing-counts-{}.txt", std::process::id()));
+    let (stdout, counts) = run_counted(&plugin, "cortex-m4", "mps2-an386", &elf, "the timing firmware");
+    let ran = started.elapsed() - built;
+    eprintln!("timing_mcu: builds {:.1} s, QEMU run {:.1} s", built.as_secs_f64(), ran.as_secs_f64());
+    parse(&stdout, &counts)
+}
+
+/// Runs `elf` on QEMU's `machine` with CPU `cpu` and the instruction-counting `plugin`; returns
+/// the firmware's stdout and the plugin's count of each marked region, in order (shared with the
+/// Cortex-M7's test, `timing_m7`). Panics, naming `what`, when QEMU fails or the markers are
+/// unbalanced.
+pub(crate) fn run_counted(
+    plugin: &std::path::Path,
+    cpu: &str,
+    machine: &str,
+    elf: &std::path::Path,
+    what: &str,
+) -> (String, Vec<u64>) {
+    let counts_path = std::env::temp_dir().join(format!("adaptrack-{cpu}-counts-{}.txt", std::process::id()));
     let plugin_arg = format!("file={},elf={},out={}", plugin.display(), elf.display(), counts_path.display());
     let elf_arg = elf.display().to_string();
     let args = [
         "-cpu",
-        "cortex-m4",
+        cpu,
         "-machine",
-        "mps2-an386",
+        machine,
         "-nographic",
         "-semihosting-config",
         "enable=on,target=native",
@@ -246,25 +262,22 @@ fn measure() -> Measurement {
         elf_arg.as_str(),
     ];
     let qemu = run(&repo(), RUN_TIMEOUT_S, "qemu-system-arm", &args);
-    assert!(qemu.status.success(), "{}", describe("the timing firmware on QEMU", &qemu));
-    let ran = started.elapsed() - built;
-    eprintln!("timing_mcu: builds {:.1} s, QEMU run {:.1} s", built.as_secs_f64(), ran.as_secs_f64());
-
+    assert!(qemu.status.success(), "{}", describe(&format!("{what} on QEMU {machine}"), &qemu));
     let counts_text = std::fs::read_to_string(&counts_path)
         .unwrap_or_else(|e| panic!("the plugin wrote no counts to {}: {e}", counts_path.display()));
     let _ = std::fs::remove_file(&counts_path);
     let errors: Vec<&str> = counts_text.lines().filter(|l| l.starts_with("# error")).collect();
     assert!(errors.is_empty(), "the plugin saw unbalanced markers: {errors:?}");
-    let counts: Vec<u64> = counts_text
+    let counts = counts_text
         .lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
         .map(|l| l.trim().parse().unwrap_or_else(|e| panic!("bad count line {l:?}: {e}")))
         .collect();
-    parse(&String::from_utf8_lossy(&qemu.stdout), &counts)
+    (String::from_utf8_lossy(&qemu.stdout).into_owned(), counts)
 }
 
 /// Matches the firmware's records with the plugin's counts, in order.
-fn parse(stdout: &str, counts: &[u64]) -> Measurement {
+pub(crate) fn parse(stdout: &str, counts: &[u64]) -> Measurement {
     let mut lines = stdout.lines();
     assert_eq!(lines.next(), Some("adaptrack-timing 1"), "unexpected firmware output:\n{stdout}");
     let calibration_regions: usize = lines
@@ -329,7 +342,7 @@ fn parse(stdout: &str, counts: &[u64]) -> Measurement {
 }
 
 /// Worst and cheapest tick of a run.
-fn extremes(ticks: &[Tick]) -> (u64, u64) {
+pub(crate) fn extremes(ticks: &[Tick]) -> (u64, u64) {
     let min = ticks.iter().map(|t| t.instructions).min().unwrap_or(0);
     let max = ticks.iter().map(|t| t.instructions).max().unwrap_or(0);
     (min, max)
@@ -337,7 +350,13 @@ fn extremes(ticks: &[Tick]) -> (u64, u64) {
 
 /// The budget, goal and spread checks of one run (shared by the real test and the tests of the
 /// test).
-fn check_run(name: &str, ticks: &[Tick], budget: u64, goal: u64, max_spread: f64) -> Result<(), String> {
+pub(crate) fn check_run(
+    name: &str,
+    ticks: &[Tick],
+    budget: u64,
+    goal: u64,
+    max_spread: f64,
+) -> Result<(), String> {
     let (min, max) = extremes(ticks);
     let spread = (max - min) as f64 / max as f64;
     let mut problems = Vec::new();
@@ -368,7 +387,7 @@ fn check_run(name: &str, ticks: &[Tick], budget: u64, goal: u64, max_spread: f64
 }
 
 /// A readable table of a run: overall, then the worst tick of each kind.
-fn describe_run(name: &str, ticks: &[Tick], budget: u64) -> String {
+pub(crate) fn describe_run(name: &str, ticks: &[Tick], budget: u64) -> String {
     let (min, max) = extremes(ticks);
     let mut by_status: BTreeMap<u16, (usize, u64, u64)> = BTreeMap::new();
     for t in ticks {

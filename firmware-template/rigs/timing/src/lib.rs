@@ -40,6 +40,8 @@
 
 pub use adaptrack_timing_scenario::markers;
 
+pub mod qlqt_f64;
+
 use adaptrack::safety::{ActuatorConfig, CommandRange};
 use adaptrack::{
     Algorithm, ConfigError, Controller, ControllerConfig, CriticUpdate, Mode, Status, TickReport,
