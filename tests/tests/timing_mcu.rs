@@ -107,7 +107,8 @@ const BUDGETS: [(&str, u64, u64); 8] = [
     ("qlqt", 14_027, QLQT_GOAL),
 ];
 
-/// The Q-learning LQT learner's absolute goal (issue 13): its worst tick on the M4F.
+/// The Q-learning LQT learner's absolute goal (issue 13): its worst tick, on the M4F in `f32` and
+/// on the Cortex-M7 in `f64` (`timing_m7`).
 pub(crate) const QLQT_GOAL: u64 = 15_000;
 
 /// The runs with no per-tick guard at all (the Q-learning LQT learner: its guard segment refuses

@@ -43,10 +43,13 @@ const GAIN_TOLERANCE: f64 = 8e-5;
 
 /// What one QEMU run printed and counted.
 struct Output {
+    /// The ticks' counts and status bits, and the commands' digest (the M4F test's parser).
     measurement: Measurement,
+    /// The learned gain `[K_x; K_w]` at the end of the run, as bit patterns.
     gain_bits: Vec<u64>,
 }
 
+/// Builds and runs the firmware once for every test of this module (cached); `None` when skipped.
 fn output() -> Option<&'static Output> {
     static CELL: OnceLock<Option<Output>> = OnceLock::new();
     CELL.get_or_init(|| {
@@ -58,6 +61,7 @@ fn output() -> Option<&'static Output> {
     .as_ref()
 }
 
+/// Builds the plugin and the Cortex-M7 firmware, runs it on QEMU and parses what it printed.
 fn measure() -> Output {
     let plugin = build_icount_plugin().unwrap_or_else(|e| panic!("{e}"));
     // Its own target directory: the M4F's builds of the same rig have other flags.
@@ -100,6 +104,7 @@ fn measure() -> Output {
     Output { measurement: parse(&stdout, &counts), gain_bits }
 }
 
+/// The run's measured ticks, in order.
 fn ticks(out: &Output) -> &[Tick] {
     out.measurement.runs.get(RUN).unwrap_or_else(|| panic!("the firmware ran no {RUN}"))
 }
@@ -129,10 +134,13 @@ fn the_f64_learner_on_the_cortex_m7_fits_its_budget_the_goal_and_its_spread() {
         let n = ticks.iter().filter(|t| if bits == 0 { t.status == 0 } else { t.status & bits != 0 }).count();
         assert!(n > 0, "no tick was {flag}: the measurement would be vacuous");
     }
-    // And the checks can fail: one instruction below the worst tick, as budget or as goal.
-    let (_, max) = extremes(ticks);
+    // And the checks can fail: one instruction below the worst tick, as budget or as goal, and a
+    // spread limit just below the measured spread.
+    let (min, max) = extremes(ticks);
     assert!(check_run(RUN, ticks, max - 1, u64::MAX, 1.0).is_err());
     assert!(check_run(RUN, ticks, u64::MAX, max - 1, 1.0).is_err_and(|e| e.contains("absolute goal")));
+    let spread = (max - min) as f64 / max as f64;
+    assert!(check_run(RUN, ticks, u64::MAX, u64::MAX, spread * 0.99).is_err_and(|e| e.contains("spread")));
 }
 
 #[test]

@@ -7,7 +7,7 @@
 //! wing from the paper's initial state, 10 s at 1 ms, the default configuration, no initial
 //! gain), with the rig's fault schedule ([`fault_at`]) in its last [`SEGMENT_TICKS`] ticks, so
 //! that the measured ticks include bad input, holding and the neutral command after the learner
-//! has converged, and the test sees that they do not disturb what it learned.
+//! has converged (they do not change the gain it learned: the unit test below).
 
 use adaptrack::ConfigError;
 use adaptrack::qlqt::LearnerReport;
@@ -97,20 +97,27 @@ mod tests {
     fn the_run_converges_passes_through_its_faults_and_keeps_what_it_learned() {
         let mut learner = learner().unwrap();
         let mut flags = Status::NONE;
+        // The gain in force after each tick, by the tick's number (`timed` sees the learner).
+        let mut ticks = 0u32;
         let mut before_faults = None;
-        drive(&mut learner, &mut |l, x, r| l.tick(x, r), &mut |k, report| {
-            flags |= report.status;
-            if k + 1 == FAULTS_FROM {
-                before_faults = Some(report.command);
+        let mut timed = |l: &mut Learner, x: &SVector<f64, 5>, r: f64| {
+            let report = l.tick(x, r);
+            ticks += 1;
+            if ticks == FAULTS_FROM {
+                before_faults = Some(gain_bits(l));
             }
-        });
-        assert!(before_faults.is_some());
+            report
+        };
+        drive(&mut learner, &mut timed, &mut |_k, report| flags |= report.status);
+        // The faults of the last second change nothing it learned: the gain in force at their
+        // start is the gain at the end, to the bit.
+        assert_eq!(before_faults, Some(gain_bits(&learner)));
         for flag in [Status::MEASUREMENT_FAULT, Status::REFERENCE_FAULT, Status::HOLDING, Status::NEUTRAL] {
             assert!(flags.contains(flag), "{flag} never happened: {flags}");
         }
         // The learned gain, against the model-based LQT gain (host-sim's `lqt_gain`, to 4 digits,
-        // which round it by 4e-7 at most): measured 4.05e-5 relative, as host-sim's
-        // `gain_error_rel` of the run without the faults (4.03e-5): they change nothing learned.
+        // which round it by 4e-7 at most): measured 4.05e-5 relative (host-sim's
+        // `gain_error_rel`, against the unrounded gain, reads 4.03e-5).
         let gain: Vec<f64> = gain_bits(&learner).iter().map(|b| f64::from_bits(*b)).collect();
         let lqt = crate::QLQT_INITIAL_GAIN;
         let error: f64 = gain.iter().zip(lqt).map(|(g, l)| (g - l) * (g - l)).sum::<f64>().sqrt();
