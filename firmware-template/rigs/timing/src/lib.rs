@@ -464,18 +464,28 @@ pub fn drive<const N: usize, C: RunController<N>, P: Plant<N>>(
     for k in 0..SEGMENT_TICKS {
         let mut x = plant.measure();
         let mut reference = plant.reference(k);
-        match fault_at(k, tracked) {
-            Fault::None => {}
-            Fault::Measurement { index, value } => {
-                if let Some(slot) = x.get_mut(index) {
-                    *slot = value as f32;
-                }
-            }
-            Fault::Reference => reference = f32::NAN,
-        }
+        apply_fault(fault_at(k, tracked), &mut x, &mut reference);
         let report = timed(controller, &x, reference);
         record(k, &report);
         plant.step(report.command.get(0).copied().unwrap_or(0.0));
+    }
+}
+
+/// Applies one tick's [`Fault`] to its measurement `x` and `reference` (in the controller's scalar:
+/// a bad value converted from `f64`, NaN or an infinity in either precision).
+pub fn apply_fault<T: nalgebra::RealField + Copy, const N: usize>(
+    fault: Fault,
+    x: &mut SVector<T, N>,
+    reference: &mut T,
+) {
+    match fault {
+        Fault::None => {}
+        Fault::Measurement { index, value } => {
+            if let Some(slot) = x.get_mut(index) {
+                *slot = nalgebra::convert(value);
+            }
+        }
+        Fault::Reference => *reference = nalgebra::convert(f64::NAN),
     }
 }
 

@@ -47,15 +47,7 @@ pub fn drive(learner: &mut Learner, timed: Timed<'_>, record: &mut dyn FnMut(u32
         let t = f64::from(k) * flexwing::TS_PAPER;
         let mut reference = flexwing::reference::nominal_deg(t) * flexwing::RAD_PER_DEG;
         let fault = if k >= FAULTS_FROM { fault_at(k - FAULTS_FROM, tracked) } else { Fault::None };
-        match fault {
-            Fault::None => {}
-            Fault::Measurement { index, value } => {
-                if let Some(slot) = x.get_mut(index) {
-                    *slot = value;
-                }
-            }
-            Fault::Reference => reference = f64::NAN,
-        }
+        crate::apply_fault(fault, &mut x, &mut reference);
         let report = timed(learner, &x, reference);
         record(k, &report);
         wing.step(report.command);
