@@ -68,7 +68,9 @@
 //! ```
 
 pub mod config;
+pub mod evaluation;
 pub mod evaluator;
+pub mod model;
 pub mod probing;
 pub mod reference;
 pub mod snapshot;
@@ -80,10 +82,12 @@ use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
 use crate::config::ConfigError;
-use crate::linalg::{all_finite, all_within, c, el, pick, pick_branch_free, pick_by_ref};
+use crate::linalg::{c, el, pick, pick_branch_free, pick_by_ref};
 use crate::safety::{SafeCommand, check_inputs, shape_command};
 use crate::status::Status;
+use evaluation::{Evaluation, Transition};
 use evaluator::QrEvaluator;
+use model::ModelSetup;
 use reference::ReferenceMemory;
 use supervisor::Supervisor;
 
@@ -101,6 +105,26 @@ macro_rules! learner_type {
             { $n + $nr + $ni },
             { $n + $nr + $ni + 1 },
             { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
+        >
+    };
+}
+
+/// The learner that evaluates its policies through an identified model
+/// ([`model::ModelEvaluator`]: for noisy measurements and `f32`), for N measured states, NR
+/// reference states and NI integral states: `model_learner_type!(f32, 5, 2, 0)`. The arguments
+/// must be constants.
+#[macro_export]
+macro_rules! model_learner_type {
+    ($t:ty, $n:expr, $nr:expr, $ni:expr) => {
+        $crate::qlqt::QLearner<
+            $t,
+            { $n },
+            { $nr },
+            { $ni },
+            { $n + $nr + $ni },
+            { $n + $nr + $ni + 1 },
+            { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
+            $crate::qlqt::model::ModelEvaluator<$t, { $n }, { $nr }, { $n + $nr + $ni }, { $n + 2 }>,
         >
     };
 }
@@ -214,6 +238,8 @@ struct Derived<T, const NS: usize> {
     scale: SVector<T, NS>,
     /// Divisor of the stage cost (`S r_scale^2`).
     cost_scale: T,
+    /// What the evaluation needs of the configuration.
+    setup: ModelSetup<T, NS>,
     window_ticks: u32,
     /// The window at the start of the annealing: the start horizon in ticks, at least 4 P (twice
     /// the rows an adoption needs), at most the configured window.
@@ -224,7 +250,9 @@ struct Derived<T, const NS: usize> {
 ///
 /// Const generics: N measured states, NR reference states, NI integral states (0 or 1), and the
 /// derived NS = N + NR + NI, NZ = NS + 1, P = NZ (NZ + 1) / 2, checked at compile time; name the
-/// type with [`learner_type!`](crate::learner_type) to have them computed.
+/// type with [`learner_type!`](crate::learner_type) to have them computed. `E` is how policies are
+/// evaluated ([`evaluation`]): the Bellman rows by default, an identified model with
+/// [`model_learner_type!`](crate::model_learner_type).
 #[derive(Clone, Copy, Debug)]
 pub struct QLearner<
     T,
@@ -234,10 +262,11 @@ pub struct QLearner<
     const NS: usize,
     const NZ: usize,
     const P: usize,
+    E = QrEvaluator<T, P>,
 > {
     config: LearnerConfig<T, N, NR, NI>,
     derived: Derived<T, NS>,
-    pub(crate) evaluator: QrEvaluator<T, P>,
+    pub(crate) evaluator: E,
     pub(crate) supervisor: Supervisor<T, NS>,
     pub(crate) references: ReferenceMemory<T, NR>,
     pub(crate) integral: T,
@@ -247,6 +276,8 @@ pub struct QLearner<
     pub(crate) last_reference: T,
     pub(crate) memory_valid: bool,
     pub(crate) transition_valid: bool,
+    /// The last sample was good: the plant's transition from it is data.
+    pub(crate) plant_valid: bool,
     pub(crate) window_tick: u32,
     /// Length in ticks of the evaluation window in progress: from the start window it doubles
     /// each time the annealed horizon doubles, up to the configured window.
@@ -291,7 +322,8 @@ impl<
     const NS: usize,
     const NZ: usize,
     const P: usize,
-> QLearner<T, N, NR, NI, NS, NZ, P>
+    E: Evaluation<T, NS, NZ>,
+> QLearner<T, N, NR, NI, NS, NZ, P, E>
 {
     const SIZES_OK: () = {
         assert!(NS == N + NR + NI, "QLearner: NS must equal N + NR + NI");
@@ -307,7 +339,7 @@ impl<
         let derived = Self::derive(&config);
         let initial = Self::scaled_gain(&config, &derived, &config.initial_gain);
         Ok(Self {
-            evaluator: QrEvaluator::new(config.prior),
+            evaluator: E::start(&derived.setup, &initial),
             supervisor: Supervisor::new(initial, true),
             references: ReferenceMemory::new(),
             integral: T::zero(),
@@ -317,6 +349,7 @@ impl<
             last_reference: T::zero(),
             memory_valid: false,
             transition_valid: false,
+            plant_valid: false,
             window_tick: 0,
             window_length: derived.start_window_ticks,
             forgetting: config.sample_time / config.horizon_start,
@@ -370,15 +403,53 @@ impl<
         });
         let window_ticks = config.window_ticks();
         let least = u32::try_from(P.saturating_mul(4)).unwrap_or(u32::MAX);
+        let cost_scale = config.tracking_weight * config.reference_scale * config.reference_scale;
         Derived {
+            setup: Self::model_setup(config, &scale, cost_scale),
             start_window_ticks: config.ticks_of(config.horizon_start).max(least).min(window_ticks),
             discount: config.discount(),
             forgetting: config.sample_time / config.horizon,
             start_forgetting: config.sample_time / config.horizon_start,
             inverse_step: T::one() / (config.reference_frequency * config.sample_time),
             scale,
-            cost_scale: config.tracking_weight * config.reference_scale * config.reference_scale,
+            cost_scale,
             window_ticks,
+        }
+    }
+
+    /// The stage cost and the integral's recursion over the scaled augmented state, for the
+    /// model evaluation: `e = r_scale w_0 - x_scale x_i`, cost
+    /// `(S e^2 + M (u_scale u)^2 + S_i (xi_scale xi)^2) / cost_scale`, and
+    /// `xi_{k+1} - xi_k = Ts e_k / xi_scale`.
+    fn model_setup(
+        config: &LearnerConfig<T, N, NR, NI>,
+        scale: &SVector<T, NS>,
+        cost_scale: T,
+    ) -> ModelSetup<T, NS> {
+        let tracked = config.tracked_state;
+        let error = SVector::<T, NS>::from_fn(|i, _| {
+            if i == tracked {
+                -el(scale, i)
+            } else if i == N {
+                el(scale, i)
+            } else {
+                T::zero()
+            }
+        });
+        let integral = SVector::<T, NS>::from_fn(|i, _| pick(NI > 0 && i == NS - 1, el(scale, i), T::zero()));
+        let state_cost = (error * error.transpose() * config.tracking_weight
+            + integral * integral.transpose() * config.integral_weight)
+            / cost_scale;
+        let xi_scale = el(scale, NS - 1);
+        let integral_row = SMatrix::<T, 1, NS>::from_fn(|_, j| {
+            pick(NI > 0, el(&error, j) * config.sample_time / xi_scale, T::zero())
+        });
+        ModelSetup {
+            state_cost,
+            command_cost: config.command_weight * config.command_scale * config.command_scale / cost_scale,
+            integral_row,
+            forgetting: config.sample_time / (config.horizon * c(model::MEMORY_HORIZONS)),
+            prior: config.prior,
         }
     }
 
@@ -454,23 +525,10 @@ impl<
         self.amplitude
     }
 
-    /// The evaluated Q-function's kernel H of the window so far (scaled units; a full back
-    /// substitution, not done by the tick).
-    pub fn critic_matrix(&self) -> SMatrix<T, NZ, NZ> {
-        let weights = self.evaluator.solve();
-        let mut h = SMatrix::<T, NZ, NZ>::zeros();
-        let mut k = 0;
-        for_each_pair::<NZ>(|i, j| {
-            let v = el(&weights, k);
-            k += 1;
-            if let Some(slot) = h.get_mut((i, j)) {
-                *slot = v;
-            }
-            if let Some(slot) = h.get_mut((j, i)) {
-                *slot = v;
-            }
-        });
-        h
+    /// How the learner evaluates its policies: the Bellman rows' factorisation, or the
+    /// identified model ([`evaluation`]).
+    pub fn evaluation(&self) -> &E {
+        &self.evaluator
     }
 
     /// Ticks run since construction.
@@ -560,29 +618,13 @@ impl<
     /// into the evaluation, starting a new window if this one ended.
     fn learn(&mut self, obs: &Observation<T, NR, NS>, inputs_ok: bool) -> (T, T, T, Status) {
         let cfg = &self.config;
-        // The least-squares fit and its greedy gain, every tick (the same work whether or not
-        // the window ends).
-        // Only the command's NZ weights decide the gain; they are the last unknowns (see
-        // `for_each_pair`), solved from the bottom-right block of the factorisation: H_us, H_uu.
-        let tail: SVector<T, NZ> = self.evaluator.solve_tail::<NZ>();
-        let h_uu = el(&tail, NZ - 1);
-        let curvature_ok = h_uu > cfg.supervisor.curvature_guard;
-        let divisor = pick(curvature_ok, h_uu, T::one());
-        let candidate = SMatrix::<T, 1, NS>::from_fn(|_, j| -el(&tail, j) / divisor);
-        let excitation = self.evaluator.excitation(P - NZ);
-        let misfit = self.evaluator.misfit();
-        let fits = misfit <= cfg.supervisor.max_misfit;
-        let healthy = curvature_ok
-            & fits
-            & all_finite(&tail)
-            & all_finite(&candidate)
-            & all_within(&candidate, cfg.supervisor.gain_limit);
-        let excited =
-            (excitation >= cfg.supervisor.min_excitation) & (self.evaluator.rows() as usize >= 2 * P);
+        // The evaluation's proposal, every tick (the same work whether or not the window ends).
+        let proposal = self.evaluator.propose(&cfg.supervisor);
+        let (candidate, excitation, misfit) = (proposal.gain, proposal.excitation, proposal.misfit);
         // Used only at a window's end: made opaque so that the optimiser computes them on every
         // tick rather than sinking them into that branch (it did: window-end ticks cost 290
         // instructions more, measured on the Cortex-M4F).
-        let (healthy, excited) = core::hint::black_box((healthy, excited));
+        let (healthy, excited) = core::hint::black_box((proposal.healthy, proposal.excited));
 
         let end = self.window_tick.saturating_add(1) >= self.window_length;
         // The good cost's forgetting per window, `1 - window / horizon` for the window in
@@ -642,8 +684,20 @@ impl<
         // The Bellman row of k-1 -> k for the policy in force (evaluated in the new window).
         let u_next = (self.supervisor.gain() * obs.s).get(0).copied().unwrap_or_else(T::zero);
         let z_next = SVector::<T, NZ>::from_fn(|i, _| pick(i < NS, el(&obs.s, i), u_next));
-        let phi: SVector<T, P> = bellman_regressor(&self.last_z, &z_next, self.forgetting);
-        let td_error = -self.evaluator.add_row(&phi, self.last_cost, learn, new_window, cfg.prior);
+        let plant_valid = inputs_ok & self.plant_valid;
+        let td_error = self.evaluator.update(&Transition {
+            last: &self.last_z,
+            next: &z_next,
+            state: &obs.s,
+            cost: self.last_cost,
+            learn,
+            plant_valid,
+            reference_valid: plant_valid & !obs.jump,
+            new_window,
+            forgetting: self.forgetting,
+            gain: self.supervisor.gain(),
+            prior: cfg.prior,
+        });
         (td_error, excitation, misfit, status)
     }
 
@@ -713,6 +767,7 @@ impl<
         self.jump_ticks =
             pick_branch_free(inputs.ok & obs.fresh_jump, NR as u32, self.jump_ticks.saturating_sub(1));
         self.transition_valid = !fault & !limited;
+        self.plant_valid = inputs.ok;
         self.last_measurement = inputs.x;
         self.last_reference = inputs.reference;
         self.ticks = self.ticks.wrapping_add(1);
@@ -725,12 +780,43 @@ impl<
         self.integral = T::zero();
         self.memory_valid = false;
         self.transition_valid = false;
+        self.plant_valid = false;
         self.window_tick = 0;
         self.jump_ticks = 0;
-        self.evaluator = QrEvaluator::new(self.config.prior);
+        self.evaluator.restart(&self.derived.setup, self.supervisor.gain());
         self.supervisor.restart();
         let neutral = el(&self.config.safety.neutral_command, 0);
         self.latch = SafeCommand::start(neutral, neutral);
+    }
+}
+
+impl<
+    T: Scalar,
+    const N: usize,
+    const NR: usize,
+    const NI: usize,
+    const NS: usize,
+    const NZ: usize,
+    const P: usize,
+> QLearner<T, N, NR, NI, NS, NZ, P, QrEvaluator<T, P>>
+{
+    /// The evaluated Q-function's kernel H of the window so far (scaled units; a full back
+    /// substitution, not done by the tick).
+    pub fn critic_matrix(&self) -> SMatrix<T, NZ, NZ> {
+        let weights = self.evaluator.solve();
+        let mut h = SMatrix::<T, NZ, NZ>::zeros();
+        let mut k = 0;
+        for_each_pair::<NZ>(|i, j| {
+            let v = el(&weights, k);
+            k += 1;
+            if let Some(slot) = h.get_mut((i, j)) {
+                *slot = v;
+            }
+            if let Some(slot) = h.get_mut((j, i)) {
+                *slot = v;
+            }
+        });
+        h
     }
 }
 

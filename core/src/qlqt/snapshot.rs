@@ -28,6 +28,7 @@
 //! # Ok::<(), adaptrack::ConfigError>(())
 //! ```
 
+use super::evaluation::Evaluation;
 use crate::Scalar;
 
 use super::QLearner;
@@ -62,7 +63,8 @@ impl<
     const NS: usize,
     const NZ: usize,
     const P: usize,
-> QLearner<T, N, NR, NI, NS, NZ, P>
+    E: Evaluation<T, NS, NZ>,
+> QLearner<T, N, NR, NI, NS, NZ, P, E>
 {
     /// Length of a snapshot in bytes.
     pub const SNAPSHOT_LEN: usize = HEADER_LEN + (2 * NS + 3) * T::BYTES + CRC_LEN;
@@ -93,6 +95,11 @@ impl<
             c.horizon_start,
         ] {
             h.value(v);
+        }
+        // Gains learned one way are refused by a learner of the other (the Bellman rows' hash is
+        // the one of before the model evaluation existed).
+        if E::KIND != 0 {
+            h.word(u32::from(E::KIND), false);
         }
         h.hash()
     }

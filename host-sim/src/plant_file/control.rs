@@ -6,12 +6,14 @@ use anyhow::{Result, anyhow};
 use nalgebra::SVector;
 
 use adaptrack::Scalar;
+use adaptrack::qlqt::evaluation::Evaluation;
+use adaptrack::qlqt::model::ModelEvaluator;
 use adaptrack::qlqt::reference::ReferenceMemory;
 use adaptrack::qlqt::{LearnerConfig, PolicyGain, QLearner};
 
 use crate::scenario::Precision;
 
-use super::defaults::LearnerSetup;
+use super::defaults::{LearnerMethod, LearnerSetup};
 use super::model::reference_omega;
 use super::spec::PlantSpec;
 use crate::baselines::augmented::Augmented;
@@ -32,7 +34,8 @@ impl<
     const NS: usize,
     const NZ: usize,
     const P: usize,
-> PlantController for QLearner<T, N, NR, NI, NS, NZ, P>
+    E: Evaluation<T, NS, NZ> + Send,
+> PlantController for QLearner<T, N, NR, NI, NS, NZ, P, E>
 {
     fn tick(&mut self, x: &[f64], r: f64) -> (f64, u32) {
         let x = SVector::<T, N>::from_fn(|i, _| T::from_f64(x.get(i).copied().unwrap_or(f64::NAN)));
@@ -87,6 +90,7 @@ fn boxed<
     const NS: usize,
     const NZ: usize,
     const P: usize,
+    const NQ: usize,
 >(
     spec: &PlantSpec,
     setup: &LearnerSetup,
@@ -105,11 +109,25 @@ fn boxed<
         discount: config.discount(),
     };
     let invalid = |e: adaptrack::ConfigError| anyhow!("invalid learner configuration: {e}");
+    type Model<T, const N: usize, const NR: usize, const NS: usize, const NQ: usize> =
+        ModelEvaluator<T, N, NR, NS, NQ>;
+    let model = setup.method == LearnerMethod::Model;
     let learner: Box<dyn PlantController> = match precision {
+        Precision::F64 if model => Box::new(
+            QLearner::<f64, N, NR, NI, NS, NZ, P, Model<f64, N, NR, NS, NQ>>::try_new(config)
+                .map_err(invalid)?,
+        ),
         Precision::F64 => Box::new(QLearner::<f64, N, NR, NI, NS, NZ, P>::try_new(config).map_err(invalid)?),
         Precision::F32 => {
             let config = learner_config::<f32, N, NR, NI>(spec, setup, seed)?;
-            Box::new(QLearner::<f32, N, NR, NI, NS, NZ, P>::try_new(config).map_err(invalid)?)
+            if model {
+                Box::new(
+                    QLearner::<f32, N, NR, NI, NS, NZ, P, Model<f32, N, NR, NS, NQ>>::try_new(config)
+                        .map_err(invalid)?,
+                )
+            } else {
+                Box::new(QLearner::<f32, N, NR, NI, NS, NZ, P>::try_new(config).map_err(invalid)?)
+            }
         }
         other => anyhow::bail!(
             "the learner on a plant file runs in f64 or f32, not {} (the fixed-point types are the paper's controller's)",
@@ -136,6 +154,7 @@ pub fn learner(
                 { $n + $nr + $ni },
                 { $n + $nr + $ni + 1 },
                 { ($n + $nr + $ni + 1) * ($n + $nr + $ni + 2) / 2 },
+                { $n + 2 },
             >(spec, setup, seed, precision)
         };
     }

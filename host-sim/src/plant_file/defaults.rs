@@ -59,6 +59,32 @@ pub struct LearnerSetup {
     pub integral_weight: f64,
     /// Initial policy gain over `[x; w; xi]`.
     pub initial_gain: Vec<f64>,
+    /// How the learner evaluates its policies.
+    pub method: LearnerMethod,
+}
+
+/// How the learner evaluates its policies (`method` in `[learner]`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LearnerMethod {
+    /// The Bellman rows of the Q-function (`adaptrack::learner_type!`).
+    #[default]
+    Bellman,
+    /// An identified model (`adaptrack::model_learner_type!`).
+    Model,
+}
+
+impl LearnerMethod {
+    /// The method a `[learner]` table's `method` names.
+    pub fn parse(name: &str) -> Result<Self, PlantFileError> {
+        match name {
+            "bellman" => Ok(Self::Bellman),
+            "model" => Ok(Self::Model),
+            other => Err(PlantFileError(format!(
+                "`method` in [learner] is \"bellman\" or \"model\", not {other:?}"
+            ))),
+        }
+    }
 }
 
 impl LearnerSetup {
@@ -163,5 +189,6 @@ pub fn setup(spec: &PlantSpec, initial_gain: Option<&[f64]>) -> Result<LearnerSe
         horizon,
         integral_weight: o.integral_weight.unwrap_or(100.0 * spec.tracking_weight / (horizon * horizon)),
         initial_gain,
+        method: o.method.as_deref().map_or(Ok(LearnerMethod::default()), LearnerMethod::parse)?,
     })
 }

@@ -95,6 +95,8 @@ pub struct LearnerOverrides {
     pub probing_frequency: Option<f64>,
     /// The initial policy gain over `[x; w; xi]`.
     pub initial_gain: Option<Vec<f64>>,
+    /// How the learner evaluates its policies: `"bellman"` (default) or `"model"`.
+    pub method: Option<String>,
 }
 
 /// The reference of a plant file.
