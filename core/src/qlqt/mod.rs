@@ -444,12 +444,20 @@ impl<
         let integral_row = SMatrix::<T, 1, NS>::from_fn(|_, j| {
             pick(NI > 0, el(&error, j) * config.sample_time / xi_scale, T::zero())
         });
+        // The identification's low-pass: FILTER_BANDWIDTH times the lowest probing frequency, at
+        // most a quarter of the Nyquist frequency; settled after three of its time constants.
+        let nyquist_quarter = c::<T>(core::f64::consts::FRAC_PI_4) / config.sample_time;
+        let bandwidth = (config.probing.frequency * c(model::FILTER_BANDWIDTH)).min(nyquist_quarter);
+        let filter = (bandwidth * config.sample_time).min(T::one());
+        let settle_ticks = (c::<T>(3.0) / filter).to_f64().clamp(0.0, 1e6) as u32;
         ModelSetup {
             state_cost,
             command_cost: config.command_weight * config.command_scale * config.command_scale / cost_scale,
             integral_row,
             forgetting: config.sample_time / (config.horizon * c(model::MEMORY_HORIZONS)),
             prior: config.prior,
+            filter,
+            settle_ticks,
         }
     }
 

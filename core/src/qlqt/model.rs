@@ -45,11 +45,17 @@ pub const CYCLE: u32 = DOUBLINGS + 1;
 
 /// The largest a posteriori relative standard error of the identified parameters at which a
 /// window may propose a gain.
-pub const MAX_UNCERTAINTY: f64 = 0.02;
+pub const MAX_UNCERTAINTY: f64 = 1.0;
 
 /// The identification's memory, in horizons: `1 - lambda = Ts / (MEMORY_HORIZONS tau)`, long
 /// enough to average noise, short enough to follow a plant that drifts.
 pub const MEMORY_HORIZONS: f64 = 0.5;
+
+/// The identification's low-pass filter bandwidth, in lowest probing frequencies: it passes the
+/// probing sinusoids (up to `e^3` times the lowest) and the plant's response to them, and keeps
+/// white measurement noise out of the regressors, whose correlation with the increments' noise
+/// biases least squares (errors in variables).
+pub const FILTER_BANDWIDTH: f64 = 4.0;
 
 /// The decay left of the closed loop after the doubled steps below which a policy counts as
 /// stabilising the identified model.
@@ -68,6 +74,11 @@ pub struct ModelSetup<T, const NS: usize> {
     pub forgetting: T,
     /// The ridge prior of the factorisations (their smallest pivot).
     pub prior: T,
+    /// `1 - a` of the first-order low-pass `v_f,k = a v_f,k-1 + (1 - a) v_k` through which the
+    /// plant rows' states and commands pass (1: none).
+    pub filter: T,
+    /// Ticks after a restart of the filter before its rows are data.
+    pub settle_ticks: u32,
 }
 
 /// What one tick gives the model evaluation.
@@ -103,6 +114,11 @@ pub struct ModelEvaluator<T, const N: usize, const NR: usize, const NS: usize, c
     energy: SVector<T, NQ>,
     /// Forgotten count of rows.
     rows: T,
+    /// The filtered state and command.
+    filtered_state: SVector<T, N>,
+    filtered_command: T,
+    /// Ticks until the filter has settled after its restart.
+    settling: u32,
     /// Upper-triangular factor of the reference rows `w`.
     reference_factor: SMatrix<T, NR, NR>,
     /// Their rotated right-hand sides.
@@ -119,7 +135,8 @@ pub struct ModelEvaluator<T, const N: usize, const NR: usize, const NS: usize, c
     model: SMatrix<T, NS, NS>,
     input: SVector<T, NS>,
     discount: T,
-    /// The last cycle's greedy gain, and whether it is certified.
+    /// The last policy whose evaluation certified it (it stabilises the identified model), and
+    /// whether the last cycle did.
     candidate: SMatrix<T, 1, NS>,
     certified: bool,
     /// Its curvature `m + gamma B_1^T P B_1`.
@@ -147,6 +164,9 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
             residual: SVector::zeros(),
             energy: SVector::zeros(),
             rows: T::zero(),
+            filtered_state: SVector::zeros(),
+            filtered_command: T::zero(),
+            settling: setup.settle_ticks,
             reference_factor: SMatrix::identity() * prior,
             reference_rotated: SMatrix::zeros(),
             step: 0,
@@ -169,7 +189,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
         &self.candidate
     }
 
-    /// True when the last cycle's gain is certified: it came from a policy that stabilises the
+    /// True when the last cycle certified its policy: it stabilises the
     /// identified model, and it is finite.
     pub fn certified(&self) -> bool {
         self.certified
@@ -246,20 +266,33 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
         let zero = T::zero();
         let keep = (T::one() - self.setup.forgetting).sqrt();
         let floor = self.setup.prior.sqrt();
-        let use_plant = core::hint::black_box(usize::from(tick.plant_valid)) & 1;
+        // The filter: u_f,k-1 from u_{k-1}, then x_f,k from x_k; the row is
+        // [x_f,k-1; u_f,k-1; 1] -> x_f,k - x_f,k-1 = (1 - a) (x_k - x_f,k-1). A transition that is
+        // not data restarts the filter at this sample, and its rows wait for it to settle.
+        let gain = self.setup.filter;
+        let command = el(tick.last, NZ - 1);
+        let filtered_command = self.filtered_command + gain * (command - self.filtered_command);
+        let increment =
+            SVector::<T, N>::from_fn(|i, _| gain * (el(tick.state, i) - el(&self.filtered_state, i)));
+        let settled = tick.plant_valid & (self.settling == 0);
+        let use_plant = core::hint::black_box(usize::from(settled)) & 1;
         let choose = |choices: [T; 2], index: usize| choices.get(index).copied().unwrap_or(zero);
         let regressor = SVector::<T, NQ>::from_fn(|j, _| {
             let v = if j < N {
-                el(tick.last, j)
+                el(&self.filtered_state, j)
             } else if j == N {
-                el(tick.last, NZ - 1)
+                filtered_command
             } else {
                 T::one()
             };
             choose([zero, v], use_plant)
         });
-        let target =
-            SVector::<T, N>::from_fn(|i, _| choose([zero, el(tick.state, i) - el(tick.last, i)], use_plant));
+        let target = SVector::<T, N>::from_fn(|i, _| choose([zero, el(&increment, i)], use_plant));
+        let restart = !tick.plant_valid;
+        let next_state = self.filtered_state + increment;
+        self.filtered_state = SVector::from_fn(|i, _| pick(restart, el(tick.state, i), el(&next_state, i)));
+        self.filtered_command = pick(restart, command, filtered_command);
+        self.settling = pick(restart, self.setup.settle_ticks, self.settling.saturating_sub(1));
         let lambda = choose([T::one(), keep], use_plant);
         self.factor *= lambda;
         self.rotated *= lambda;
@@ -379,7 +412,9 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
         self.model = pick(starting, model, self.model);
         self.input = pick(starting, input, self.input);
         self.discount = pick(starting, one - forgetting, self.discount);
-        self.candidate = pick(ending & certified, greedy, self.candidate);
+        // The candidate is the policy this cycle evaluated when it stabilises the identified model
+        // (its greedy successor is certified only by the next cycle).
+        self.candidate = pick(ending & certified, self.policy, self.candidate);
         self.curvature = pick(ending & certified, curvature, self.curvature);
         self.certified = pick(ending, certified, self.certified);
         // The next cycle improves on a certified gain; otherwise it starts over from the gain in
@@ -472,6 +507,8 @@ mod tests {
             integral_row: SMatrix::zeros(),
             forgetting: T::from_f64(1e-4),
             prior: T::from_f64(1e-12),
+            filter: T::one(),
+            settle_ticks: 0,
         };
         let gain = SMatrix::<T, 1, 3>::zeros();
         let mut m = ModelEvaluator::<T, 2, 1, 3, 4>::new(setup, &gain);

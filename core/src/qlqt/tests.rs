@@ -471,3 +471,71 @@ fn a_settled_learner_stops_probing_and_a_changed_plant_releases_it() {
         left_at as f64 * ts
     );
 }
+
+/// A seeded standard normal sample (Box-Muller on xorshift32), for measurement noise.
+fn normal(rng: &mut u32) -> f64 {
+    let mut uniform = || {
+        *rng ^= *rng << 13;
+        *rng ^= *rng >> 17;
+        *rng ^= *rng << 5;
+        (f64::from(*rng) + 1.0) / (f64::from(u32::MAX) + 2.0)
+    };
+    let (u, v) = (uniform(), uniform());
+    (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * v).cos()
+}
+
+/// The model learner in `T` on `x' = a x + b u` at `ts`, its measurement carrying white noise of
+/// standard deviation `noise` (the state's scale is 1), from a zero gain: its final gain, the
+/// DARE gain of the discount in force, and how many gains it adopted.
+fn model_on_noisy_lag<T: Scalar>(
+    a_cont: f64,
+    b_cont: f64,
+    ts: f64,
+    noise: f64,
+    seed: u32,
+) -> ([f64; 2], [f64; 2], u32) {
+    type ModelLag<T> = crate::model_learner_type!(T, 1, 1, 0);
+    let config = lag_config(ts);
+    let cast = LearnerConfig::<T, 1, 1, 0>::builder(T::from_f64(ts), 0)
+        .weights(T::one(), T::from_f64(0.05))
+        .window(T::from_f64(2.0))
+        .horizon(T::from_f64(5.0))
+        .build()
+        .unwrap();
+    let mut learner = ModelLag::<T>::try_new(cast).unwrap();
+    let a = (a_cont * ts).exp();
+    let b = b_cont / a_cont * (a - 1.0);
+    let (mut x, mut rng, mut adopted) = (0.0f64, seed.max(1), 0);
+    for k in 0..(40.0 / ts) as usize {
+        let measured = x + noise * normal(&mut rng);
+        let report =
+            learner.tick(&SVector::<T, 1>::new(T::from_f64(measured)), T::from_f64(level(k, ts, 2.0)));
+        adopted += u32::from(report.status.contains(Status::GAIN_ADOPTED));
+        x = a * x + b * report.command.to_f64();
+    }
+    let gain = learner.gain();
+    let want = lag_lqt_gain(a, b, 1.0, 0.05, config.discount());
+    ([gain.state[0].to_f64(), gain.reference[0].to_f64()], want, adopted)
+}
+
+#[test]
+fn the_model_learner_reaches_the_lqt_gain_through_noise_in_both_precisions() {
+    // x' = -2 x + 3 u at 10 ms and x' = -0.5 x + u at 1 ms, white noise of 0, 0.1 % and 1 % of
+    // the state's scale, three seeds. Measured (relative gain error, the largest over the seeds
+    // and plants): exact data 1.7e-14 (f64) and 6.4e-7 (f32); 0.1 %: 3.9e-5; 1 %: 3.4e-4 (f64
+    // and f32 agree to two digits); held to about twice that.
+    for (a, b, ts) in [(-2.0, 3.0, 0.01), (-0.5, 1.0, 0.001)] {
+        for (noise, bound64, bound32) in [(0.0, 4e-14, 1.5e-6), (1e-3, 8e-5, 8e-5), (1e-2, 7e-4, 7e-4)] {
+            for seed in 1..=3 {
+                let (got64, want, adopted) = model_on_noisy_lag::<f64>(a, b, ts, noise, seed);
+                let (got32, _, _) = model_on_noisy_lag::<f32>(a, b, ts, noise, seed);
+                let (e64, e32) = (relative_error(got64, want), relative_error(got32, want));
+                println!(
+                    "a {a} ts {ts} noise {noise} seed {seed}: f64 {e64:.2e} f32 {e32:.2e} adopted {adopted}"
+                );
+                assert!(e64 < bound64 && e32 < bound32, "{got64:?} {got32:?} vs {want:?}");
+                assert!(adopted >= 3);
+            }
+        }
+    }
+}
