@@ -91,6 +91,11 @@ flags! {
     /// times the good cost twice in a row, while no trial was under way): it is dropped for the
     /// configured initial gain and learning starts over (see [`crate::qlqt::supervisor`]).
     GAIN_RESET = 24, "gain-reset";
+    /// Q-learning LQT: at this window's end the command had been at a limit for more than half
+    /// the window while the window cost more than the one before (or, on trial, more than the
+    /// good gain's): the gain in force is judged failing whatever its cost ratio (a trial gain is
+    /// reverted, a good one counts a failing window; see [`crate::qlqt::supervisor`]).
+    HELD_AT_LIMIT = 25, "held-at-limit";
 }
 
 impl Status {

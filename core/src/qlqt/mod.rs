@@ -762,7 +762,7 @@ impl<
             + cfg.command_weight * command * command
             + pick(NI > 0, cfg.integral_weight * xi * xi, T::zero());
         self.last_cost = cost / self.derived.cost_scale;
-        self.supervisor.record_cost(self.last_cost, inputs.ok, obs.jump);
+        self.supervisor.record_cost(self.last_cost, inputs.ok, obs.jump, limited);
         let step = cfg.sample_time * obs.error;
         // The step's effect on the next request: K_i (scaled) * step / xi_scale * u_scale.
         let integral_gain = el(&self.supervisor.gain().transpose(), NS - 1) * cfg.command_scale

@@ -23,7 +23,13 @@
 //!    or the reference changed), or on a revert. The settled cost is the running maximum of the
 //!    settled windows' costs, forgetting like the good cost, from the first settled window on
 //!    (not the good cost, which remembers the windows that were probed at the floor);
-//! 4. a good gain is judged too: when the gain in force was not on trial and its window cost
+//! 4. a window whose command sat at a limit for more than half its ticks while it cost more
+//!    than the window before (a trial: more than the good cost) is a failing window whatever
+//!    its cost ratio ([`Status::HELD_AT_LIMIT`]): a gain that pins the actuator while the error
+//!    grows is reverted at its trial's end, and a good gain doing so twice is reset (step 5). A
+//!    slow runaway held by the actuator never reaches the revert factor's cost, so the ratio
+//!    alone would keep it;
+//! 5. a good gain is judged too: when the gain in force was not on trial and its window cost
 //!    more than `revert_factor` times the good cost, [`FAILING_WINDOWS`] times in a row, its cost
 //!    is growing window after window, as a gain that destabilises the loop makes it (an accepted
 //!    trial in between ends the row, a reverted one does not; a window in which the reference
@@ -44,7 +50,7 @@ use crate::linalg::pick;
 use crate::qlqt::config::SupervisorConfig;
 use crate::status::Status;
 
-/// Consecutive failing windows of a good gain (step 4 of the [module docs](self)) that reset the
+/// Consecutive failing windows of a good gain (step 5 of the [module docs](self)) that reset the
 /// learner to its initial gain: one may be a plant change, the second is growth.
 pub const FAILING_WINDOWS: u32 = 2;
 
@@ -64,7 +70,7 @@ pub struct WindowVerdict {
     pub settled: bool,
     /// The settled state was left at this window's end.
     pub left: bool,
-    /// The good gain failed and the initial gain was restored (step 4 of the [module docs](self)).
+    /// The good gain failed and the initial gain was restored (step 5 of the [module docs](self)).
     pub reset: bool,
 }
 
@@ -91,10 +97,14 @@ pub struct Supervisor<T, const NS: usize> {
     /// what a reset restores.
     pub(crate) initial: SMatrix<T, 1, NS>,
     pub(crate) initial_engaged: bool,
-    /// Consecutive failing windows of the good gain (step 4 of the [module docs](self)).
+    /// Consecutive failing windows of the good gain (step 5 of the [module docs](self)).
     pub(crate) failures: u32,
     /// The reference jumped in this window (see [`Self::record_cost`]).
     pub(crate) jumped: bool,
+    /// Counted ticks of this window whose command was limited.
+    pub(crate) limited_count: u32,
+    /// The last window's mean cost (the largest finite value before the first).
+    pub(crate) last_cost: T,
 }
 
 impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
@@ -117,6 +127,8 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
             initial_engaged: engaged,
             failures: 0,
             jumped: false,
+            limited_count: 0,
+            last_cost: T::max_finite(),
         }
     }
 
@@ -146,10 +158,12 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
     }
 
     /// Adds one tick's stage cost to the window's mean (when `counted`); `jump` marks a tick of a
-    /// reference jump (the window is then not judged for a failing good gain).
-    pub fn record_cost(&mut self, cost: T, counted: bool, jump: bool) {
+    /// reference jump (the window is then not judged for a failing good gain), `limited` a tick
+    /// whose command was limited (step 4 of the [module docs](self)).
+    pub fn record_cost(&mut self, cost: T, counted: bool, jump: bool, limited: bool) {
         self.cost_sum += pick(counted, cost, T::zero());
         self.cost_count = self.cost_count.saturating_add(u32::from(counted));
+        self.limited_count = self.limited_count.saturating_add(u32::from(counted & limited));
         self.jumped |= jump;
     }
 
@@ -176,6 +190,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         self.agreements = pick(revert, 0, self.agreements);
         self.cost_sum = pick(revert, T::zero(), self.cost_sum);
         self.cost_count = pick(revert, 0, self.cost_count);
+        self.limited_count = pick(revert, 0, self.limited_count);
         self.jumped &= !revert;
         revert
     }
@@ -185,6 +200,7 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
     pub fn restart(&mut self) {
         self.cost_sum = T::zero();
         self.cost_count = 0;
+        self.limited_count = 0;
         self.failures = 0;
         self.jumped = false;
     }
@@ -211,10 +227,16 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
     ) -> WindowVerdict {
         let mut status = Status::NONE;
         let cost = self.window_cost();
-        let acceptable = cost <= config.revert_factor * self.good_cost;
+        // Step 4: held at a limit for most of the window while costing more than the window
+        // before (a trial: than the good gain's windows).
+        let held = self.limited_count.saturating_mul(2) > self.cost_count;
+        let rising = cost > pick(self.on_trial, self.good_cost, self.last_cost);
+        let pinned = held & rising;
+        status.set_if(Status::HELD_AT_LIMIT, pinned);
+        let acceptable = (cost <= config.revert_factor * self.good_cost) & !pinned;
         let worse = !acceptable;
         let reverted = self.on_trial & worse;
-        // Step 4: the good gain's own window (no trial under way, no reference jump) adds to the
+        // Step 5: the good gain's own window (no trial under way, no reference jump) adds to the
         // row of failing windows or ends it; an accepted trial ends it, a reverted one does not.
         let judged_good = !self.on_trial & !self.jumped;
         let failures = pick(worse, self.failures.saturating_add(1), 0);
@@ -270,6 +292,8 @@ impl<T: Scalar, const NS: usize> Supervisor<T, NS> {
         status.set_if(Status::GAIN_REVERTED | Status::GAIN_RESET, reset);
         self.cost_sum = T::zero();
         self.cost_count = 0;
+        self.limited_count = 0;
+        self.last_cost = cost;
         self.jumped = false;
         WindowVerdict {
             status,
@@ -303,9 +327,53 @@ mod tests {
 
     fn window(s: &mut Supervisor<f64, 2>, cost: f64, ticks: u32) {
         for _ in 0..ticks {
-            s.record_cost(cost, true, false);
+            s.record_cost(cost, true, false, false);
         }
-        s.record_cost(1e9, false, false);
+        s.record_cost(1e9, false, false, false);
+    }
+
+    /// A window of `ticks` ticks at `cost`, the first `limited` of them with a limited command.
+    fn held_window(s: &mut Supervisor<f64, 2>, cost: f64, ticks: u32, limited: u32) {
+        for k in 0..ticks {
+            s.record_cost(cost, true, false, k < limited);
+        }
+    }
+
+    #[test]
+    fn a_gain_that_pins_the_actuator_while_its_cost_rises_fails_its_window() {
+        let k0 = Matrix1x2::new(0.0, 0.0);
+        let k1 = Matrix1x2::new(-1.0, 0.5);
+        let mut s = Supervisor::new(k0, true);
+        // Good window at cost 4 (never limited); k1 adopted and on trial.
+        held_window(&mut s, 4.0, 10, 0);
+        assert!(s.end_window(&config(), 1.0, &k1, true, true, true).adopted);
+        // The trial costs 5 (below the revert factor's 8) but 6 of its 10 ticks are limited:
+        // reverted, flagged.
+        held_window(&mut s, 5.0, 10, 6);
+        let v = s.end_window(&config(), 1.0, &k1, false, true, true);
+        assert!(v.reverted && v.status.contains(Status::HELD_AT_LIMIT | Status::GAIN_REVERTED));
+        assert_eq!(*s.gain(), k0);
+        // Exactly half the window limited is not held; more than half at a cost that does not
+        // rise past the window before (the good one, 4) is not failing either.
+        let mut held = Supervisor::new(k0, true);
+        held_window(&mut held, 4.0, 10, 0);
+        assert!(held.end_window(&config(), 1.0, &k1, true, true, true).adopted);
+        held_window(&mut held, 5.0, 10, 5);
+        let v = held.end_window(&config(), 1.0, &k1, false, true, true);
+        assert!(!v.reverted && !v.status.contains(Status::HELD_AT_LIMIT));
+        // k1 is good now (cost 5); a window of its own at 4.5, 9 of 10 limited: not rising.
+        held_window(&mut held, 4.5, 10, 9);
+        let v = held.end_window(&config(), 1.0, &k1, false, true, true);
+        assert!(!v.status.contains(Status::HELD_AT_LIMIT) && held.failures == 0);
+        // Two rising held windows of the good gain (4.6 then 4.7, below the revert factor's
+        // 9.4): failing twice, reset to the initial gain.
+        held_window(&mut held, 4.6, 10, 9);
+        let v = held.end_window(&config(), 1.0, &k1, false, true, true);
+        assert!(v.status.contains(Status::HELD_AT_LIMIT) && !v.reset && held.failures == 1);
+        held_window(&mut held, 4.7, 10, 9);
+        let v = held.end_window(&config(), 1.0, &k1, false, true, true);
+        assert!(v.reset && v.status.contains(Status::GAIN_RESET | Status::HELD_AT_LIMIT));
+        assert_eq!(*held.gain(), k0);
     }
 
     #[test]
@@ -373,9 +441,9 @@ mod tests {
         window(&mut s, 1.0, 10);
         s.end_window(&config(), 0.0, &Matrix1x2::new(1.0, 0.0), true, true, true);
         // Budget: 2 x 1 x 10 ticks = 20.
-        s.record_cost(15.0, true, false);
+        s.record_cost(15.0, true, false, false);
         assert!(!s.check_trial(&config(), 10));
-        s.record_cost(6.0, true, false);
+        s.record_cost(6.0, true, false, false);
         assert!(s.check_trial(&config(), 10));
         assert_eq!(*s.gain(), k0);
         assert!(!s.on_trial());
@@ -433,7 +501,7 @@ mod tests {
         window(&mut s, 21.0, 10);
         s.end_window(&config(), 0.0, &k2, false, true, true);
         window(&mut s, 43.0, 10);
-        s.record_cost(0.0, false, true);
+        s.record_cost(0.0, false, true, false);
         assert!(!s.end_window(&config(), 0.0, &k2, false, true, true).reset);
         assert_eq!(s.failures, 1);
         // 87 > 2 x 43: the second failing window in a row.
@@ -517,7 +585,7 @@ mod tests {
         assert!(s.end_window(&config(), 0.0, &k, true, true, true).settled);
         // The gain adopted on entering is on trial: a cost above 3 x the good cost (1.0) reverts
         // it within the window and releases the settled state.
-        s.record_cost(4.0, true, false);
+        s.record_cost(4.0, true, false, false);
         assert!(s.check_trial(&config(), 1));
         assert!(!s.settled() && s.agreements == 0 && *s.gain() == Matrix1x2::new(10.05, -10.0));
     }
