@@ -15,6 +15,10 @@ use adaptrack::{ConfigError, Scalar};
 /// The learner's type on the wing.
 pub type WingLearner<T> = adaptrack::learner_type!(T, 5, 2, 0);
 
+/// The learner on the wing that evaluates its policies through an identified model
+/// (`adaptrack::qlqt::model`): the one that learns in `f32`.
+pub type WingModelLearner<T> = adaptrack::model_learner_type!(T, 5, 2, 0);
+
 /// The weight S of the paper's tracker cost on the squared error in degrees.
 pub const TRACKING_WEIGHT_DEG: f64 = 1e-4;
 /// The weight M of the paper's tracker cost on the squared command.

@@ -139,6 +139,9 @@ pub struct ModelEvaluator<T, const N: usize, const NR: usize, const NS: usize, c
     /// whether the last cycle did.
     candidate: SMatrix<T, 1, NS>,
     certified: bool,
+    /// The cycle's policy is the greedy gain of a certified one (not a start from the gain in
+    /// force).
+    improved: bool,
     /// Its curvature `m + gamma B_1^T P B_1`.
     curvature: T,
     uncertainty: T,
@@ -178,6 +181,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
             discount: T::one(),
             candidate: *initial,
             certified: false,
+            improved: false,
             curvature: T::zero(),
             uncertainty: T::max_finite(),
             excitation: T::zero(),
@@ -414,13 +418,18 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
         self.discount = pick(starting, one - forgetting, self.discount);
         // The candidate is the policy this cycle evaluated when it stabilises the identified model
         // (its greedy successor is certified only by the next cycle).
-        self.candidate = pick(ending & certified, self.policy, self.candidate);
-        self.curvature = pick(ending & certified, curvature, self.curvature);
-        self.certified = pick(ending, certified, self.certified);
+        // Only a policy that is itself a greedy step counts: a cycle that started over from the
+        // gain in force would otherwise propose that gain again, which the supervisor would take
+        // for convergence.
+        let proposes = certified & self.improved;
+        self.candidate = pick(ending & proposes, self.policy, self.candidate);
+        self.curvature = pick(ending & proposes, curvature, self.curvature);
+        self.certified = pick(ending, proposes, self.certified);
         // The next cycle improves on a certified gain; otherwise it starts over from the gain in
         // force.
         let next = pick(certified, greedy, *tick.gain);
         self.policy = pick(ending, next, self.policy);
+        self.improved = pick(ending, certified, self.improved);
         self.step = pick(ending, 0, self.step + 1);
     }
 }
