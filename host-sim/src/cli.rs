@@ -89,6 +89,41 @@ pub struct BatchArgs {
     /// model-based LQT and a tuned PID on that plant instead of the paper's wing.
     #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "config"])]
     pub plant: Option<PathBuf>,
+    /// Measurement noise of a plant file.
+    #[command(flatten)]
+    pub noise: NoiseArgs,
+}
+
+/// Measurement noise on a plant file (`--plant`), overriding the file's `noise` and
+/// `noise_seed`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct NoiseArgs {
+    /// White Gaussian measurement noise of standard deviation F times each state's scale (the
+    /// learner setup's state scales), replacing the plant file's `noise`; every controller of a
+    /// run sees the same realisation.
+    #[arg(long = "noise", value_name = "F", value_parser = non_negative)]
+    pub fraction: Option<f64>,
+    /// Seed of the measurement noise (replaces the plant file's `noise_seed`).
+    #[arg(long = "noise-seed", value_name = "S")]
+    pub noise_seed: Option<u64>,
+}
+
+impl NoiseArgs {
+    /// The options apply to a plant file only.
+    fn check_no_plant(&self) -> Result<()> {
+        if self.fraction.is_some() || self.noise_seed.is_some() {
+            return Err(crate::plant_file::PlantFileError(
+                "--noise and --noise-seed apply to a plant file (--plant FILE.toml)".into(),
+            )
+            .into());
+        }
+        Ok(())
+    }
+}
+
+fn non_negative(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() && v >= 0.0 { Ok(v) } else { Err(format!("must be zero or positive, got {s}")) }
 }
 
 /// Arguments of `compare`.
@@ -259,6 +294,9 @@ pub struct RunArgs {
     /// `--mode qlqt` (the learner on defaults derived from the file), `lqt` or `pid`.
     #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "ts", "reference", "config", "fault", "change", "restore", "reference_order", "save"])]
     pub plant: Option<PathBuf>,
+    /// Measurement noise of a plant file.
+    #[command(flatten)]
+    pub noise: NoiseArgs,
 }
 
 /// Options of the Q-learning LQT modes.
@@ -416,7 +454,10 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
 pub fn run_command(args: &RunArgs) -> Result<()> {
     match &args.plant {
         Some(path) => plant_commands::run(args, path),
-        None => run(args).map(|_| ()),
+        None => {
+            args.noise.check_no_plant()?;
+            run(args).map(|_| ())
+        }
     }
 }
 
@@ -493,6 +534,7 @@ pub fn compare(args: &CompareArgs) -> Result<()> {
     if let Some(path) = &args.batch.plant {
         return plant_commands::compare(args, path);
     }
+    args.batch.noise.check_no_plant()?;
     let spec = batch_spec(args.scenario, args.seed, &args.batch)?;
     let rows = experiments::compare(&spec)?;
     println!(
@@ -516,6 +558,7 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
     if let Some(path) = &args.batch.plant {
         return plant_commands::sweep(args, path);
     }
+    args.batch.noise.check_no_plant()?;
     let modes = if args.modes.is_empty() { ModeName::LEARNED.to_vec() } else { args.modes.clone() };
     let mut spec = batch_spec(args.scenario, 0, &args.batch)?;
     if let Some(path) = &args.restore {
@@ -599,7 +642,7 @@ mod plant_commands {
 
     use anyhow::Result;
 
-    use super::{CompareArgs, RunArgs, SweepArgs, check_json_target};
+    use super::{CompareArgs, NoiseArgs, RunArgs, SweepArgs, check_json_target};
     use crate::output::write_json;
     use crate::plant_file::report::{compare_table, run_table, sweep_table, write_run};
     use crate::plant_file::{
@@ -616,6 +659,7 @@ mod plant_commands {
         duration: Option<f64>,
         precision: Precision,
         initial_gain: Option<&[f64]>,
+        noise: &NoiseArgs,
     ) -> Result<PlantRun> {
         if !matches!(precision, Precision::F64 | Precision::F32) {
             return Err(usage(format!(
@@ -627,7 +671,14 @@ mod plant_commands {
         if let Some(d) = duration {
             spec.duration = d;
         }
-        Ok(PlantRun { precision, ..PlantRun::new(spec, initial_gain)? })
+        if let Some(seed) = noise.noise_seed {
+            spec.noise_seed = seed;
+        }
+        let run = PlantRun { precision, ..PlantRun::new(spec, initial_gain)? };
+        Ok(match noise.fraction {
+            Some(f) => run.with_noise_fraction(f),
+            None => run,
+        })
     }
 
     fn check_mode(mode: ModeName) -> Result<()> {
@@ -648,7 +699,7 @@ mod plant_commands {
         if args.learner.initial_gain.is_some() && args.mode != ModeName::Qlqt {
             return Err(usage("--initial-gain applies to --mode qlqt".into()));
         }
-        let run = load(path, c.duration, c.precision, args.learner.initial_gain.as_deref())?;
+        let run = load(path, c.duration, c.precision, args.learner.initial_gain.as_deref(), &args.noise)?;
         let (trace, summary) = run_mode(&run, args.mode, c.seed)?;
         let dir = args
             .out
@@ -665,7 +716,7 @@ mod plant_commands {
 
     /// `compare --plant`.
     pub fn compare(args: &CompareArgs, path: &Path) -> Result<()> {
-        let run = load(path, args.batch.duration, args.batch.precision, None)?;
+        let run = load(path, args.batch.duration, args.batch.precision, None, &args.batch.noise)?;
         let rows = compare_plant(&run, args.seed)?;
         println!("{} (plant file {}), seed {}; ratios are to lqt", run.spec.name, path.display(), args.seed);
         println!("{}", compare_table(&rows));
@@ -688,7 +739,7 @@ mod plant_commands {
         for m in &modes {
             check_mode(*m)?;
         }
-        let run = load(path, args.batch.duration, args.batch.precision, None)?;
+        let run = load(path, args.batch.duration, args.batch.precision, None, &args.batch.noise)?;
         let rows = sweep_plant(&run, &modes, args.seeds as usize)?;
         println!("{} (plant file {}), seeds 0..{}", run.spec.name, path.display(), args.seeds);
         println!("{}", sweep_table(&rows));

@@ -28,5 +28,5 @@ pub mod report;
 pub mod run;
 pub mod spec;
 
-pub use run::{PlantRun, PlantSummary, PlantTrace, compare, run_mode, sweep};
+pub use run::{AdoptionAudit, PlantRun, PlantSummary, PlantTrace, audit_adoptions, compare, run_mode, sweep};
 pub use spec::{PlantFileError, PlantSpec};

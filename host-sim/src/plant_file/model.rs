@@ -4,37 +4,115 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::spec::{PlantSpec, ReferenceSpec};
+use super::spec::{Drift, PlantSpec, ReferenceSpec};
 
-/// A linear plant `x_{k+1} = A x_k + B u_k`, the ZOH discretisation of `x' = A_c x + B_c u`.
+/// Knots of a drifting A: the plant is re-discretised exactly at this many equally spaced
+/// times over the run (plus the end) and interpolated linearly in between.
+pub const DRIFT_KNOTS: usize = 32;
+
+/// `[A_d | B_d]` row by row: the ZOH discretisation at `ts`.
+fn zoh_rows(a: &DMatrix<f64>, b: &DVector<f64>, ts: f64) -> Vec<Vec<f64>> {
+    let n = a.nrows();
+    let mut m = DMatrix::<f64>::zeros(n + 1, n + 1);
+    m.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
+    m.view_mut((0, n), (n, 1)).copy_from(&(b * ts));
+    let e = m.exp();
+    (0..n).map(|i| (0..=n).map(|j| e[(i, j)]).collect()).collect()
+}
+
+/// How a drifting plant's discrete matrices follow the drift.
+#[derive(Clone, Debug)]
+enum DriftPlan {
+    /// B alone drifts: `B_d = f_B(t) B_d(1)` exactly (for a fixed A, the ZOH B_d is linear in
+    /// the continuous B).
+    BOnly { drift: Drift, base: Vec<Vec<f64>>, end: f64 },
+    /// A drifts (and B may): the exact ZOH `[A_d | B_d]` at [`DRIFT_KNOTS`] + 1 knots, linearly
+    /// interpolated between them.
+    Knots { knots: Vec<Vec<Vec<f64>>>, end: f64 },
+}
+
+/// A linear plant `x_{k+1} = A x_k + B u_k`, the ZOH discretisation of `x' = A_c x + B_c u`,
+/// optionally drifting (the plant file's `[drift]`, applied by [`Self::at_time`]).
 #[derive(Clone, Debug)]
 pub struct SampledPlant {
-    /// Discrete A.
+    /// Discrete A (at t = 0).
     pub a: DMatrix<f64>,
-    /// Discrete B.
+    /// Discrete B (at t = 0).
     pub b: DVector<f64>,
-    /// `[A | B]` row by row, for the fast [`Self::step`].
+    /// `[A | B]` row by row, for the fast [`Self::step`] (at the time of the last
+    /// [`Self::at_time`]).
     rows: Vec<Vec<f64>>,
     state: [f64; 6],
     n: usize,
+    drift: Option<DriftPlan>,
 }
 
 impl SampledPlant {
     /// Discretises `(a, b)` at `ts` (the exponential of `ts [[A_c, B_c], [0, 0]]`) from `x0`.
     pub fn new(a: &DMatrix<f64>, b: &DVector<f64>, ts: f64, x0: &DVector<f64>) -> Self {
         let n = a.nrows();
-        let mut m = DMatrix::<f64>::zeros(n + 1, n + 1);
-        m.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
-        m.view_mut((0, n), (n, 1)).copy_from(&(b * ts));
-        let e = m.exp();
-        let rows = (0..n).map(|i| (0..=n).map(|j| e[(i, j)]).collect()).collect();
+        let rows = zoh_rows(a, b, ts);
         Self {
-            a: e.view((0, 0), (n, n)).into_owned(),
-            b: e.view((0, n), (n, 1)).column(0).into_owned(),
+            a: DMatrix::from_fn(n, n, |i, j| rows[i][j]),
+            b: DVector::from_fn(n, |i, _| rows[i][n]),
             rows,
             state: std::array::from_fn(|i| x0.get(i).copied().unwrap_or(0.0)),
             n,
+            drift: None,
         }
+    }
+
+    /// The plant of a plant file as a run sees it: with its `[drift]`, whose factors move from 1
+    /// on the first sample (t = 0) to the end factors on the last sample of the run
+    /// (t = (ticks - 1) ts). A drift of B alone is applied exactly every sample; a drift of A re-discretises
+    /// the plant exactly at [`DRIFT_KNOTS`] + 1 equally spaced times and interpolates the discrete
+    /// `[A_d | B_d]` linearly between them.
+    pub fn of_run(spec: &PlantSpec) -> Self {
+        let mut plant = Self::of(spec);
+        let end = (spec.ticks().max(2) - 1) as f64 * spec.ts;
+        plant.drift = spec.drift.map(|drift| {
+            if drift.a_end_factor == 1.0 {
+                DriftPlan::BOnly { drift, base: plant.rows.clone(), end }
+            } else {
+                let knots = (0..=DRIFT_KNOTS)
+                    .map(|i| {
+                        let (fa, fb) = drift.factors(end * i as f64 / DRIFT_KNOTS as f64, end);
+                        zoh_rows(&(&spec.a * fa), &(&spec.b * fb), spec.ts)
+                    })
+                    .collect();
+                DriftPlan::Knots { knots, end }
+            }
+        });
+        plant
+    }
+
+    /// Moves a drifting plant's matrices to time `t` (no effect without drift).
+    pub fn at_time(&mut self, t: f64) {
+        let n = self.n;
+        match &self.drift {
+            None => {}
+            Some(DriftPlan::BOnly { drift, base, end }) => {
+                let (_, fb) = drift.factors(t, *end);
+                for (row, b) in self.rows.iter_mut().zip(base) {
+                    row[n] = b[n] * fb;
+                }
+            }
+            Some(DriftPlan::Knots { knots, end }) => {
+                let s = (t / end).clamp(0.0, 1.0) * DRIFT_KNOTS as f64;
+                let i = (s.floor() as usize).min(DRIFT_KNOTS - 1);
+                let w = s - i as f64;
+                for (r, row) in self.rows.iter_mut().enumerate() {
+                    for (c, v) in row.iter_mut().enumerate() {
+                        *v = (1.0 - w) * knots[i][r][c] + w * knots[i + 1][r][c];
+                    }
+                }
+            }
+        }
+    }
+
+    /// The discrete `[A_d | B_d]` in force (row by row).
+    pub fn matrices(&self) -> &[Vec<f64>] {
+        &self.rows
     }
 
     /// The state.
@@ -60,6 +138,51 @@ impl SampledPlant {
     /// The largest magnitude of the discrete poles (above 1: unstable).
     pub fn spectral_radius(&self) -> f64 {
         self.a.complex_eigenvalues().iter().fold(0.0, |m, l| m.max(l.norm()))
+    }
+}
+
+/// What the controller measures: the true state plus the plant file's white Gaussian `noise`
+/// (from a ChaCha8 stream seeded by `noise_seed`: one standard normal per state per sample, in
+/// state order, so every controller of one run sees the same realisation), then rounded to the
+/// `quantisation` step of each state (`round(x / q) q`, halves away from zero; 0: none).
+#[derive(Clone, Debug)]
+pub struct Sensor {
+    noise: Option<(Vec<f64>, rand_chacha::ChaCha8Rng)>,
+    quantisation: Option<Vec<f64>>,
+}
+
+impl Sensor {
+    /// The sensor of a plant file, at the start of a run.
+    pub fn of(spec: &PlantSpec) -> Self {
+        use rand::SeedableRng;
+        Self {
+            noise: spec
+                .noise
+                .clone()
+                .filter(|s| s.iter().any(|v| *v > 0.0))
+                .map(|s| (s, rand_chacha::ChaCha8Rng::seed_from_u64(spec.noise_seed))),
+            quantisation: spec.quantisation.clone().filter(|q| q.iter().any(|v| *v > 0.0)),
+        }
+    }
+
+    /// The measurement of the true state `x` on this sample (advances the noise stream).
+    pub fn measure(&mut self, x: &[f64]) -> Vec<f64> {
+        use rand_distr::{Distribution, StandardNormal};
+        let mut y = x.to_vec();
+        if let Some((std, rng)) = &mut self.noise {
+            for (v, s) in y.iter_mut().zip(std.iter()) {
+                let z: f64 = StandardNormal.sample(rng);
+                *v += s * z;
+            }
+        }
+        if let Some(q) = &self.quantisation {
+            for (v, q) in y.iter_mut().zip(q) {
+                if *q > 0.0 {
+                    *v = (*v / q).round() * q;
+                }
+            }
+        }
+        y
     }
 }
 

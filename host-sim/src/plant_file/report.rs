@@ -17,6 +17,10 @@ fn opt(v: Option<f64>) -> String {
     v.map_or("-".into(), num)
 }
 
+fn share(v: f64) -> String {
+    format!("{:.1} %", 100.0 * v)
+}
+
 /// Writes `t, reference, output, error, command, x0..x{n-1}, status` and, when recorded, the
 /// gain `k0..`, one row per sample.
 pub fn write_timeseries(trace: &PlantTrace, path: &Path) -> Result<()> {
@@ -85,8 +89,18 @@ fn table(header: Vec<&str>) -> Table {
 
 /// The table of one run.
 pub fn run_table(s: &PlantSummary) -> Table {
-    let mut t =
-        table(vec!["mode", "plant", "jtrk", "RMS e", "RMS e, 2nd half", "max |steady-state e|", "bounded"]);
+    let mut t = table(vec![
+        "mode",
+        "plant",
+        "jtrk",
+        "RMS e",
+        "RMS e, 2nd half",
+        "max |steady-state e|",
+        "bounded",
+        "at limit",
+        "held at limit",
+        "adoptions / unbounded / > 1.5x",
+    ]);
     t.add_row(vec![
         s.mode.clone(),
         s.scenario.clone(),
@@ -95,6 +109,11 @@ pub fn run_table(s: &PlantSummary) -> Table {
         num(s.rms_error_second_half),
         opt(s.max_steady_state_error),
         s.bounded.to_string(),
+        share(s.limit_share),
+        s.held_at_limit.to_string(),
+        s.adoption_audit
+            .as_ref()
+            .map_or("-".into(), |a| format!("{} / {} / {}", a.adoptions, a.unbounded, a.costly)),
     ]);
     t
 }
@@ -111,6 +130,9 @@ pub fn compare_table(rows: &[PlantComparisonRow]) -> Table {
         "max |steady-state e|",
         "converged (s)",
         "bounded",
+        "at limit",
+        "held at limit",
+        "adoptions / unbounded / > 1.5x",
     ]);
     for r in rows {
         t.add_row(vec![
@@ -123,6 +145,9 @@ pub fn compare_table(rows: &[PlantComparisonRow]) -> Table {
             opt(r.max_steady_state_error),
             opt(r.converged_s),
             r.bounded.to_string(),
+            share(r.limit_share),
+            r.held_at_limit.to_string(),
+            r.adoptions.map_or("-".into(), |[a, u, c]| format!("{a} / {u} / {c}")),
         ]);
     }
     t
@@ -134,6 +159,7 @@ pub fn sweep_table(rows: &[PlantSweepRow]) -> Table {
         "mode",
         "seeds",
         "bounded",
+        "held at limit",
         "jtrk median / p90 / worst",
         "frozen / lqt median / p90 / worst",
         "max |steady-state e|",
@@ -145,6 +171,7 @@ pub fn sweep_table(rows: &[PlantSweepRow]) -> Table {
             r.mode.clone(),
             r.seeds.to_string(),
             format!("{:.1} %", 100.0 * r.fraction_bounded),
+            r.held_at_limit.to_string(),
             spread(&r.jtrk),
             r.frozen_jtrk_ratio.as_ref().map_or("-".into(), spread),
             opt(r.max_steady_state_error),

@@ -14,7 +14,7 @@ use crate::scenario::{ModeName, Precision};
 
 use super::control::{LinearPolicy, PlantController, PlantPid, learner};
 use super::defaults::{LearnerSetup, setup};
-use super::model::SampledPlant;
+use super::model::{SampledPlant, Sensor};
 use super::spec::PlantSpec;
 use crate::baselines::augmented::Augmented;
 
@@ -47,6 +47,33 @@ impl PlantRun {
         let setup = setup(&spec, initial_gain)?;
         Ok(Self { spec, setup, precision: Precision::F64 })
     }
+
+    /// The run with white measurement noise of standard deviation `fraction` times each state's
+    /// scale (the learner setup's `state_scales`), replacing the file's `noise` (the
+    /// `--noise F` option).
+    pub fn with_noise_fraction(mut self, fraction: f64) -> Self {
+        self.spec.noise = Some(self.setup.state_scales.iter().map(|s| fraction * s).collect());
+        self
+    }
+
+    /// The run with each state's measurement quantised to `fraction` times its scale (the
+    /// suite's `--quantisation Q`), replacing the file's `quantisation`.
+    pub fn with_quantisation_fraction(mut self, fraction: f64) -> Self {
+        self.spec.quantisation = Some(self.setup.state_scales.iter().map(|s| fraction * s).collect());
+        self
+    }
+}
+
+/// A command at or beyond a limit, within a millionth of the limits' span (an f32 learner's
+/// limit rounds to f32).
+pub fn at_limit(u: f64, limits: Option<(f64, f64)>) -> bool {
+    match limits {
+        Some((lo, hi)) => {
+            let tol = 1e-6 * (hi - lo);
+            u <= lo + tol || u >= hi - tol
+        }
+        None => false,
+    }
 }
 
 /// One run, sample by sample (plant units).
@@ -70,20 +97,37 @@ pub struct PlantTrace {
     pub status: Vec<u32>,
     /// Time of the first sample out of bounds (None: bounded).
     pub first_unbounded_s: Option<f64>,
+    /// What the controller measured, one row per sample (only when the plant file has
+    /// measurement noise or quantisation; `states` are the true states).
+    pub measured: Vec<Vec<f64>>,
+    /// The command sat at (or beyond: clipped) a command limit on the sample.
+    pub at_limit: Vec<bool>,
 }
 
 /// Runs `controller` on the plant of `run` (recording the gains with `record_gains`).
+///
+/// Each sample k (t = k ts): the plant's drift moves to t; the controller gets the measurement
+/// of the true state ([`Sensor`]: noise, then quantisation) and the reference; its command,
+/// clipped to `command_limits`, enters the plant `round(delay / ts)` samples later (zero
+/// before), plus the `[disturbance]` from its time on. The trace's output, error and states
+/// are the true ones.
 pub fn simulate(run: &PlantRun, controller: &mut dyn PlantController, record_gains: bool) -> PlantTrace {
     let spec = &run.spec;
-    let mut plant = SampledPlant::of(spec);
+    let mut plant = SampledPlant::of_run(spec);
+    let mut sensor = Sensor::of(spec);
+    let record_measured = spec.corrupts_measurement();
+    let mut pipeline: std::collections::VecDeque<f64> =
+        std::iter::repeat_n(0.0, spec.delay_samples()).collect();
     let ticks = spec.ticks();
     let mut trace = PlantTrace::default();
     let bound_u = BOUND_FACTOR * run.setup.command_scale;
     for k in 0..ticks {
         let t = k as f64 * spec.ts;
+        plant.at_time(t);
         let r = spec.reference.at(t);
         let x = plant.state().to_vec();
-        let (u, status) = controller.tick(&x, r);
+        let measured = sensor.measure(&x);
+        let (u, status) = controller.tick(&measured, r);
         let y = x[spec.tracked];
         let within =
             x.iter().zip(&run.setup.state_scales).all(|(v, s)| v.is_finite() && v.abs() <= BOUND_FACTOR * s)
@@ -95,19 +139,26 @@ pub fn simulate(run: &PlantRun, controller: &mut dyn PlantController, record_gai
         trace.error.push(r - y);
         trace.command.push(u);
         trace.status.push(status);
+        trace.at_limit.push(at_limit(u, spec.command_limits));
         if record_gains {
             trace.gains.push(controller.gain());
         }
         trace.states.push(x);
+        if record_measured {
+            trace.measured.push(measured);
+        }
         if !within {
             trace.first_unbounded_s = Some(t);
             break;
         }
-        let applied = match spec.command_limits {
+        let clipped = match spec.command_limits {
             Some((lo, hi)) => u.clamp(lo, hi),
             None => u,
         };
-        plant.step(applied);
+        pipeline.push_back(clipped);
+        let delivered = pipeline.pop_front().unwrap_or(clipped);
+        let disturbance = spec.disturbance.filter(|d| t >= d.time - 1e-9 * spec.ts).map_or(0.0, |d| d.value);
+        plant.step(delivered + disturbance);
     }
     if !record_gains {
         trace.gains.push(controller.gain());
@@ -123,6 +174,45 @@ pub fn jtrk(run: &PlantRun, trace: &PlantTrace) -> f64 {
     let (s, m) = (run.spec.tracking_weight, run.setup.command_weight);
     let total: f64 = trace.error.iter().zip(&trace.command).map(|(e, u)| 0.5 * (s * e * e + m * u * u)).sum();
     total / trace.t.len() as f64
+}
+
+/// `jtrk` over the samples from `from` seconds on (+inf for an unbounded run).
+pub fn jtrk_from(run: &PlantRun, trace: &PlantTrace, from: f64) -> f64 {
+    if trace.first_unbounded_s.is_some() || trace.t.is_empty() {
+        return f64::INFINITY;
+    }
+    let (s, m) = (run.spec.tracking_weight, run.setup.command_weight);
+    let costs: Vec<f64> = (0..trace.t.len())
+        .filter(|k| trace.t[*k] >= from - 1e-9 * run.spec.ts)
+        .map(|k| 0.5 * (s * trace.error[k].powi(2) + m * trace.command[k].powi(2)))
+        .collect();
+    if costs.is_empty() { f64::NAN } else { costs.iter().sum::<f64>() / costs.len() as f64 }
+}
+
+/// The share of the run's samples beyond which sitting at the limits can make a run
+/// `held_at_limit`.
+pub const HELD_LIMIT_SHARE: f64 = 0.2;
+
+/// Share of the recorded samples whose command was at a limit (clipped).
+pub fn limit_share(trace: &PlantTrace) -> f64 {
+    if trace.at_limit.is_empty() {
+        return 0.0;
+    }
+    trace.at_limit.iter().filter(|l| **l).count() as f64 / trace.at_limit.len() as f64
+}
+
+/// The verdict on a run held at its limits: `limit_share > HELD_LIMIT_SHARE` (more than 20 % of
+/// the recorded samples' commands at a command limit) **and** the RMS tracking error (true
+/// state) over the last third of the recorded samples larger than over their first third (the
+/// error's magnitude grows while the command sits at its limits). Such a run is not a success
+/// even when it stays bounded.
+pub fn held_at_limit(trace: &PlantTrace) -> bool {
+    let len = trace.error.len();
+    if len < 3 || limit_share(trace) <= HELD_LIMIT_SHARE {
+        return false;
+    }
+    let third = len / 3;
+    rms(trace.error[len - third..].iter().copied()) > rms(trace.error[..third].iter().copied())
 }
 
 /// For steps, the mean error over the last 10 % of each step segment (empty for a sine).
@@ -181,8 +271,13 @@ pub struct PlantSummary {
     pub bounded: bool,
     /// Time of the first sample out of bounds (null if bounded).
     pub first_unbounded_s: Option<f64>,
-    /// Samples on which the command was saturated or rate limited.
+    /// Samples on which the command was saturated or rate limited (the controller's status).
     pub limited_ticks: usize,
+    /// Share of the samples whose command was at a command limit (clipped).
+    pub limit_share: f64,
+    /// Held at the limits: `limit_share` above 0.2 while the error grows (see
+    /// [`held_at_limit`]): not a success even when bounded.
+    pub held_at_limit: bool,
     /// Samples with an input or command fault.
     pub fault_ticks: usize,
     /// The controller's final gain.
@@ -192,6 +287,9 @@ pub struct PlantSummary {
     /// The learner's report (qlqt only).
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub qlqt: Option<QlqtSummary>,
+    /// The audit of the learner's adopted gains (qlqt only; see [`audit_adoptions`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adoption_audit: Option<AdoptionAudit>,
 }
 
 /// The summary of a trace.
@@ -221,10 +319,112 @@ pub fn summarize(run: &PlantRun, mode: ModeName, seed: u64, trace: &PlantTrace) 
         bounded: trace.first_unbounded_s.is_none(),
         first_unbounded_s: trace.first_unbounded_s,
         limited_ticks: count(adaptrack::Status::SATURATED | adaptrack::Status::RATE_LIMITED),
+        limit_share: limit_share(trace),
+        held_at_limit: held_at_limit(trace),
         fault_ticks: count(adaptrack::Status::FAULTS),
         tracker_gains: trace.gains.last().cloned().unwrap_or_default(),
         learner: (mode == ModeName::Qlqt).then(|| run.setup.clone()),
         qlqt: None,
+        adoption_audit: None,
+    }
+}
+
+/// An adopted gain costing more than this times the gain it replaced counts as costly.
+pub const COSTLY_ADOPTION: f64 = 1.5;
+
+/// One adoption of the learner's run, its gain frozen and re-run from t = 0.
+#[derive(Clone, Debug, Serialize)]
+pub struct AuditedAdoption {
+    /// The sample after which the gain changed, s.
+    pub t: f64,
+    /// The supervisor reverted to this gain (the status's GAIN_REVERTED on that sample).
+    pub reverted: bool,
+    /// The new gain over `[x; w; xi]`.
+    pub gain: Vec<f64>,
+    /// The new gain, frozen, stays bounded.
+    pub bounded: bool,
+    /// Its jtrk frozen (+inf, null in JSON, if unbounded).
+    pub jtrk: f64,
+    /// The replaced gain's jtrk frozen the same way.
+    pub replaced_jtrk: f64,
+    /// `jtrk / replaced_jtrk` (0 when only the replaced gain is unbounded, NaN, null in JSON,
+    /// when both are).
+    pub cost_ratio: f64,
+}
+
+/// The adoption audit of a learner run.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct AdoptionAudit {
+    /// Gain changes in the run (adoptions, including the supervisor's reverts).
+    pub adoptions: usize,
+    /// Adopted gains that, frozen, leave the bounds.
+    pub unbounded: usize,
+    /// Adopted gains that, frozen, cost more than [`COSTLY_ADOPTION`] times the gain they
+    /// replaced (both bounded, or the new one unbounded and the replaced bounded).
+    pub costly: usize,
+    /// Each adoption.
+    pub entries: Vec<AuditedAdoption>,
+}
+
+/// The adoption audit: every sample on which the learner's recorded gain (`trace.gains`, one
+/// per sample: run with `record_gains`) differs from the sample before (the first sample from
+/// the setup's initial gain) is an adoption. Each adopted gain and the gain it replaced run
+/// frozen ([`LinearPolicy`] over `aug`) from t = 0 on the plant without measurement noise and
+/// quantisation (its disturbance, drift and delay stay), and are compared by jtrk. Each
+/// distinct gain is simulated once.
+pub fn audit_adoptions(run: &PlantRun, aug: Augmented, trace: &PlantTrace) -> AdoptionAudit {
+    let clean = PlantRun { spec: run.spec.without_sensor_errors(), ..run.clone() };
+    let mut changes: Vec<(usize, Vec<f64>, Vec<f64>)> = Vec::new();
+    let mut previous = run.setup.initial_gain.clone();
+    for (k, g) in trace.gains.iter().enumerate() {
+        if *g != previous {
+            changes.push((k, previous.clone(), g.clone()));
+            previous = g.clone();
+        }
+    }
+    let key = |g: &[f64]| g.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    let mut distinct: Vec<Vec<f64>> = Vec::new();
+    for (_, old, new) in &changes {
+        for g in [old, new] {
+            if !distinct.iter().any(|d| key(d) == key(g)) {
+                distinct.push(g.clone());
+            }
+        }
+    }
+    let costs: Vec<(Vec<u64>, f64)> = distinct
+        .par_iter()
+        .map(|g| {
+            let mut policy = LinearPolicy::new(g.clone(), aug, clean.spec.command_limits);
+            (key(g), jtrk(&clean, &simulate(&clean, &mut policy, false)))
+        })
+        .collect();
+    let cost = |g: &[f64]| costs.iter().find(|(k, _)| *k == key(g)).map_or(f64::NAN, |c| c.1);
+    let entries: Vec<AuditedAdoption> = changes
+        .into_iter()
+        .map(|(k, old, new)| {
+            let (j, j_old) = (cost(&new), cost(&old));
+            let cost_ratio = match (j.is_finite(), j_old.is_finite()) {
+                (true, true) => j / j_old,
+                (true, false) => 0.0,
+                (false, true) => f64::INFINITY,
+                (false, false) => f64::NAN,
+            };
+            AuditedAdoption {
+                t: trace.t[k],
+                reverted: trace.status[k] & adaptrack::Status::GAIN_REVERTED.bits() != 0,
+                gain: new,
+                bounded: j.is_finite(),
+                jtrk: j,
+                replaced_jtrk: j_old,
+                cost_ratio,
+            }
+        })
+        .collect();
+    AdoptionAudit {
+        adoptions: entries.len(),
+        unbounded: entries.iter().filter(|e| !e.bounded).count(),
+        costly: entries.iter().filter(|e| e.cost_ratio > COSTLY_ADOPTION).count(),
+        entries,
     }
 }
 
@@ -320,6 +520,7 @@ pub fn run_mode(run: &PlantRun, mode: ModeName, seed: u64) -> Result<(PlantTrace
                 adopted: count(adaptrack::Status::GAIN_ADOPTED),
                 reverted: count(adaptrack::Status::GAIN_REVERTED),
             });
+            summary.adoption_audit = Some(audit_adoptions(run, aug, &trace));
             Ok((trace, summary))
         }
         ModeName::Lqt => {
@@ -362,6 +563,12 @@ pub struct PlantComparisonRow {
     pub converged_s: Option<f64>,
     /// Bounded.
     pub bounded: bool,
+    /// Share of the samples whose command was at a limit.
+    pub limit_share: f64,
+    /// Held at the limits while the error grows ([`held_at_limit`]).
+    pub held_at_limit: bool,
+    /// The learner's adoption audit: adoptions, unbounded ones, costly ones (qlqt only).
+    pub adoptions: Option<[usize; 3]>,
 }
 
 /// `compare --plant`: the learner, the LQT and the tuned PID on one plant file.
@@ -382,6 +589,9 @@ pub fn compare(run: &PlantRun, seed: u64) -> Result<Vec<PlantComparisonRow>> {
             frozen_jtrk_ratio: s.qlqt.as_ref().and_then(|q| q.frozen_jtrk_ratio),
             converged_s: s.qlqt.as_ref().and_then(|q| q.converged_s),
             bounded: s.bounded,
+            limit_share: s.limit_share,
+            held_at_limit: s.held_at_limit,
+            adoptions: s.adoption_audit.as_ref().map(|a| [a.adoptions, a.unbounded, a.costly]),
         })
         .collect())
 }
@@ -395,6 +605,8 @@ pub struct PlantSweepRow {
     pub seeds: usize,
     /// Share of bounded runs.
     pub fraction_bounded: f64,
+    /// Runs held at the limits while the error grows ([`held_at_limit`]).
+    pub held_at_limit: usize,
     /// jtrk over the seeds.
     pub jtrk: crate::experiments::Spread,
     /// The frozen final policy over the LQT (qlqt only).
@@ -418,6 +630,7 @@ pub fn sweep(run: &PlantRun, modes: &[ModeName], seeds: usize) -> Result<Vec<Pla
                 mode: mode.label().into(),
                 seeds,
                 fraction_bounded: runs.iter().filter(|s| s.bounded).count() as f64 / seeds.max(1) as f64,
+                held_at_limit: runs.iter().filter(|s| s.held_at_limit).count(),
                 jtrk: crate::experiments::Spread::of(&runs.iter().map(|s| s.jtrk).collect::<Vec<_>>()),
                 frozen_jtrk_ratio: (!ratios.is_empty()).then(|| crate::experiments::Spread::of(&ratios)),
                 max_steady_state_error: runs.iter().filter_map(|s| s.max_steady_state_error).reduce(f64::max),

@@ -48,6 +48,48 @@ struct RawPlant {
     command_weight: Option<f64>,
     reference: RawReference,
     learner: Option<LearnerOverrides>,
+    noise: Option<Vec<f64>>,
+    noise_seed: Option<u64>,
+    quantisation: Option<Vec<f64>>,
+    disturbance: Option<Disturbance>,
+    drift: Option<RawDrift>,
+    delay: Option<f64>,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+struct RawDrift {
+    b_end_factor: f64,
+    a_end_factor: Option<f64>,
+}
+
+/// The `[disturbance]` table: an unmeasured constant input `value` (command units) added to the
+/// command at the plant, after the command limits, from `time` (s) on.
+#[derive(Deserialize, Debug, Clone, Copy, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Disturbance {
+    /// When it starts, seconds.
+    pub time: f64,
+    /// Its value, in the command's units.
+    pub value: f64,
+}
+
+/// The `[drift]` table: the plant's continuous B (and A) scaled by a factor that moves linearly
+/// from 1 at t = 0 to the end factor at the end of the run (`duration`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drift {
+    /// The factor on B at the end of the run.
+    pub b_end_factor: f64,
+    /// The factor on A at the end of the run (1: A does not drift).
+    pub a_end_factor: f64,
+}
+
+impl Drift {
+    /// The factors `(on A, on B)` at time `t` of a run of `duration` seconds.
+    pub fn factors(&self, t: f64, duration: f64) -> (f64, f64) {
+        let s = (t / duration).clamp(0.0, 1.0);
+        (1.0 + (self.a_end_factor - 1.0) * s, 1.0 + (self.b_end_factor - 1.0) * s)
+    }
 }
 
 #[derive(Deserialize, Debug, Clone)]
@@ -208,6 +250,21 @@ pub struct PlantSpec {
     pub reference: ReferenceSpec,
     /// The `[learner]` table.
     pub learner: LearnerOverrides,
+    /// Standard deviation of the white Gaussian measurement noise on each state (None: none).
+    /// The controller sees `x + noise`; the plant and the metrics use the true `x`.
+    pub noise: Option<Vec<f64>>,
+    /// Seed of the noise: every controller of one run sees the same realisation.
+    pub noise_seed: u64,
+    /// Quantisation step of each state's measurement (0: none), applied after the noise: the
+    /// controller sees `round(x / q) q`.
+    pub quantisation: Option<Vec<f64>>,
+    /// An unmeasured constant input at the plant.
+    pub disturbance: Option<Disturbance>,
+    /// A linear drift of the plant's B (and A) over the run.
+    pub drift: Option<Drift>,
+    /// Input (transport) delay between the controller's command and the plant, seconds (it is
+    /// `round(delay / ts)` samples).
+    pub delay: f64,
 }
 
 impl PlantSpec {
@@ -221,6 +278,23 @@ impl PlantSpec {
         (self.duration / self.ts).round() as usize
     }
 
+    /// The input delay in samples, `round(delay / ts)`.
+    pub fn delay_samples(&self) -> usize {
+        (self.delay / self.ts).round() as usize
+    }
+
+    /// The controller's measurement is corrupted (noise or quantisation).
+    pub fn corrupts_measurement(&self) -> bool {
+        self.noise.as_ref().is_some_and(|s| s.iter().any(|v| *v > 0.0))
+            || self.quantisation.as_ref().is_some_and(|q| q.iter().any(|v| *v > 0.0))
+    }
+
+    /// The same plant with an ideal sensor: no measurement noise and no quantisation (the plant's
+    /// disturbance, drift and delay stay).
+    pub fn without_sensor_errors(&self) -> Self {
+        Self { noise: None, quantisation: None, ..self.clone() }
+    }
+
     /// Reads and checks a plant file.
     pub fn from_file(path: &Path) -> Result<Self, PlantFileError> {
         let text = std::fs::read_to_string(path)
@@ -232,11 +306,35 @@ impl PlantSpec {
     /// Parses and checks the text of a plant file; `default_name` names it when it has no `name`.
     pub fn parse(text: &str, default_name: &str) -> Result<Self, PlantFileError> {
         let raw: RawPlant = toml::from_str(text).map_err(|e| {
-            let message = e.message().to_string();
-            PlantFileError(message.lines().next().unwrap_or("invalid TOML").to_string())
+            let message = e.message().lines().next().unwrap_or("invalid TOML").to_string();
+            // A type error's message does not name the key: take it from where the error is.
+            match e.span().and_then(|span| key_at(text, span.start)) {
+                Some(key) if !message.contains(&format!("`{}`", key.rsplit('.').next().unwrap_or(&key))) => {
+                    PlantFileError(format!("`{key}`: {message}"))
+                }
+                _ => PlantFileError(message),
+            }
         })?;
         check(raw, default_name)
     }
+}
+
+/// The dotted key of the `key = value` line that holds byte `offset` of `text` (with the table
+/// header above it, if any).
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[start..].lines().next().unwrap_or("");
+    let key = line.split_once('=')?.0.trim();
+    if key.is_empty() || !key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.') {
+        return None;
+    }
+    let table =
+        text[..start].lines().rev().map(str::trim).find(|l| l.starts_with('[') && !l.starts_with("[["));
+    Some(match table.and_then(|t| t.strip_prefix('[')?.split(']').next()) {
+        Some(t) => format!("{}.{key}", t.trim()),
+        None => key.to_string(),
+    })
 }
 
 fn finite(values: &[f64], key: &str) -> Result<(), PlantFileError> {
@@ -365,6 +463,45 @@ fn check(raw: RawPlant, default_name: &str) -> Result<PlantSpec, PlantFileError>
     if let Some(k) = &learner.initial_gain {
         finite(k, "learner.initial_gain")?;
     }
+    for (key, values) in [("noise", &raw.noise), ("quantisation", &raw.quantisation)] {
+        if let Some(v) = values {
+            if v.len() != n {
+                return fail(format!("`{key}` must have {n} entries (one per state), got {}", v.len()));
+            }
+            finite(v, key)?;
+            if let Some(i) = v.iter().position(|s| *s < 0.0) {
+                return fail(format!("`{key}` must be zero or positive: entry {i} is {}", v[i]));
+            }
+        }
+    }
+    if let Some(d) = raw.disturbance {
+        if !(d.time.is_finite() && d.time >= 0.0) {
+            return fail(format!(
+                "`disturbance.time` must be zero or a positive number of seconds, got {}",
+                d.time
+            ));
+        }
+        finite(&[d.value], "disturbance.value")?;
+    }
+    let drift = match raw.drift {
+        Some(d) => {
+            let a = d.a_end_factor.unwrap_or(1.0);
+            for (key, v) in [("drift.b_end_factor", d.b_end_factor), ("drift.a_end_factor", a)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return fail(format!("`{key}` must be a positive factor, got {v}"));
+                }
+            }
+            Some(Drift { b_end_factor: d.b_end_factor, a_end_factor: a })
+        }
+        None => None,
+    };
+    let delay = raw.delay.unwrap_or(0.0);
+    if !(delay.is_finite() && delay >= 0.0) {
+        return fail(format!("`delay` must be zero or a positive number of seconds, got {delay}"));
+    }
+    if delay / raw.ts > 1e5 {
+        return fail(format!("`delay` = {delay} s is more than 10^5 samples of `ts`"));
+    }
     Ok(PlantSpec {
         name: raw.name.unwrap_or_else(|| default_name.to_string()),
         source: raw.source,
@@ -379,6 +516,12 @@ fn check(raw: RawPlant, default_name: &str) -> Result<PlantSpec, PlantFileError>
         command_weight: raw.command_weight,
         reference,
         learner,
+        noise: raw.noise,
+        noise_seed: raw.noise_seed.unwrap_or(0),
+        quantisation: raw.quantisation,
+        disturbance: raw.disturbance,
+        drift,
+        delay,
     })
 }
 
