@@ -54,6 +54,38 @@ pub enum Command {
     /// The regulator check: the optimizer alone learning online (tracker off, reference 0) against
     /// the model-based discounted DARE gain.
     Regulator(RegulatorArgs),
+    /// The seeded plant suite: N generated plants (orders 1 to 6, lags, resonances, integrators,
+    /// delays, limits; host_sim::plant_file::suite), each with the learner, the LQT and the tuned
+    /// PID; one row per plant, a summary, and suite.json.
+    Suite(SuiteArgs),
+}
+
+/// Arguments of `suite`.
+#[derive(Args, Debug, Clone)]
+pub struct SuiteArgs {
+    /// Plants: seeds 0 .. N-1.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub seeds: u64,
+    /// Measurement noise of standard deviation F times each state's scale (seeded per plant).
+    #[arg(long, value_name = "F", value_parser = non_negative)]
+    pub noise: Option<f64>,
+    /// Quantise each state's measurement to Q times its scale.
+    #[arg(long, value_name = "Q", value_parser = non_negative)]
+    pub quantisation: Option<f64>,
+    /// B drifts linearly from 1 to this factor over each run.
+    #[arg(long, value_name = "B", value_parser = positive_factor)]
+    pub drift: Option<f64>,
+    /// The learner's precision.
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    pub precision: Precision,
+    /// Output folder (suite.json).
+    #[arg(long, value_name = "DIR", default_value = "out/suite")]
+    pub out: PathBuf,
+}
+
+fn positive_factor(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("must be a positive factor, got {s}")) }
 }
 
 /// Arguments of `regulator`.
@@ -506,6 +538,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Some(Command::ValueFunction(a)) => value_function(&a),
         Some(Command::Tune) => tune(),
         Some(Command::Regulator(a)) => regulator(&a),
+        Some(Command::Suite(a)) => suite(&a),
     }
 }
 
@@ -633,6 +666,34 @@ pub fn regulator(args: &RegulatorArgs) -> Result<()> {
     if let Some(path) = &args.json {
         write_json(&r, path)?;
     }
+    Ok(())
+}
+
+/// `suite`: the seeded plant suite.
+pub fn suite(args: &SuiteArgs) -> Result<()> {
+    use crate::plant_file::suite::{SuiteOptions, run_suite};
+    if !matches!(args.precision, Precision::F64 | Precision::F32) {
+        return Err(crate::plant_file::PlantFileError(format!(
+            "the suite runs the learner in f64 or f32, not {}",
+            args.precision.label()
+        ))
+        .into());
+    }
+    ensure_dir(&args.out)?;
+    let options = SuiteOptions {
+        seeds: args.seeds as usize,
+        noise: args.noise,
+        quantisation: args.quantisation,
+        drift: args.drift,
+        precision: args.precision,
+        probe_seed: 0,
+    };
+    let result = run_suite(&options);
+    println!("{}", crate::plant_file::report::suite_table(&result.rows));
+    println!("{}", crate::plant_file::report::suite_summary(&result));
+    let path = args.out.join("suite.json");
+    write_json(&result, &path)?;
+    println!("wrote {}", path.display());
     Ok(())
 }
 

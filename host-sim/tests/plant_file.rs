@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use host_sim::plant_file::suite::canonical_plant;
 use host_sim::plant_file::{PlantRun, PlantSpec, run_mode};
 use host_sim::scenario::ModeName;
 
@@ -50,85 +51,10 @@ fn the_learner_on_its_defaults_converges_on_every_shipped_plant() {
     }
 }
 
-/// A seeded stable plant of order 1 to 4 in controllable canonical form (the output the first
-/// state): real poles in [-5, -0.3] rad/s or complex pairs with damping 0.2 to 0.9 and natural
-/// frequency 0.5 to 5 rad/s, a DC gain of 0.2 to 5, sample time 5, 10 or 20 ms, command limits
-/// on every other plant; the reference steps of random levels every 8 s, or (`sine`) a sinusoid
-/// of period 4 to 12 s, with an offset on every other plant.
-fn random_plant(seed: u64, sine: bool) -> String {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let n = 1 + (seed as usize % 4);
-    // The characteristic polynomial from its roots.
-    let mut poly = vec![1.0f64];
-    let mul = |c: &[f64], poly: &mut Vec<f64>| {
-        let mut out = vec![0.0; poly.len() + c.len() - 1];
-        for (i, p) in poly.iter().enumerate() {
-            for (j, q) in c.iter().enumerate() {
-                out[i + j] += p * q;
-            }
-        }
-        *poly = out;
-    };
-    let mut left = n;
-    while left > 0 {
-        if left >= 2 && rng.random_bool(0.5) {
-            let (zeta, omega) = (rng.random_range(0.2..0.9), rng.random_range(0.5..5.0));
-            mul(&[1.0, 2.0 * zeta * omega, omega * omega], &mut poly);
-            left -= 2;
-        } else {
-            mul(&[1.0, rng.random_range(0.3..5.0)], &mut poly);
-            left -= 1;
-        }
-    }
-    // x' = A x + B u with x_1' = x_2, ..., x_n' = -a_0 x_1 - ... + g u; y = x_1.
-    let a0 = poly[n];
-    let dc = rng.random_range(0.2..5.0);
-    let g = dc * a0;
-    let rows: Vec<String> = (0..n)
-        .map(|i| {
-            let row: Vec<String> = (0..n)
-                .map(|j| {
-                    if i + 1 < n {
-                        if j == i + 1 { "1.0".into() } else { "0.0".into() }
-                    } else {
-                        format!("{:e}", -poly[n - j])
-                    }
-                })
-                .collect();
-            format!("[{}]", row.join(", "))
-        })
-        .collect();
-    let b: Vec<String> = (0..n).map(|i| if i + 1 == n { format!("{g:e}") } else { "0.0".into() }).collect();
-    let ts = [0.005, 0.01, 0.02][rng.random_range(0..3)];
-    let levels: Vec<String> = (0..5).map(|_| format!("{:.3}", rng.random_range(-2.0..2.0))).collect();
-    let limits = if seed.is_multiple_of(2) {
-        format!("command_limits = [{:e}, {:e}]\n", -3.0 / dc, 3.0 / dc)
-    } else {
-        String::new()
-    };
-    let reference = if sine {
-        let offset = if seed % 2 == 1 { rng.random_range(-1.0..1.0) } else { 0.0 };
-        format!(
-            "kind = \"sine\"\namplitude = {:.3}\nperiod = {:.2}\noffset = {offset:.3}",
-            rng.random_range(0.5..2.0),
-            rng.random_range(4.0..12.0)
-        )
-    } else {
-        format!("kind = \"steps\"\ntimes = [0.0, 8.0, 16.0, 24.0, 32.0]\nvalues = [{}]", levels.join(", "))
-    };
-    format!(
-        "name = \"random-{seed}{}\"\nts = {ts}\na = [{}]\nb = [{}]\ntracked = 0\nduration = 40.0\n{limits}[reference]\n{reference}\n",
-        if sine { "-sine" } else { "" },
-        rows.join(", "),
-        b.join(", "),
-    )
-}
-
 #[test]
 fn the_learner_on_its_defaults_converges_on_plants_it_was_not_tuned_for() {
     for (seed, sine) in (0..12).map(|s| (s, false)).chain((0..8).map(|s| (s, true))) {
-        let text = random_plant(seed, sine);
+        let text = canonical_plant(seed, sine);
         let spec = PlantSpec::parse(&text, "random").unwrap_or_else(|e| panic!("{e}\n{text}"));
         // Measured: frozen / LQT - 1 from -1.6e-6 (random-7-sine: the gain settled after two
         // converged windows and held, not refined further; a frozen law a little off the

@@ -1,12 +1,14 @@
 //! What real plants have, in the plant file: measurement noise (one seeded realisation for every
 //! controller of a run), quantisation, an input delay, an unmeasured disturbance, a drifting B
-//! (and A); the verdict on runs held at their limits; the adoption audit. Every random thing is seeded.
+//! (and A); the verdict on runs held at their limits; the adoption audit; the seeded suite's
+//! generator. Every random thing is seeded.
 
 use std::path::PathBuf;
 
 use host_sim::plant_file::control::PlantController;
 use host_sim::plant_file::model::SampledPlant;
 use host_sim::plant_file::run::{PlantTrace, held_at_limit, limit_share, simulate};
+use host_sim::plant_file::suite::{SuiteOptions, suite_plant, suite_run};
 use host_sim::plant_file::{PlantRun, PlantSpec, run_mode};
 use host_sim::scenario::ModeName;
 
@@ -280,4 +282,58 @@ fn the_adoption_audit_replays_every_gain_change_frozen() {
         "dc motor: {} adoptions, {} unbounded, {} costly",
         audit.adoptions, audit.unbounded, audit.costly
     );
+}
+
+#[test]
+fn the_suite_generator_is_seeded_and_covers_its_kinds() {
+    let mut orders = [0usize; 7];
+    let (mut integrating, mut light, mut delayed, mut limited, mut sines) = (0, 0, 0, 0, 0);
+    for seed in 0..60 {
+        let text = suite_plant(seed);
+        assert_eq!(text, suite_plant(seed), "seed {seed}");
+        let run =
+            suite_run(seed, &SuiteOptions::default()).unwrap_or_else(|e| panic!("seed {seed}: {e}\n{text}"));
+        let spec = &run.spec;
+        orders[spec.n()] += 1;
+        let poles = spec.a.complex_eigenvalues();
+        assert!(poles.iter().all(|p| p.re <= 1e-12), "seed {seed}: unstable {poles:?}");
+        integrating += usize::from(poles.iter().any(|p| p.norm() < 1e-12));
+        light += usize::from(poles.iter().any(|p| p.im != 0.0 && -p.re / p.norm() < 0.2));
+        delayed += usize::from(spec.delay_samples() > 0);
+        assert!(spec.delay_samples() <= 20);
+        limited += usize::from(spec.command_limits.is_some());
+        sines += usize::from(spec.reference.order() > 1);
+        // The fastest time constant is 20 to 500 samples (three significant digits of Ts).
+        let fastest =
+            poles.iter().filter(|p| p.norm() > 1e-12).map(|p| 1.0 / p.norm()).fold(f64::INFINITY, f64::min);
+        if fastest.is_finite() {
+            let m = fastest / spec.ts;
+            assert!((19.8..=505.0).contains(&m), "seed {seed}: Ts = fastest / {m}");
+        }
+        assert!((1e-3..=0.1).contains(&spec.ts), "seed {seed}: ts {}", spec.ts);
+        assert!(spec.ticks() <= 100_000, "seed {seed}: {} samples", spec.ticks());
+    }
+    assert!(orders[1..].iter().all(|c| *c == 10), "{orders:?}");
+    for (what, count) in [
+        ("integrating", integrating),
+        ("lightly damped", light),
+        ("delayed", delayed),
+        ("limited", limited),
+        ("sine", sines),
+    ] {
+        assert!(count >= 5, "{what}: {count} of 60");
+    }
+    // The options reach the plant: noise and quantisation in units of the state scales, the drift.
+    let options = SuiteOptions {
+        noise: Some(0.01),
+        quantisation: Some(0.001),
+        drift: Some(0.7),
+        ..SuiteOptions::default()
+    };
+    let run = suite_run(4, &options).unwrap();
+    let scales = &run.setup.state_scales;
+    assert_eq!(run.spec.noise, Some(scales.iter().map(|s| 0.01 * s).collect()));
+    assert_eq!(run.spec.quantisation, Some(scales.iter().map(|s| 0.001 * s).collect()));
+    assert_eq!(run.spec.drift.map(|d| d.b_end_factor), Some(0.7));
+    assert_eq!(run.spec.noise_seed, 4);
 }

@@ -27,6 +27,8 @@ pub mod model;
 pub mod report;
 pub mod run;
 pub mod spec;
+pub mod suite;
 
 pub use run::{AdoptionAudit, PlantRun, PlantSummary, PlantTrace, audit_adoptions, compare, run_mode, sweep};
 pub use spec::{PlantFileError, PlantSpec};
+pub use suite::{SuiteOptions, SuiteResult, run_suite, suite_plant};

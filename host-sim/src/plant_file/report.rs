@@ -12,6 +12,7 @@ use crate::plots::{Panel, Series, color, figure, thin};
 use crate::table::num;
 
 use super::run::{PlantComparisonRow, PlantSummary, PlantSweepRow, PlantTrace};
+use super::suite::{SuiteResult, SuiteRow};
 
 fn opt(v: Option<f64>) -> String {
     v.map_or("-".into(), num)
@@ -178,4 +179,103 @@ pub fn sweep_table(rows: &[PlantSweepRow]) -> Table {
         ]);
     }
     t
+}
+
+/// The table of `suite`: one row per plant (learner unless said; `b l/q/p` and `held l/q/p`:
+/// the learner, the LQT, the PID).
+pub fn suite_table(rows: &[SuiteRow]) -> Table {
+    let mut t = table(vec![
+        "seed",
+        "n",
+        "sections",
+        "Ts",
+        "delay",
+        "lim",
+        "ref",
+        "bounded l/q/p",
+        "held l/q/p",
+        "at limit",
+        "adopt / unb / >1.5x",
+        "|K - K_lqt| / |K_lqt|",
+        "frozen / lqt",
+        "converged (s)",
+        "last third / pid",
+        "jtrk / lqt",
+    ]);
+    let flags = |f: [bool; 3]| f.map(|b| if b { "y" } else { "n" }).join("/");
+    for r in rows {
+        if let Some(e) = &r.error {
+            t.add_row(vec![r.seed.to_string(), "-".into(), r.sections.clone(), format!("error: {e}")]);
+            continue;
+        }
+        t.add_row(vec![
+            r.seed.to_string(),
+            r.n.to_string(),
+            r.sections.clone(),
+            num(r.ts),
+            r.delay_samples.to_string(),
+            if r.limited { "y" } else { "n" }.into(),
+            r.reference.clone(),
+            flags(r.bounded),
+            flags(r.held_at_limit),
+            share(r.limit_share),
+            format!("{} / {} / {}", r.adoptions[0], r.adoptions[1], r.adoptions[2]),
+            opt(r.gain_error_rel),
+            opt(r.frozen_jtrk_ratio),
+            opt(r.converged_s),
+            num(r.last_third_vs_pid),
+            num(r.jtrk_vs_lqt),
+        ]);
+    }
+    t
+}
+
+/// The summary lines of `suite`.
+pub fn suite_summary(result: &SuiteResult) -> String {
+    let s = &result.summary;
+    let o = &result.options;
+    let spread =
+        |x: &crate::experiments::Spread| format!("{} / {} / {}", num(x.median), num(x.p90), num(x.worst));
+    let mut lines = vec![format!(
+        "suite: {} plants (seeds 0..{}), noise {}, quantisation {}, drift {}, {}: {:.1} s on {} threads",
+        o.seeds,
+        o.seeds,
+        o.noise.map_or("none".into(), |v| v.to_string()),
+        o.quantisation.map_or("none".into(), |v| v.to_string()),
+        o.drift.map_or("none".into(), |v| v.to_string()),
+        o.precision.label(),
+        result.elapsed_s,
+        rayon::current_num_threads()
+    )];
+    if s.errors > 0 {
+        lines.push(format!("errors: {} plants could not be run", s.errors));
+    }
+    lines.push(format!(
+        "bounded: learner {:.1} %, lqt {:.1} %, pid {:.1} %; held at limit: learner {}, lqt {}, pid {}",
+        100.0 * s.bounded[0],
+        100.0 * s.bounded[1],
+        100.0 * s.bounded[2],
+        s.held_at_limit[0],
+        s.held_at_limit[1],
+        s.held_at_limit[2]
+    ));
+    lines.push(format!(
+        "adoptions {}, unbounded {} (on {} plants), > 1.5x the replaced gain {}",
+        s.adoptions[0], s.adoptions[1], s.plants_with_unbounded_adoption, s.adoptions[2]
+    ));
+    lines.push(format!("final |K - K_lqt| / |K_lqt| median / p90 / worst: {}", spread(&s.gain_error_rel)));
+    lines.push(format!("frozen_jtrk_ratio median / p90 / worst: {}", spread(&s.frozen_jtrk_ratio)));
+    lines.push(format!(
+        "converged on {} of {} plants, converged_s median / p90 / worst: {}",
+        s.converged,
+        s.plants,
+        spread(&s.converged_s)
+    ));
+    lines.push(format!(
+        "last-third jtrk learner / pid median / p90 / worst: {} (learner better on {} plants)",
+        spread(&s.last_third_vs_pid),
+        s.last_third_better_than_pid
+    ));
+    lines.push(format!("whole-run jtrk learner / lqt median / p90 / worst: {}", spread(&s.jtrk_vs_lqt)));
+    lines.join("\n")
 }
