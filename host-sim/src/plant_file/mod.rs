@@ -20,6 +20,13 @@
 //! times = [0.0, 10.0, 20.0, 30.0]
 //! values = [1.0, -1.0, 0.5, 0.0]
 //! ```
+//!
+//! What real plants have (optional; [`spec`] checks them, [`run::simulate`] applies them):
+//! `noise = [..]` and `noise_seed` (white Gaussian measurement noise, one seeded realisation
+//! for every controller of a run), `quantisation = [..]`, `delay` (s), `[disturbance]` with
+//! `time` and `value`, `[drift]` with `b_end_factor` and `a_end_factor`. [`suite`] generates
+//! seeded plants and runs the suite (`host-sim suite`); [`run::audit_adoptions`] re-runs each
+//! gain the learner adopted, frozen.
 
 pub mod control;
 pub mod defaults;
