@@ -238,6 +238,7 @@ fn the_new_keys_name_themselves_in_their_errors() {
 fn held_at_limit_needs_a_fifth_of_the_run_at_a_limit_and_a_growing_error() {
     let trace = |at: usize, error: &dyn Fn(usize) -> f64| PlantTrace {
         error: (0..90).map(error).collect(),
+        reference: vec![1.0; 90],
         at_limit: (0..90).map(|k| k < at).collect(),
         ..PlantTrace::default()
     };
@@ -248,6 +249,10 @@ fn held_at_limit_needs_a_fifth_of_the_run_at_a_limit_and_a_growing_error() {
     assert!(held_at_limit(&trace(19, &growing)));
     assert!(!held_at_limit(&trace(18, &growing)), "20 % exactly is not more than 20 %");
     assert!(!held_at_limit(&trace(90, &shrinking)));
+    // Relative to the reference: an error growing with the reference's level is not growth.
+    let mut larger_steps = trace(90, &growing);
+    larger_steps.reference = (0..90).map(|k| 1.0 + 0.1 * k as f64).collect();
+    assert!(!held_at_limit(&larger_steps));
     // A pure integrator whose command limit is far too small for its reference: held.
     let text = LAG
         .replace("a = [[-1.0]]", "a = [[0.0]]")

@@ -202,17 +202,21 @@ pub fn limit_share(trace: &PlantTrace) -> f64 {
 }
 
 /// The verdict on a run held at its limits: `limit_share > HELD_LIMIT_SHARE` (more than 20 % of
-/// the recorded samples' commands at a command limit) **and** the RMS tracking error (true
-/// state) over the last third of the recorded samples larger than over their first third (the
-/// error's magnitude grows while the command sits at its limits). Such a run is not a success
-/// even when it stays bounded.
+/// the recorded samples' commands at a command limit) **and** the tracking error (true state),
+/// relative to the reference, larger over the last third of the recorded samples than over their
+/// first third: `rms(e_last) rms(r_first) > rms(e_first) rms(r_last)` (the error's magnitude
+/// grows while the command sits at its limits; relative to the reference so that larger steps
+/// later in the run do not count as growth). Such a run is not a success even when bounded.
 pub fn held_at_limit(trace: &PlantTrace) -> bool {
-    let len = trace.error.len();
+    let len = trace.error.len().min(trace.reference.len());
     if len < 3 || limit_share(trace) <= HELD_LIMIT_SHARE {
         return false;
     }
     let third = len / 3;
-    rms(trace.error[len - third..].iter().copied()) > rms(trace.error[..third].iter().copied())
+    let (first, last) = (0..third, len - third..len);
+    let e = |r: std::ops::Range<usize>| rms(trace.error[r].iter().copied());
+    let r = |r: std::ops::Range<usize>| rms(trace.reference[r].iter().copied());
+    e(last.clone()) * r(first.clone()) > e(first) * r(last)
 }
 
 /// For steps, the mean error over the last 10 % of each step segment (empty for a sine).
@@ -275,8 +279,8 @@ pub struct PlantSummary {
     pub limited_ticks: usize,
     /// Share of the samples whose command was at a command limit (clipped).
     pub limit_share: f64,
-    /// Held at the limits: `limit_share` above 0.2 while the error grows (see
-    /// [`held_at_limit`]): not a success even when bounded.
+    /// Held at the limits: `limit_share` above 0.2 while the error, relative to the reference,
+    /// grows (see [`held_at_limit`]): not a success even when bounded.
     pub held_at_limit: bool,
     /// Samples with an input or command fault.
     pub fault_ticks: usize,
