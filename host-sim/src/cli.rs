@@ -54,6 +54,38 @@ pub enum Command {
     /// The regulator check: the optimizer alone learning online (tracker off, reference 0) against
     /// the model-based discounted DARE gain.
     Regulator(RegulatorArgs),
+    /// The seeded plant suite: N generated plants (orders 1 to 6, lags, resonances, integrators,
+    /// delays, limits; host_sim::plant_file::suite), each with the learner, the LQT and the tuned
+    /// PID; one row per plant, a summary, and suite.json.
+    Suite(SuiteArgs),
+}
+
+/// Arguments of `suite`.
+#[derive(Args, Debug, Clone)]
+pub struct SuiteArgs {
+    /// Plants: seeds 0 .. N-1.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub seeds: u64,
+    /// Measurement noise of standard deviation F times each state's scale (seeded per plant).
+    #[arg(long, value_name = "F", value_parser = non_negative)]
+    pub noise: Option<f64>,
+    /// Quantise each state's measurement to Q times its scale.
+    #[arg(long, value_name = "Q", value_parser = non_negative)]
+    pub quantisation: Option<f64>,
+    /// B drifts linearly from 1 to this factor over each run.
+    #[arg(long, value_name = "B", value_parser = positive_factor)]
+    pub drift: Option<f64>,
+    /// The learner's precision.
+    #[arg(long, value_enum, default_value_t = Precision::F64)]
+    pub precision: Precision,
+    /// Output folder (suite.json).
+    #[arg(long, value_name = "DIR", default_value = "out/suite")]
+    pub out: PathBuf,
+}
+
+fn positive_factor(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("must be a positive factor, got {s}")) }
 }
 
 /// Arguments of `regulator`.
@@ -89,6 +121,41 @@ pub struct BatchArgs {
     /// model-based LQT and a tuned PID on that plant instead of the paper's wing.
     #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "config"])]
     pub plant: Option<PathBuf>,
+    /// Measurement noise of a plant file.
+    #[command(flatten)]
+    pub noise: NoiseArgs,
+}
+
+/// Measurement noise on a plant file (`--plant`), overriding the file's `noise` and
+/// `noise_seed`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct NoiseArgs {
+    /// White Gaussian measurement noise of standard deviation F times each state's scale (the
+    /// learner setup's state scales), replacing the plant file's `noise`; every controller of a
+    /// run sees the same realisation.
+    #[arg(long = "noise", value_name = "F", value_parser = non_negative)]
+    pub fraction: Option<f64>,
+    /// Seed of the measurement noise (replaces the plant file's `noise_seed`).
+    #[arg(long = "noise-seed", value_name = "S")]
+    pub noise_seed: Option<u64>,
+}
+
+impl NoiseArgs {
+    /// The options apply to a plant file only.
+    fn check_no_plant(&self) -> Result<()> {
+        if self.fraction.is_some() || self.noise_seed.is_some() {
+            return Err(crate::plant_file::PlantFileError(
+                "--noise and --noise-seed apply to a plant file (--plant FILE.toml)".into(),
+            )
+            .into());
+        }
+        Ok(())
+    }
+}
+
+fn non_negative(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() && v >= 0.0 { Ok(v) } else { Err(format!("must be zero or positive, got {s}")) }
 }
 
 /// Arguments of `compare`.
@@ -259,6 +326,9 @@ pub struct RunArgs {
     /// `--mode qlqt` (the learner on defaults derived from the file), `lqt` or `pid`.
     #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["scenario", "preset", "ts", "reference", "config", "fault", "change", "restore", "reference_order", "save"])]
     pub plant: Option<PathBuf>,
+    /// Measurement noise of a plant file.
+    #[command(flatten)]
+    pub noise: NoiseArgs,
 }
 
 /// Options of the Q-learning LQT modes.
@@ -416,7 +486,10 @@ pub fn run(args: &RunArgs) -> Result<Summary> {
 pub fn run_command(args: &RunArgs) -> Result<()> {
     match &args.plant {
         Some(path) => plant_commands::run(args, path),
-        None => run(args).map(|_| ()),
+        None => {
+            args.noise.check_no_plant()?;
+            run(args).map(|_| ())
+        }
     }
 }
 
@@ -465,6 +538,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         Some(Command::ValueFunction(a)) => value_function(&a),
         Some(Command::Tune) => tune(),
         Some(Command::Regulator(a)) => regulator(&a),
+        Some(Command::Suite(a)) => suite(&a),
     }
 }
 
@@ -493,6 +567,7 @@ pub fn compare(args: &CompareArgs) -> Result<()> {
     if let Some(path) = &args.batch.plant {
         return plant_commands::compare(args, path);
     }
+    args.batch.noise.check_no_plant()?;
     let spec = batch_spec(args.scenario, args.seed, &args.batch)?;
     let rows = experiments::compare(&spec)?;
     println!(
@@ -516,6 +591,7 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
     if let Some(path) = &args.batch.plant {
         return plant_commands::sweep(args, path);
     }
+    args.batch.noise.check_no_plant()?;
     let modes = if args.modes.is_empty() { ModeName::LEARNED.to_vec() } else { args.modes.clone() };
     let mut spec = batch_spec(args.scenario, 0, &args.batch)?;
     if let Some(path) = &args.restore {
@@ -593,13 +669,41 @@ pub fn regulator(args: &RegulatorArgs) -> Result<()> {
     Ok(())
 }
 
+/// `suite`: the seeded plant suite.
+pub fn suite(args: &SuiteArgs) -> Result<()> {
+    use crate::plant_file::suite::{SuiteOptions, run_suite};
+    if !matches!(args.precision, Precision::F64 | Precision::F32) {
+        return Err(crate::plant_file::PlantFileError(format!(
+            "the suite runs the learner in f64 or f32, not {}",
+            args.precision.label()
+        ))
+        .into());
+    }
+    ensure_dir(&args.out)?;
+    let options = SuiteOptions {
+        seeds: args.seeds as usize,
+        noise: args.noise,
+        quantisation: args.quantisation,
+        drift: args.drift,
+        precision: args.precision,
+        probe_seed: 0,
+    };
+    let result = run_suite(&options);
+    println!("{}", crate::plant_file::report::suite_table(&result.rows));
+    println!("{}", crate::plant_file::report::suite_summary(&result));
+    let path = args.out.join("suite.json");
+    write_json(&result, &path)?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
+
 /// `run`, `compare` and `sweep` with `--plant FILE.toml`.
 mod plant_commands {
     use std::path::{Path, PathBuf};
 
     use anyhow::Result;
 
-    use super::{CompareArgs, RunArgs, SweepArgs, check_json_target};
+    use super::{CompareArgs, NoiseArgs, RunArgs, SweepArgs, check_json_target};
     use crate::output::write_json;
     use crate::plant_file::report::{compare_table, run_table, sweep_table, write_run};
     use crate::plant_file::{
@@ -616,6 +720,7 @@ mod plant_commands {
         duration: Option<f64>,
         precision: Precision,
         initial_gain: Option<&[f64]>,
+        noise: &NoiseArgs,
     ) -> Result<PlantRun> {
         if !matches!(precision, Precision::F64 | Precision::F32) {
             return Err(usage(format!(
@@ -627,7 +732,14 @@ mod plant_commands {
         if let Some(d) = duration {
             spec.duration = d;
         }
-        Ok(PlantRun { precision, ..PlantRun::new(spec, initial_gain)? })
+        if let Some(seed) = noise.noise_seed {
+            spec.noise_seed = seed;
+        }
+        let run = PlantRun { precision, ..PlantRun::new(spec, initial_gain)? };
+        Ok(match noise.fraction {
+            Some(f) => run.with_noise_fraction(f),
+            None => run,
+        })
     }
 
     fn check_mode(mode: ModeName) -> Result<()> {
@@ -648,7 +760,7 @@ mod plant_commands {
         if args.learner.initial_gain.is_some() && args.mode != ModeName::Qlqt {
             return Err(usage("--initial-gain applies to --mode qlqt".into()));
         }
-        let run = load(path, c.duration, c.precision, args.learner.initial_gain.as_deref())?;
+        let run = load(path, c.duration, c.precision, args.learner.initial_gain.as_deref(), &args.noise)?;
         let (trace, summary) = run_mode(&run, args.mode, c.seed)?;
         let dir = args
             .out
@@ -665,7 +777,7 @@ mod plant_commands {
 
     /// `compare --plant`.
     pub fn compare(args: &CompareArgs, path: &Path) -> Result<()> {
-        let run = load(path, args.batch.duration, args.batch.precision, None)?;
+        let run = load(path, args.batch.duration, args.batch.precision, None, &args.batch.noise)?;
         let rows = compare_plant(&run, args.seed)?;
         println!("{} (plant file {}), seed {}; ratios are to lqt", run.spec.name, path.display(), args.seed);
         println!("{}", compare_table(&rows));
@@ -688,7 +800,7 @@ mod plant_commands {
         for m in &modes {
             check_mode(*m)?;
         }
-        let run = load(path, args.batch.duration, args.batch.precision, None)?;
+        let run = load(path, args.batch.duration, args.batch.precision, None, &args.batch.noise)?;
         let rows = sweep_plant(&run, &modes, args.seeds as usize)?;
         println!("{} (plant file {}), seeds 0..{}", run.spec.name, path.display(), args.seeds);
         println!("{}", sweep_table(&rows));
