@@ -78,6 +78,9 @@ pub struct SuiteArgs {
     /// The learner's precision.
     #[arg(long, value_enum, default_value_t = Precision::F64)]
     pub precision: Precision,
+    /// How the learner evaluates its policies: bellman or model.
+    #[arg(long, value_name = "METHOD", default_value = "bellman", value_parser = learner_method)]
+    pub method: crate::plant_file::defaults::LearnerMethod,
     /// Output folder (suite.json).
     #[arg(long, value_name = "DIR", default_value = "out/suite")]
     pub out: PathBuf,
@@ -669,6 +672,11 @@ pub fn regulator(args: &RegulatorArgs) -> Result<()> {
     Ok(())
 }
 
+/// The `--method` argument.
+fn learner_method(name: &str) -> Result<crate::plant_file::defaults::LearnerMethod, String> {
+    crate::plant_file::defaults::LearnerMethod::parse(name).map_err(|e| e.0)
+}
+
 /// `suite`: the seeded plant suite.
 pub fn suite(args: &SuiteArgs) -> Result<()> {
     use crate::plant_file::suite::{SuiteOptions, run_suite};
@@ -687,6 +695,7 @@ pub fn suite(args: &SuiteArgs) -> Result<()> {
         drift: args.drift,
         precision: args.precision,
         probe_seed: 0,
+        method: args.method,
     };
     let result = run_suite(&options);
     println!("{}", crate::plant_file::report::suite_table(&result.rows));

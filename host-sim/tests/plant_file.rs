@@ -138,15 +138,15 @@ fn the_model_learner_converges_on_every_shipped_plant_in_f32_and_f64() {
     use host_sim::scenario::Precision;
     // `method = "model"`: the identified model's LQT gain. Measured: frozen / LQT - 1 within
     // 2.6e-6 in both precisions (the wing, settled a little off the discounted optimum; the
-    // others within 2.3e-7), converged by 2.2 (the wing) to 7.8 s, last steady-state errors at
-    // most 1.1e-4 of the reference scale; held to about twice that.
+    // others within 2.3e-7), converged by 2.0 (the wing) to 11.4 s, last steady-state errors at
+    // most 8.8e-5 of the reference scale; held to about twice that.
     for name in ["dc-motor-speed", "mass-spring-damper", "aircraft-pitch", "wing"] {
         for precision in [Precision::F64, Precision::F32] {
             let mut run = shipped(name);
             run.spec.learner.method = Some("model".into());
             let run = PlantRun::new(run.spec, None).unwrap();
             let run = PlantRun { precision, ..run };
-            check_learner(&run, 1.0 - 6e-6..=1.0 + 6e-6, 16.0, 2.5e-4);
+            check_learner(&run, 1.0 - 6e-6..=1.0 + 6e-6, 16.0, 2e-4);
         }
     }
 }

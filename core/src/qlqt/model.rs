@@ -17,7 +17,8 @@
 //!   the integral's row is known.
 //! - **Solve** the discounted LQT on the identified augmented model `T = I + E_T`, `B_1`, by
 //!   policy iteration, spread over the ticks with the same work on every tick: a cycle of
-//!   [`CYCLE`] ticks evaluates a policy by Smith's doubling of the Lyapunov sum
+//!   [`CYCLE`] ticks evaluates a policy by Smith's doubling of the Lyapunov sum, one matrix
+//!   product a tick,
 //!   `P = sum_j gamma^j (A_K^T)^j Q_K A_K^j` ([`DOUBLINGS`] doublings: `2^24` steps, far past any
 //!   horizon at any sample time) and ends with the greedy gain
 //!   `K' = -(m + gamma B_1^T P B_1)^{-1} gamma B_1^T P T`, which the next cycle evaluates. The
@@ -34,14 +35,18 @@
 use crate::Scalar;
 use nalgebra::{SMatrix, SVector};
 
-use crate::linalg::{all_finite, all_within, at, c, el, pick};
+use crate::linalg::{all_finite, at, c, el, pick, pick_branch_free, pick_by_ref};
 
 /// Smith doublings per policy evaluation: `2^24` steps of the closed loop.
 pub const DOUBLINGS: u32 = 24;
 
+/// Ticks per doubling: one matrix product each (`S E`, `E^T (S E)`, `E E`), so that a tick's work
+/// is one product of the augmented state's size.
+pub const TICKS_PER_DOUBLING: u32 = 3;
+
 /// Ticks per policy-iteration cycle: one that starts it, then the doublings (the last one ends
 /// with the greedy gain).
-pub const CYCLE: u32 = DOUBLINGS + 1;
+pub const CYCLE: u32 = 1 + DOUBLINGS * TICKS_PER_DOUBLING;
 
 /// The largest a posteriori relative standard error of the identified parameters at which a
 /// window may propose a gain.
@@ -131,6 +136,9 @@ pub struct ModelEvaluator<T, const N: usize, const NR: usize, const NS: usize, c
     transition: SMatrix<T, NS, NS>,
     /// The Lyapunov sum so far.
     sum: SMatrix<T, NS, NS>,
+    /// The doubling's products so far: `S E` and `E^T S E`.
+    product: SMatrix<T, NS, NS>,
+    outer: SMatrix<T, NS, NS>,
     /// The cycle's model: `E_T = T - I`, `B_1` and `gamma`.
     model: SMatrix<T, NS, NS>,
     input: SVector<T, NS>,
@@ -176,6 +184,8 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
             policy: *initial,
             transition: SMatrix::zeros(),
             sum: SMatrix::zeros(),
+            product: SMatrix::zeros(),
+            outer: SMatrix::zeros(),
             model: SMatrix::zeros(),
             input: SVector::zeros(),
             discount: T::one(),
@@ -236,7 +246,12 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
 
     /// The identified augmented model `(E_T, B_1)`, `T = I + E_T` (scaled units).
     pub fn augmented(&self) -> (SMatrix<T, NS, NS>, SVector<T, NS>) {
-        let theta = self.parameters();
+        self.augmented_of(&self.parameters())
+    }
+
+    /// [`Self::augmented`] from the identified parameters `theta` ([`Self::parameters`]).
+    fn augmented_of(&self, theta: &SMatrix<T, NQ, N>) -> (SMatrix<T, NS, NS>, SVector<T, NS>) {
+        let theta = *theta;
         let f = self.reference_parameters();
         let integral = NS > N + NR;
         let e = SMatrix::<T, NS, NS>::from_fn(|i, j| {
@@ -258,8 +273,9 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
     /// rotations' cosines; zero when nothing was learned).
     pub fn update<const NZ: usize>(&mut self, tick: &ModelTick<'_, T, NS, NZ>) -> T {
         let residual = self.identify(tick);
-        self.assess();
-        self.iterate(tick);
+        let theta = self.parameters();
+        self.assess(&theta);
+        self.iterate(tick, &theta);
         residual
     }
 
@@ -326,9 +342,8 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
     }
 
     /// The a posteriori error estimate and the excitation of the identification so far.
-    fn assess(&mut self) {
+    fn assess(&mut self, theta: &SMatrix<T, NQ, N>) {
         let floor = self.setup.prior.sqrt();
-        let theta = self.parameters();
         // R^{-1} (upper triangular): the parameters' covariance is sigma^2 R^{-1} R^{-T}.
         let inverse = back_substitute(&self.factor, &SMatrix::<T, NQ, NQ>::identity(), floor);
         // The variance factor of the dynamics' parameters (A - I and B, not the offset d).
@@ -345,7 +360,7 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
         for i in 0..N {
             let mut size = T::zero();
             for j in 0..(N + 1) {
-                size += at(&theta, j, i) * at(&theta, j, i);
+                size += at(theta, j, i) * at(theta, j, i);
             }
             let variance = el(&self.residual, i) / dof;
             let relative = variance * spread / size.max(tiny);
@@ -364,24 +379,30 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
     /// One tick of the policy-iteration cycle: tick 0 starts evaluating the cycle's policy on the
     /// model so far, the others double the Lyapunov sum, and the last one ends with the greedy
     /// gain. Every branch's work is done on every tick and the results are selected.
-    fn iterate<const NZ: usize>(&mut self, tick: &ModelTick<'_, T, NS, NZ>) {
+    fn iterate<const NZ: usize>(&mut self, tick: &ModelTick<'_, T, NS, NZ>, theta: &SMatrix<T, NQ, N>) {
         let one = T::one();
         // Doubling: S' = S + (I + E)^T S (I + E) = 2 S + G + G^T + E^T G with G = S E, and
         // E' = 2 E + E^2.
+        // One product a tick: `G = S E` (phase 0), `E^T G` (phase 1), `E E` (phase 2, which then
+        // completes the doubling).
         let two: T = c(2.0);
         let e = self.transition;
-        let g: SMatrix<T, NS, NS> = self.sum * e;
-        let outer: SMatrix<T, NS, NS> = e.transpose() * g;
+        let e_t = e.transpose();
+        let phase = self.step.wrapping_sub(1) % TICKS_PER_DOUBLING;
+        let left = *pick_branch_free(phase == 0, &self.sum, pick_branch_free(phase == 1, &e_t, &e));
+        let right = pick_by_ref(phase == 1, &self.product, &e);
+        let product: SMatrix<T, NS, NS> = left * right;
+        let g = self.product;
         // Symmetric in exact arithmetic; formed from the upper triangle so that rounding cannot
         // grow an antisymmetric part (the sum doubles with it).
-        let raw: SMatrix<T, NS, NS> = self.sum * two + g + g.transpose() + outer;
+        let raw: SMatrix<T, NS, NS> = self.sum * two + g + g.transpose() + self.outer;
         let doubled_sum = SMatrix::<T, NS, NS>::from_fn(|i, j| pick(i <= j, at(&raw, i, j), at(&raw, j, i)));
-        let square: SMatrix<T, NS, NS> = e * e;
-        let doubled: SMatrix<T, NS, NS> = e * two + square;
+        let doubled: SMatrix<T, NS, NS> = e * two + product;
+        let completes = phase + 1 == TICKS_PER_DOUBLING;
 
         // Start: E_0 = sqrt(gamma) (E_T + B_1 K) + (sqrt(gamma) - 1) I, S_0 = Q_1 + m K^T K, on
         // the model and discount of this tick, for the cycle's policy.
-        let (model, input) = self.augmented();
+        let (model, input) = self.augmented_of(theta);
         let forgetting = tick.discount_forgetting;
         let root = (one - forgetting).sqrt();
         // sqrt(gamma) - 1 = -(1 - gamma) / (1 + sqrt(gamma)), without the cancellation.
@@ -401,18 +422,20 @@ impl<T: Scalar, const N: usize, const NR: usize, const NS: usize, const NQ: usiz
         let guard: T = c(1e-12);
         let divisor = pick(curvature > guard, curvature, one);
         let greedy = cross * (-discount / divisor);
-        let left: SMatrix<T, NS, NS> = doubled + SMatrix::<T, NS, NS>::identity();
-        let decay = left.iter().fold(T::zero(), |m, v| m.max(v.abs()));
-        let certified = (curvature > guard)
-            & all_finite(&doubled_sum)
-            & all_finite(&greedy)
-            & (decay < c(DECAYED))
-            & all_within(&greedy, T::max_finite());
+        let remaining: SMatrix<T, NS, NS> = doubled + SMatrix::<T, NS, NS>::identity();
+        let decay = remaining.iter().fold(T::zero(), |m, v| m.max(v.abs()));
+        let certified =
+            (curvature > guard) & all_finite(&doubled_sum) & all_finite(&greedy) & (decay < c(DECAYED));
 
         let starting = self.step == 0;
         let ending = self.step + 1 >= CYCLE;
-        self.transition = pick(starting, start, doubled);
-        self.sum = pick(starting, start_sum, doubled_sum);
+        let completes = completes & !starting;
+        self.product = pick_by_ref(phase == 0, &product, &self.product);
+        self.outer = pick_by_ref(phase == 1, &product, &self.outer);
+        self.transition =
+            *pick_branch_free(starting, &start, pick_branch_free(completes, &doubled, &self.transition));
+        self.sum =
+            *pick_branch_free(starting, &start_sum, pick_branch_free(completes, &doubled_sum, &self.sum));
         self.model = pick(starting, model, self.model);
         self.input = pick(starting, input, self.input);
         self.discount = pick(starting, one - forgetting, self.discount);

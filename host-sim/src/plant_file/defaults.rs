@@ -75,6 +75,14 @@ pub enum LearnerMethod {
 }
 
 impl LearnerMethod {
+    /// Its name in a `[learner]` table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bellman => "bellman",
+            Self::Model => "model",
+        }
+    }
+
     /// The method a `[learner]` table's `method` names.
     pub fn parse(name: &str) -> Result<Self, PlantFileError> {
         match name {

@@ -18,6 +18,7 @@ use serde::Serialize;
 use crate::experiments::Spread;
 use crate::scenario::{ModeName, Precision};
 
+use super::defaults::LearnerMethod;
 use super::run::{PlantRun, jtrk, jtrk_from, run_mode};
 use super::spec::{Drift, PlantSpec};
 
@@ -310,6 +311,8 @@ pub struct SuiteOptions {
     pub precision: Precision,
     /// The learner's probing seed.
     pub probe_seed: u64,
+    /// How the learner evaluates its policies (`[learner] method`).
+    pub method: LearnerMethod,
 }
 
 impl Default for SuiteOptions {
@@ -321,6 +324,7 @@ impl Default for SuiteOptions {
             drift: None,
             precision: Precision::F64,
             probe_seed: 0,
+            method: LearnerMethod::default(),
         }
     }
 }
@@ -330,6 +334,7 @@ impl Default for SuiteOptions {
 pub fn suite_run(seed: u64, options: &SuiteOptions) -> Result<PlantRun> {
     let mut spec = PlantSpec::parse(&suite_plant(seed), "suite")?;
     spec.noise_seed = seed;
+    spec.learner.method = Some(options.method.name().into());
     if let Some(b) = options.drift {
         spec.drift = Some(Drift { b_end_factor: b, a_end_factor: 1.0 });
     }

@@ -50,10 +50,13 @@ struct Image {
 /// | image | text | data | bss | flash | static RAM | goal: flash / static RAM |
 /// | --- | ---: | ---: | ---: | ---: | ---: | --- |
 /// | firmware-template, default features (`log`) | 115 828 | 3 960 | 424 | 119 788 | 4 384 | 256 KiB / 48 KiB |
-/// | the timing rig | 135 600 | 0 | 6 520 | 135 600 | 6 520 | 256 KiB / 64 KiB |
+/// | the timing rig | 176 912 | 0 | 6 524 | 176 912 | 6 524 | 256 KiB / 64 KiB |
 /// | the fixed-point rig, Cortex-M0 | 159 020 | 0 | 264 | 159 020 | 264 | 256 KiB / 16 KiB |
 /// | the fixed-point rig, Cortex-M3 | 121 700 | 0 | 264 | 121 700 | 264 | 256 KiB / 64 KiB |
 /// | board example STM32F429I-DISC1 | 99 728 | 56 | 2 504 | 99 784 | 2 560 | 1 792 KiB / 192 KiB |
+///
+/// (The timing rig grew by 41 KiB with its ninth run, the model learner: its own tick, matrix
+/// products of the augmented state's size, unrolled.)
 ///
 /// (Since the critic updates became types, a controller whose critics learn by a gradient update
 /// no longer compiles the recursive-least-squares step, nor stores a covariance placeholder in its
@@ -82,7 +85,7 @@ const IMAGES: [Image; 5] = [
         profile: "release",
         target: "thumbv7em-none-eabihf",
         binary: "adaptrack-timing",
-        flash_budget: 138_288,
+        flash_budget: 180_450,
         flash_goal: 256 * KIB,
         ram_budget: 6_651,
         ram_goal: 64 * KIB,

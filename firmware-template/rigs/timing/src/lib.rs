@@ -106,12 +106,25 @@ pub enum Run {
     /// `[x; w; u]`, 36 weights evaluated by square-root least squares, 0.1 s windows (so that each
     /// segment ends ten of them: the supervisor's decisions are measured too).
     Qlqt,
+    /// The same learner evaluating its policies through an identified model
+    /// (`adaptrack::qlqt::model`: a 7 x 7 factor over `[x; u; 1]`, one Smith doubling of the
+    /// 7 x 7 Lyapunov sum a tick), 0.1 s windows.
+    QlqtModel,
 }
 
 impl Run {
     /// Every run, in order.
-    pub const ALL: [Run; 8] =
-        [Run::Sta1, Run::Sta2, Run::Ota1, Run::Ota2, Run::Critic8x8, Run::RlsSta, Run::RlsOta, Run::Qlqt];
+    pub const ALL: [Run; 9] = [
+        Run::Sta1,
+        Run::Sta2,
+        Run::Ota1,
+        Run::Ota2,
+        Run::Critic8x8,
+        Run::RlsSta,
+        Run::RlsOta,
+        Run::Qlqt,
+        Run::QlqtModel,
+    ];
 
     /// The name printed by the firmware and used by the tests.
     pub fn label(self) -> &'static str {
@@ -124,6 +137,7 @@ impl Run {
             Run::RlsSta => "rls-sta",
             Run::RlsOta => "rls-ota",
             Run::Qlqt => "qlqt",
+            Run::QlqtModel => "qlqt-model",
         }
     }
 
@@ -133,7 +147,7 @@ impl Run {
             Run::Sta1 | Run::Sta2 | Run::RlsSta => Mode::TrackerOnly,
             Run::Ota1 | Run::Ota2 | Run::Critic8x8 | Run::RlsOta => Mode::TrackerAndOptimizer,
             // Not a paper controller: reported as a learner without the paper's tracker.
-            Run::Qlqt => Mode::OptimizerOnly,
+            Run::Qlqt | Run::QlqtModel => Mode::OptimizerOnly,
         }
     }
 
@@ -143,9 +157,13 @@ impl Run {
     pub fn algorithm(self) -> Algorithm {
         match self {
             Run::Sta1 | Run::Ota1 => Algorithm::Direct,
-            Run::Sta2 | Run::Ota2 | Run::Critic8x8 | Run::RlsSta | Run::RlsOta | Run::Qlqt => {
-                Algorithm::Modified
-            }
+            Run::Sta2
+            | Run::Ota2
+            | Run::Critic8x8
+            | Run::RlsSta
+            | Run::RlsOta
+            | Run::Qlqt
+            | Run::QlqtModel => Algorithm::Modified,
         }
     }
 
@@ -174,7 +192,7 @@ impl Run {
     /// The flags one segment of this run must show on some ticks and not on others (so that the
     /// measurement is not vacuous), besides the bad-input flags every segment shows.
     pub fn condition(self, segment: Segment) -> Status {
-        if self == Run::Qlqt {
+        if matches!(self, Run::Qlqt | Run::QlqtModel) {
             // The learner has no per-tick guard; its guard segment refuses every window's gain
             // (checked by the host test through GAIN_REFUSED).
             return match segment {
@@ -532,10 +550,33 @@ pub fn qlqt_learner(segment: Segment) -> Result<QlqtLearner, ConfigError> {
 /// The learner of [`Run::Qlqt`].
 pub type QlqtLearner = flexwing::learner::WingLearner<f32>;
 
-impl RunController<5> for QlqtLearner {
+/// The learner of [`Run::QlqtModel`].
+pub type QlqtModelLearner = flexwing::learner::WingModelLearner<f32>;
+
+/// The learner of [`Run::QlqtModel`] for one segment: [`qlqt_learner`]'s configuration (the
+/// guard segment's curvature guard refuses every candidate here too), its lowest probing
+/// frequency raised to 50 rad/s so that the identification's filter settles within 15 ticks of
+/// each bad sample and the steady segment's 0.1 s windows adopt gains (the adoption path is then
+/// measured; numbers only, the same code runs).
+pub fn qlqt_model_learner(segment: Segment) -> Result<QlqtModelLearner, ConfigError> {
+    let omega = 2.0 * core::f64::consts::PI / 10.0;
+    let mut config =
+        flexwing::learner::config::<f32>(flexwing::TS_PAPER, omega, 0.1, Some(&QLQT_INITIAL_GAIN))?;
+    config.probing.frequency = 50.0;
+    config.supervisor.settle_windows = u32::MAX;
+    config.actuator = limits(Run::QlqtModel.limit(segment));
+    if segment == Segment::Guard {
+        config.supervisor.curvature_guard = 1e30;
+    }
+    QlqtModelLearner::try_new(config)
+}
+
+impl<E: adaptrack::qlqt::evaluation::Evaluation<f32, 7, 8>> RunController<5>
+    for adaptrack::qlqt::QLearner<f32, 5, 2, 0, 7, 8, 36, E>
+{
     #[inline]
     fn tick(&mut self, measurement: &SVector<f32, 5>, reference: f32) -> TickReport<f32, 1> {
-        let r = QlqtLearner::tick(self, measurement, reference);
+        let r = adaptrack::qlqt::QLearner::tick(self, measurement, reference);
         TickReport {
             command: SVector::<f32, 1>::new(r.command),
             optimizer_command: SVector::<f32, 1>::new(r.command),
@@ -576,6 +617,7 @@ pub fn with_segment<V: SegmentVisitor>(
         }
         Run::Critic8x8 => visitor.visit(chain_controller(segment)?, ChainPlant::for_segment(segment)),
         Run::Qlqt => visitor.visit(qlqt_learner(segment)?, WingPlant::for_segment(segment)),
+        Run::QlqtModel => visitor.visit(qlqt_model_learner(segment)?, WingPlant::for_segment(segment)),
         Run::RlsSta | Run::RlsOta => {
             visitor.visit(rls_controller(run, segment)?, WingPlant::for_segment(segment));
         }
@@ -708,9 +750,19 @@ mod tests {
 
     #[test]
     fn the_learner_adopts_gains_when_steady_and_refuses_them_in_the_guard_segment() {
-        let adopted = tally_of(Run::Qlqt, Segment::Steady).count(Status::GAIN_ADOPTED);
-        let refused = tally_of(Run::Qlqt, Segment::Guard).count(Status::GAIN_REFUSED);
-        assert!(adopted >= 3 && refused >= 3, "adopted {adopted}, refused {refused}");
+        // The model learner identifies the wing from the steady segment's first ticks, its filter
+        // restarting at each bad sample: measured, it adopts once (its candidates' evaluations on
+        // the young model are refused until then); the Bellman run, its excitation floor lowered,
+        // at least three times.
+        for (run, least) in [(Run::Qlqt, 3), (Run::QlqtModel, 1)] {
+            let adopted = tally_of(run, Segment::Steady).count(Status::GAIN_ADOPTED);
+            let refused = tally_of(run, Segment::Guard).count(Status::GAIN_REFUSED);
+            assert!(
+                adopted >= least && refused >= 3,
+                "{}: adopted {adopted}, refused {refused}",
+                run.label()
+            );
+        }
     }
 
     /// The longest run of consecutive ticks with a bad measurement in the schedule of a controller
