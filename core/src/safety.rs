@@ -323,6 +323,198 @@ mod tests {
         assert_eq!(check_inputs(&cfg, &Vector2::new(1.0, 2.0), 0.0), Status::MEASUREMENT_FAULT);
     }
 
+    /// An edit that makes a valid configuration invalid.
+    type Spoil<C> = fn(&mut C);
+
+    /// Measurement in [-1, 1] x [-2, 2], reference in [-0.5, 0.5].
+    fn ranged() -> SafetyConfig<f64, 2, 1> {
+        SafetyConfig {
+            measurement_lower: Vector2::new(-1.0, -2.0),
+            measurement_upper: Vector2::new(1.0, 2.0),
+            reference_lower: -0.5,
+            reference_upper: 0.5,
+            hold_ticks: 3,
+            neutral_command: SVector::zeros(),
+        }
+    }
+
+    #[test]
+    fn each_bound_is_inclusive_and_a_finite_value_beyond_it_is_a_fault() {
+        let cfg = ranged();
+        let (m, r) = (Status::MEASUREMENT_FAULT, Status::REFERENCE_FAULT);
+        // Every entry at each of its bounds, and the reference at each of its bounds, pass.
+        for x in
+            [Vector2::new(-1.0, 0.0), Vector2::new(1.0, 0.0), Vector2::new(0.0, -2.0), Vector2::new(0.0, 2.0)]
+        {
+            for reference in [-0.5, 0.5, 0.0] {
+                assert_eq!(check_inputs(&cfg, &x, reference), Status::NONE, "{x:?} {reference}");
+            }
+        }
+        // Each entry just beyond each of its bounds is a measurement fault, and only that.
+        for x in [
+            Vector2::new(-1.01, 0.0),
+            Vector2::new(1.01, 0.0),
+            Vector2::new(0.0, -2.01),
+            Vector2::new(0.0, 2.01),
+        ] {
+            assert_eq!(check_inputs(&cfg, &x, 0.0), m, "{x:?}");
+        }
+        // A finite reference just beyond either bound is a reference fault, and only that.
+        for reference in [-0.51, 0.51, -1e300, 1e300] {
+            assert_eq!(check_inputs(&cfg, &Vector2::zeros(), reference), r, "{reference}");
+        }
+    }
+
+    #[test]
+    fn each_non_finite_input_is_a_fault_even_with_the_widest_ranges() {
+        let cfg = SafetyConfig::<f64, 2, 1>::finite_only();
+        let (m, r) = (Status::MEASUREMENT_FAULT, Status::REFERENCE_FAULT);
+        let big = f64::MAX;
+        assert_eq!(check_inputs(&cfg, &Vector2::new(-big, big), big), Status::NONE);
+        assert_eq!(check_inputs(&cfg, &Vector2::new(-big, big), -big), Status::NONE);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(check_inputs(&cfg, &Vector2::new(bad, 0.0), 0.0), m, "first entry {bad}");
+            assert_eq!(check_inputs(&cfg, &Vector2::new(0.0, bad), 0.0), m, "second entry {bad}");
+            assert_eq!(check_inputs(&cfg, &Vector2::zeros(), bad), r, "reference {bad}");
+        }
+    }
+
+    #[test]
+    fn a_bad_measurement_and_a_bad_reference_raise_both_flags() {
+        let both = Status::MEASUREMENT_FAULT | Status::REFERENCE_FAULT;
+        let cfg = ranged();
+        assert_eq!(check_inputs(&cfg, &Vector2::new(0.0, 3.0), 0.6), both);
+        assert_eq!(check_inputs(&cfg, &Vector2::new(f64::NAN, 0.0), f64::NAN), both);
+        assert_eq!(check_inputs(&cfg, &Vector2::new(-1.5, 0.0), -0.6), both);
+    }
+
+    #[test]
+    fn the_safety_configuration_checks_name_the_field_at_fault() {
+        assert_eq!(ranged().validate(), Ok(()));
+        // Equal bounds are a valid (one-point) range.
+        let mut point = ranged();
+        point.measurement_lower = point.measurement_upper;
+        point.reference_lower = point.reference_upper;
+        assert_eq!(point.validate(), Ok(()));
+        let cases: [(Spoil<SafetyConfig<f64, 2, 1>>, ConfigError); 7] = [
+            (|c| c.measurement_lower[1] = f64::NAN, ConfigError::NonFinite("safety.measurement_lower")),
+            (|c| c.measurement_upper[0] = f64::INFINITY, ConfigError::NonFinite("safety.measurement_upper")),
+            (|c| c.measurement_lower[1] = 2.5, ConfigError::InvalidRange("safety.measurement")),
+            (|c| c.reference_lower = f64::NEG_INFINITY, ConfigError::NonFinite("safety.reference_lower")),
+            (|c| c.reference_upper = f64::NAN, ConfigError::NonFinite("safety.reference_upper")),
+            (|c| c.reference_lower = 0.6, ConfigError::InvalidRange("safety.reference")),
+            (|c| c.neutral_command[0] = f64::NAN, ConfigError::NonFinite("safety.neutral_command")),
+        ];
+        for (spoil, error) in cases {
+            let mut cfg = ranged();
+            spoil(&mut cfg);
+            assert_eq!(cfg.validate(), Err(error));
+        }
+    }
+
+    #[test]
+    fn finite_only_spans_the_scalar_and_a_cast_keeps_every_field() {
+        let wide = SafetyConfig::<f32, 2, 1>::finite_only();
+        assert_eq!(wide.measurement_lower, Vector2::repeat(-f32::MAX));
+        assert_eq!(wide.measurement_upper, Vector2::repeat(f32::MAX));
+        assert_eq!((wide.reference_lower, wide.reference_upper), (-f32::MAX, f32::MAX));
+        assert_eq!((wide.hold_ticks, wide.neutral_command), (20, SVector::zeros()));
+        let mut cfg = ranged();
+        cfg.neutral_command[0] = 0.25;
+        let cast = cfg.cast::<f32>();
+        assert_eq!(cast.measurement_lower, Vector2::new(-1.0f32, -2.0));
+        assert_eq!(cast.measurement_upper, Vector2::new(1.0f32, 2.0));
+        assert_eq!((cast.reference_lower, cast.reference_upper), (-0.5f32, 0.5));
+        assert_eq!((cast.hold_ticks, cast.neutral_command[0]), (3, 0.25f32));
+    }
+
+    fn protected() -> ActuatorConfig<f64, 2> {
+        ActuatorConfig {
+            limits: Some(CommandRange { lower: Vector2::new(-1.0, -2.0), upper: Vector2::new(1.0, 2.0) }),
+            rate_limit: Some(Vector2::new(0.5, 0.25)),
+            limited_learning: LimitedLearning::LearnApplied,
+        }
+    }
+
+    #[test]
+    fn the_actuator_configuration_checks_name_the_field_at_fault() {
+        assert_eq!(protected().validate(), Ok(()));
+        assert_eq!(ActuatorConfig::<f64, 2>::unlimited().validate(), Ok(()));
+        let cases: [(Spoil<ActuatorConfig<f64, 2>>, ConfigError); 6] = [
+            (
+                |c| c.limits.as_mut().unwrap().lower[0] = f64::NAN,
+                ConfigError::NonFinite("actuator.limits.lower"),
+            ),
+            (
+                |c| c.limits.as_mut().unwrap().upper[1] = f64::INFINITY,
+                ConfigError::NonFinite("actuator.limits.upper"),
+            ),
+            // A limit range must not be empty: equal bounds are refused.
+            (|c| c.limits.as_mut().unwrap().lower[1] = 2.0, ConfigError::InvalidRange("actuator.limits")),
+            (
+                |c| c.rate_limit = Some(Vector2::new(0.5, f64::NAN)),
+                ConfigError::NonFinite("actuator.rate_limit"),
+            ),
+            // A rate limit must be positive: zero is refused.
+            (|c| c.rate_limit = Some(Vector2::new(0.0, 1.0)), ConfigError::OutOfRange("actuator.rate_limit")),
+            (
+                |c| c.rate_limit = Some(Vector2::new(1.0, -1.0)),
+                ConfigError::OutOfRange("actuator.rate_limit"),
+            ),
+        ];
+        for (spoil, error) in cases {
+            let mut cfg = protected();
+            spoil(&mut cfg);
+            assert_eq!(cfg.validate(), Err(error));
+        }
+    }
+
+    #[test]
+    fn unlimited_protects_nothing_and_a_cast_keeps_every_field() {
+        let none = ActuatorConfig::<f64, 2>::unlimited();
+        assert_eq!(
+            (none.limits, none.rate_limit, none.limited_learning),
+            (None, None, LimitedLearning::Freeze)
+        );
+        let (cmd, status) = shape_command(&none, &Vector2::new(1e9, -1e9), &Vector2::zeros());
+        assert_eq!((cmd, status), (Vector2::new(1e9, -1e9), Status::NONE));
+        let cast = protected().cast::<f32>();
+        let limits = cast.limits.unwrap();
+        assert_eq!((limits.lower, limits.upper), (Vector2::new(-1.0f32, -2.0), Vector2::new(1.0f32, 2.0)));
+        assert_eq!(cast.rate_limit, Some(Vector2::new(0.5f32, 0.25)));
+        assert_eq!(cast.limited_learning, LimitedLearning::LearnApplied);
+    }
+
+    #[test]
+    fn the_rate_limit_acts_each_way_around_the_previous_command_and_says_so() {
+        let rate_only = ActuatorConfig { limits: None, ..protected() };
+        let previous = Vector2::new(0.5, -1.0);
+        // Within the rate limit of the previous command (both edges included): untouched.
+        for requested in [Vector2::new(1.0, -1.25), Vector2::new(0.0, -0.75), previous] {
+            assert_eq!(shape_command(&rate_only, &requested, &previous), (requested, Status::NONE));
+        }
+        // Up on one channel, down on the other, by more than the limit: held to it.
+        let (cmd, status) = shape_command(&rate_only, &Vector2::new(3.0, -3.0), &previous);
+        assert_eq!((cmd, status), (Vector2::new(1.0, -1.25), Status::RATE_LIMITED));
+        let (cmd, status) = shape_command(&rate_only, &Vector2::new(-3.0, 3.0), &previous);
+        assert_eq!((cmd, status), (Vector2::new(0.0, -0.75), Status::RATE_LIMITED));
+    }
+
+    #[test]
+    fn the_saturation_acts_at_each_limit_and_says_so() {
+        let limits_only = ActuatorConfig { rate_limit: None, ..protected() };
+        let at_limits = Vector2::new(1.0, -2.0);
+        assert_eq!(shape_command(&limits_only, &at_limits, &Vector2::zeros()), (at_limits, Status::NONE));
+        let (cmd, status) = shape_command(&limits_only, &Vector2::new(1.5, -2.5), &Vector2::zeros());
+        assert_eq!((cmd, status), (Vector2::new(1.0, -2.0), Status::SATURATED));
+        let (cmd, status) = shape_command(&limits_only, &Vector2::new(-1.5, 2.5), &Vector2::zeros());
+        assert_eq!((cmd, status), (Vector2::new(-1.0, 2.0), Status::SATURATED));
+        // The rate limit comes first: a command it already brought within the limits is not
+        // saturated.
+        let (cmd, status) = shape_command(&protected(), &Vector2::new(5.0, 0.0), &Vector2::new(0.25, 0.0));
+        assert_eq!((cmd, status), (Vector2::new(0.75, 0.0), Status::RATE_LIMITED));
+    }
+
     #[test]
     fn rate_limit_then_saturation() {
         let cfg = ActuatorConfig {
@@ -368,5 +560,20 @@ mod tests {
     fn applied_ratio_by_hand() {
         let r = applied_ratio(&Vector2::new(2.0, 0.0), &Vector2::new(0.5, 0.0));
         assert_eq!(r, Vector2::new(0.25, 1.0));
+    }
+
+    #[test]
+    fn applied_ratio_is_one_where_nothing_was_cut_or_nothing_was_requested() {
+        // Cut on either sign: the share applied.
+        let r = applied_ratio(&Vector2::new(-2.0, 4.0), &Vector2::new(-0.5, 3.0));
+        assert_eq!(r, Vector2::new(0.25, 0.75));
+        // Uncut: 1 (not a / r, which rounding could move off 1).
+        assert_eq!(applied_ratio(&Vector2::new(3.0, -7.0), &Vector2::new(3.0, -7.0)), Vector2::new(1.0, 1.0));
+        // A request of at most 1e-30 in magnitude counts as none, whatever was applied.
+        let r = applied_ratio(&Vector2::new(1e-30, -1e-30), &Vector2::new(0.0, 0.5));
+        assert_eq!(r, Vector2::new(1.0, 1.0));
+        // Just above it, a request counts.
+        let r = applied_ratio(&Vector2::new(2e-30, -2e-30), &Vector2::new(1e-30, 0.0));
+        assert_eq!(r, Vector2::new(0.5, 0.0));
     }
 }
