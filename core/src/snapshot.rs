@@ -719,6 +719,7 @@ fn walk_probing<T: Scalar + SnapshotScalar>(p: &ProbingConfig<T>, v: &mut impl I
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Status;
     use crate::test_plant::{TestController, TestRlsController, rls, robust, step, x0};
     use nalgebra::SVector;
 
@@ -916,6 +917,257 @@ mod tests {
             [(Check::Between(0.0, 1.0), 0.0, true), (Check::Between(0.0, 1.0), f32::INFINITY, false)];
         for (check, v, passes) in checks.into_iter().chain(between) {
             assert_eq!(check.passes(v), passes, "{check:?} {v}");
+        }
+    }
+
+    const LEN: usize = TestController::<f64>::SNAPSHOT_LEN;
+
+    /// The image of `c`.
+    fn image_of(c: &TestController<f64>) -> [u8; LEN] {
+        let mut image = [0u8; LEN];
+        c.snapshot(&mut image).unwrap();
+        image
+    }
+
+    /// `image` changed by `edit`, with its CRC recomputed: an image that passes the checksum and
+    /// so reaches the checks of the contents.
+    fn resealed(image: &[u8; LEN], edit: impl FnOnce(&mut [u8; LEN])) -> [u8; LEN] {
+        let mut out = *image;
+        edit(&mut out);
+        seal_image(&mut out);
+        out
+    }
+
+    /// Writes `v` as the image's scalar number `index` (from 0, in the order of the walk).
+    fn put_scalar(image: &mut [u8], index: usize, v: f64) {
+        image[HEADER_LEN + 8 * index..HEADER_LEN + 8 * index + 8].copy_from_slice(&v.to_le_bytes());
+    }
+
+    /// Restoring `image` into a copy of `fresh` fails with `error` and leaves the copy as it was.
+    fn refused(fresh: &TestController<f64>, image: &[u8; LEN], error: SnapshotError, what: &str) {
+        let mut c = TestController::try_new(*fresh.config()).unwrap();
+        c.restore(&image_of(fresh)).unwrap();
+        assert_eq!(c.restore(image), Err(error), "{what}");
+        assert_eq!(image_of(&c), image_of(fresh), "{what}: the controller changed");
+    }
+
+    #[test]
+    fn every_fixed_header_field_is_checked_behind_a_valid_crc() {
+        let a = trained();
+        let image = image_of(&a);
+        let fresh = TestController::try_new(*a.config()).unwrap();
+        assert_eq!(resealed(&image, |_| ()), image);
+        // Scalar tag (6), sizes N, M, NE, NC (7..11), configuration hash (16..20): each byte
+        // written under another configuration is a mismatch.
+        for at in (6..11).chain(16..20) {
+            let bad = resealed(&image, |i| i[at] ^= 0x01);
+            refused(&fresh, &bad, SnapshotError::ConfigurationMismatch, &format!("byte {at}"));
+        }
+    }
+
+    #[test]
+    fn an_undefined_flag_bit_is_refused_behind_a_valid_crc() {
+        let a = trained();
+        let image = image_of(&a);
+        let fresh = TestController::try_new(*a.config()).unwrap();
+        for bit in 2..8 {
+            for valid in 0..4u8 {
+                let bad = resealed(&image, |i| i[11] = valid | 1 << bit);
+                refused(&fresh, &bad, SnapshotError::InvalidContents, &format!("flags {:#04x}", bad[11]));
+            }
+        }
+    }
+
+    #[test]
+    fn the_validity_flags_are_written_and_restored_as_they_were() {
+        let a = trained();
+        for flags in 0..4u8 {
+            let (memory_valid, transition_valid) = (flags & 1 != 0, flags & 2 != 0);
+            let mut source = TestController::try_new(*a.config()).unwrap();
+            source.restore(&image_of(&a)).unwrap();
+            (source.run.memory_valid, source.run.transition_valid) = (memory_valid, transition_valid);
+            let image = image_of(&source);
+            assert_eq!(image[11], flags, "memory {memory_valid}, transition {transition_valid}");
+            let mut b = TestController::try_new(*a.config()).unwrap();
+            b.restore(&image).unwrap();
+            assert_eq!((b.run.memory_valid, b.run.transition_valid), (memory_valid, transition_valid));
+            // The first tick after the restore learns from the stored transition only if it was
+            // valid.
+            let report = b.tick(&SVector::from([0.1, 0.0]), 0.0);
+            assert_eq!(report.status.contains(Status::LEARNING_SKIPPED), !transition_valid, "flags {flags}");
+        }
+    }
+
+    #[test]
+    fn a_zero_generator_state_is_refused_and_a_count_is_taken_as_written() {
+        let a = trained();
+        let image = image_of(&a);
+        let fresh = TestController::try_new(*a.config()).unwrap();
+        // The tracker's and the optimizer's generator states (20..24, 28..32): a xorshift state
+        // of 0 would stay 0.
+        for at in [20, 28] {
+            let bad = resealed(&image, |i| i[at..at + 4].fill(0));
+            refused(&fresh, &bad, SnapshotError::InvalidContents, &format!("generator at {at}"));
+        }
+        // Counts (fault ticks 12..16, probing ticks 24..28, 32..36) may take any value.
+        let counts = resealed(&image, |i| {
+            i[12..16].copy_from_slice(&7u32.to_le_bytes());
+            i[24..28].copy_from_slice(&0u32.to_le_bytes());
+            i[32..36].copy_from_slice(&u32::MAX.to_le_bytes());
+        });
+        let mut b = TestController::try_new(*a.config()).unwrap();
+        b.restore(&counts).unwrap();
+        assert_eq!(
+            (b.run.safe.fault_ticks, b.tracker.probe.ticks, b.optimizer.probe.ticks),
+            (7, 0, u32::MAX)
+        );
+    }
+
+    #[test]
+    fn each_weight_within_its_limit_is_restored_and_beyond_it_refused() {
+        let a = trained();
+        let image = image_of(&a);
+        let fresh = TestController::try_new(*a.config()).unwrap();
+        let (tracker, optimizer) = (&a.config().tracker.learning, &a.config().optimizer.learning);
+        // The first entries of the tracker critic (scalar 0), the tracker gain (16), the
+        // optimizer critic (28) and the optimizer gain (37), with their limits.
+        let weights = [
+            (0, tracker.critic_limit),
+            (16, tracker.gain_limit),
+            (28, optimizer.critic_limit),
+            (37, optimizer.gain_limit),
+        ];
+        for (index, limit) in weights {
+            for at_limit in [limit, -limit] {
+                let ok = resealed(&image, |i| put_scalar(i, index, at_limit));
+                let mut b = TestController::try_new(*a.config()).unwrap();
+                assert_eq!(b.restore(&ok), Ok(()), "scalar {index} = {at_limit}");
+            }
+            for beyond in [limit * 1.5, -limit * 1.5, f64::INFINITY, f64::NAN] {
+                let bad = resealed(&image, |i| put_scalar(i, index, beyond));
+                refused(&fresh, &bad, SnapshotError::InvalidContents, &format!("scalar {index} = {beyond}"));
+            }
+        }
+        // Every other scalar (memories, amplitudes, the latch, the last inputs) must be finite.
+        for index in (19..28).chain(39..TestController::<f64>::SNAPSHOT_SCALARS) {
+            let bad = resealed(&image, |i| put_scalar(i, index, f64::INFINITY));
+            refused(&fresh, &bad, SnapshotError::InvalidContents, &format!("scalar {index}"));
+        }
+    }
+
+    #[test]
+    fn an_image_of_another_length_is_refused_and_no_buffer_but_the_exact_one_is_written() {
+        let a = trained();
+        let image = image_of(&a);
+        let mut c = TestController::try_new(*a.config()).unwrap();
+        let mut longer = [0u8; LEN + 1];
+        longer[..LEN].copy_from_slice(&image);
+        assert_eq!(c.restore(&longer), Err(SnapshotError::WrongLength { expected: LEN, got: LEN + 1 }));
+        for got in [0, 9, 10, LEN - 1, LEN + 1, 2 * LEN] {
+            let mut out = [0xEEu8; 2 * LEN];
+            assert_eq!(a.snapshot(&mut out[..got]), Err(SnapshotError::WrongLength { expected: LEN, got }));
+            assert!(out.iter().all(|b| *b == 0xEE), "a buffer of {got} bytes was written");
+        }
+    }
+
+    #[test]
+    fn the_smallest_image_is_a_prefix_and_a_crc_and_a_shorter_one_is_refused() {
+        const MAGIC: [u8; 4] = *b"TEST";
+        // 10 bytes: magic, version 7, the CRC; nothing between.
+        let mut image = [0u8; 10];
+        assert_eq!(start_image(&mut image, 10, MAGIC, 7).map(|body| body.len()), Ok(0));
+        seal_image(&mut image);
+        assert_eq!(image[..6], *b"TEST\x07\x00");
+        assert_eq!(image[6..], crc32(b"TEST\x07\x00").to_le_bytes());
+        assert_eq!(open_image(&image, 10, MAGIC, 7), Ok(&[][..]));
+        // 11 bytes: one byte of body, as written.
+        let mut image = [0u8; 11];
+        start_image(&mut image, 11, MAGIC, 7).unwrap()[0] = 0x42;
+        seal_image(&mut image);
+        assert_eq!(open_image(&image, 11, MAGIC, 7), Ok(&[0x42][..]));
+        // Fewer than 10 bytes cannot hold the prefix and the CRC, whatever they contain.
+        for expected in [0, 3, 4, 6, 9] {
+            let mut short = [0u8; 9];
+            short[..4].copy_from_slice(&MAGIC);
+            short[4] = 7;
+            let wrong = SnapshotError::WrongLength { expected, got: expected };
+            assert_eq!(open_image(&short[..expected], expected, MAGIC, 7), Err(wrong), "{expected}");
+            assert_eq!(start_image(&mut short[..expected], expected, MAGIC, 7), Err(wrong), "{expected}");
+        }
+    }
+
+    #[test]
+    fn a_reader_reports_a_mismatch_or_invalid_contents_noted_from_outside_the_walk() {
+        let mut r = Reader::<f64>::new(&[]);
+        assert_eq!(r.verdict(), Ok(()));
+        r.invalid();
+        assert_eq!(r.verdict(), Err(SnapshotError::InvalidContents));
+        r.mismatch();
+        assert_eq!(r.verdict(), Err(SnapshotError::ConfigurationMismatch));
+        let mut r = Reader::<f64>::new(&[]);
+        r.mismatch();
+        assert_eq!(r.verdict(), Err(SnapshotError::ConfigurationMismatch));
+    }
+
+    #[test]
+    fn a_learner_restored_behind_a_fallback_or_without_one_must_have_been_learned_so() {
+        type Lag = crate::learner_type!(f64, 1, 1, 0);
+        let config = crate::qlqt::LearnerConfig::<f64, 1, 1, 0>::builder(0.01, 0).build().unwrap();
+        let alone = Lag::try_new(config).unwrap();
+        let behind = Lag::try_new_behind_fallback(config).unwrap();
+        let (mut alone_image, mut behind_image) = ([0u8; Lag::SNAPSHOT_LEN], [0u8; Lag::SNAPSHOT_LEN]);
+        alone.snapshot(&mut alone_image).unwrap();
+        behind.snapshot(&mut behind_image).unwrap();
+        let mismatch = Err(SnapshotError::ConfigurationMismatch);
+        assert_eq!(Lag::try_new(config).unwrap().restore(&behind_image), mismatch);
+        assert_eq!(Lag::try_new_behind_fallback(config).unwrap().restore(&alone_image), mismatch);
+        assert_eq!(Lag::try_new(config).unwrap().restore(&alone_image), Ok(()));
+        assert_eq!(Lag::try_new_behind_fallback(config).unwrap().restore(&behind_image), Ok(()));
+    }
+
+    #[test]
+    fn each_error_says_what_went_wrong() {
+        let cases = [
+            (SnapshotError::WrongLength { expected: 384, got: 3 }, "snapshot must be 384 bytes, got 3"),
+            (SnapshotError::BadMagic, "not an adaptrack snapshot (bad magic number)"),
+            (SnapshotError::UnknownVersion(9), "unknown snapshot format version 9"),
+            (
+                SnapshotError::ConfigurationMismatch,
+                "snapshot was learned under another configuration, size or scalar type",
+            ),
+            (SnapshotError::CrcMismatch, "snapshot checksum mismatch (corrupted)"),
+            (SnapshotError::InvalidContents, "snapshot holds non-finite or out-of-limit weights"),
+        ];
+        for (error, text) in cases {
+            assert_eq!(error.to_string(), text);
+        }
+    }
+
+    #[test]
+    fn each_check_bounds_a_value_on_both_sides_and_refuses_what_is_not_finite() {
+        let within = Check::Within(1.0f64);
+        for (v, passes) in
+            [(1.0, true), (-1.0, true), (0.0, true), (1.5, false), (-1.5, false), (f64::NAN, false)]
+        {
+            assert_eq!(within.passes(v), passes, "within 1: {v}");
+        }
+        // Finite even where the limit is not.
+        let unlimited = Check::Within(f64::INFINITY);
+        assert!(
+            unlimited.passes(f64::MAX)
+                & !unlimited.passes(f64::INFINITY)
+                & !unlimited.passes(f64::NEG_INFINITY)
+        );
+        let between = Check::Between(0.0f64, 1.0);
+        for (v, passes) in
+            [(0.0, true), (1.0, true), (0.5, true), (-0.5, false), (1.5, false), (f64::NAN, false)]
+        {
+            assert_eq!(between.passes(v), passes, "between 0 and 1: {v}");
+        }
+        for (v, passes) in
+            [(f64::MAX, true), (f64::INFINITY, false), (f64::NEG_INFINITY, false), (f64::NAN, false)]
+        {
+            assert_eq!(Check::Finite.passes(v), passes, "finite: {v}");
         }
     }
 
