@@ -587,7 +587,7 @@ impl<F: NorFlash> NorFlash for FlashRegion<F> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::store::sim_flash::SimFlash;
+    use crate::store::sim_flash::{SimFlash, SimFlashError};
 
     #[test]
     fn crc_matches_zlib() {
@@ -648,6 +648,242 @@ mod tests {
             assert!(FlashStore::new(&mut f, 40).unwrap().save(&image).is_err());
             assert_eq!(&f.contents()[16..20], &[0xFF; 4], "cut after {k}");
         }
+    }
+
+    /// Two 256-byte pages of four 60-byte slots (16-byte header, 4-byte commit word, 40 bytes of
+    /// image), written in 4-byte words.
+    type Two = SimFlash<512, 4, 256>;
+
+    /// Offset of a slot of [`Two`].
+    fn slot(page: usize, slot: usize) -> usize {
+        page * 256 + slot * 60
+    }
+
+    /// Writes into the slot at `at` of a [`Two`] a valid record of `image` with sequence number
+    /// `seq`, as the module docs lay it out (without going through a save).
+    fn craft(flash: &mut Two, at: usize, seq: u32, image: &[u8]) {
+        let len = image.len() as u32;
+        let mut sum = Crc32::new();
+        sum.update(&seq.to_le_bytes());
+        sum.update(&len.to_le_bytes());
+        sum.update(image);
+        let c = flash.contents_mut();
+        c[at..at + 4].copy_from_slice(&MAGIC);
+        c[at + 4..at + 8].copy_from_slice(&seq.to_le_bytes());
+        c[at + 8..at + 12].copy_from_slice(&len.to_le_bytes());
+        c[at + 12..at + 16].copy_from_slice(&sum.finish().to_le_bytes());
+        c[at + 16..at + 20].copy_from_slice(&COMMIT);
+        c[at + 20..at + 20 + image.len()].copy_from_slice(image);
+    }
+
+    /// What a load of `flash` returns, with the newest sequence number.
+    fn loaded(flash: &mut Two) -> (Option<std::vec::Vec<u8>>, Option<u32>) {
+        let mut store = FlashStore::new(flash, 40).unwrap();
+        let mut buf = [0u8; 40];
+        let got = store.load(&mut buf).unwrap().map(|n| buf[..n].to_vec());
+        (got, store.newest_sequence().unwrap())
+    }
+
+    #[test]
+    fn records_are_laid_out_as_documented_one_slot_after_another() {
+        let mut saved = Two::new();
+        let mut store = FlashStore::new(&mut saved, 40).unwrap();
+        assert_eq!((store.pages(), store.slots_per_page(), store.page_bytes()), (2, 4, 256));
+        store.save(&[1, 2, 3, 4, 5]).unwrap();
+        store.save(&[9; 40]).unwrap();
+        assert_eq!(&store.flash().contents()[..4], b"ATW1");
+        let mut crafted = Two::new();
+        craft(&mut crafted, slot(0, 0), 1, &[1, 2, 3, 4, 5]);
+        craft(&mut crafted, slot(0, 1), 2, &[9; 40]);
+        // The image's last partial word is padded with 0xFF; everything else stays erased.
+        assert_eq!(&saved.contents()[25..28], &[0xFF; 3]);
+        assert_eq!(saved.contents(), crafted.contents());
+    }
+
+    #[test]
+    fn a_record_counts_only_with_its_magic_commit_word_length_and_crc() {
+        let mut good = Two::new();
+        craft(&mut good, slot(0, 0), 1, &[1; 40]);
+        craft(&mut good, slot(0, 1), 2, &[2; 7]);
+        assert_eq!(loaded(&mut good.clone()), (Some(std::vec![2; 7]), Some(2)));
+        let at = slot(0, 1);
+        // Magic, sequence number, length, CRC, commit word, image: one byte of each changed.
+        for byte in [at, at + 4, at + 8, at + 12, at + 16, at + 20, at + 26] {
+            let mut bad = good.clone();
+            bad.contents_mut()[byte] ^= 0x01;
+            assert_eq!(loaded(&mut bad), (Some(std::vec![1; 40]), Some(1)), "byte {byte} changed");
+        }
+        // A length beyond the store's images, with a CRC that matches it, does not count either.
+        let mut long = good.clone();
+        craft(&mut long, at, 2, &[2; 41]);
+        assert_eq!(loaded(&mut long), (Some(std::vec![1; 40]), Some(1)));
+    }
+
+    #[test]
+    fn the_highest_sequence_number_wins_wherever_it_is_and_the_first_of_equals() {
+        let mut flash = Two::new();
+        craft(&mut flash, slot(0, 0), 9, &[9]);
+        craft(&mut flash, slot(1, 0), 3, &[3]);
+        craft(&mut flash, slot(1, 1), 4, &[4]);
+        assert_eq!(loaded(&mut flash), (Some(std::vec![9]), Some(9)));
+        // Two records with one sequence number (no save writes that): the first in flash order.
+        let mut twins = Two::new();
+        craft(&mut twins, slot(0, 1), 5, &[51]);
+        craft(&mut twins, slot(1, 0), 5, &[52]);
+        assert_eq!(loaded(&mut twins), (Some(std::vec![51]), Some(5)));
+    }
+
+    #[test]
+    fn the_next_save_skips_a_torn_slot_and_wraps_into_the_next_page() {
+        let mut flash = Two::new();
+        craft(&mut flash, slot(0, 0), 1, &[1]);
+        flash.contents_mut()[slot(0, 1) + 30] = 0; // a torn save left one byte of slot 1 written
+        let mut store = FlashStore::new(&mut flash, 40).unwrap();
+        assert_eq!(store.next_save_erases(), Ok(false));
+        store.save(&[2]).unwrap();
+        assert_eq!(&flash.contents()[slot(0, 2)..slot(0, 2) + 8], b"ATW1\x02\0\0\0");
+        // The newest record in the last slot of the last page: the next save erases page 0.
+        let mut flash = Two::new();
+        craft(&mut flash, slot(0, 0), 6, &[6]);
+        craft(&mut flash, slot(1, 3), 7, &[7]);
+        let mut store = FlashStore::new(&mut flash, 40).unwrap();
+        assert_eq!(store.next_save_erases(), Ok(true));
+        store.save(&[8]).unwrap();
+        assert_eq!(&flash.contents()[..8], b"ATW1\x08\0\0\0");
+        assert!(flash.contents()[slot(0, 1)..256].iter().all(|b| *b == 0xFF), "page 0 erased");
+        assert_eq!(loaded(&mut flash), (Some(std::vec![8]), Some(8)));
+    }
+
+    #[test]
+    fn a_flash_without_a_record_is_erased_before_the_first_save_unless_page_0_is_blank() {
+        let mut blank = Two::new();
+        assert_eq!(FlashStore::new(&mut blank, 40).unwrap().next_save_erases(), Ok(false));
+        for dirty in [0, 255, 256, 511] {
+            let mut flash = Two::new();
+            flash.contents_mut()[dirty] = 0x7F;
+            let mut store = FlashStore::new(&mut flash, 40).unwrap();
+            assert_eq!(store.next_save_erases(), Ok(dirty < 256), "byte {dirty} written");
+            store.save(&[3; 10]).unwrap();
+            assert_eq!(loaded(&mut flash), (Some(std::vec![3; 10]), Some(1)), "byte {dirty} written");
+        }
+    }
+
+    #[test]
+    fn the_sequence_number_never_wraps() {
+        let mut flash = Two::new();
+        craft(&mut flash, slot(0, 0), u32::MAX, &[1, 2]);
+        let mut store = FlashStore::new(&mut flash, 40).unwrap();
+        assert_eq!(store.next_save_erases(), Err(FlashStoreError::Exhausted));
+        assert_eq!(store.save(&[3]), Err(FlashStoreError::Exhausted));
+        assert_eq!(loaded(&mut flash), (Some(std::vec![1, 2]), Some(u32::MAX)));
+    }
+
+    #[test]
+    fn an_image_up_to_max_len_is_stored_and_a_buffer_must_hold_it() {
+        let mut flash = Two::new();
+        let mut store = FlashStore::new(&mut flash, 40).unwrap();
+        assert_eq!(store.save(&[5; 41]), Err(FlashStoreError::TooLarge));
+        assert_eq!(store.newest_sequence(), Ok(None));
+        store.save(&[5; 40]).unwrap();
+        assert_eq!(store.load(&mut [0; 39]), Err(FlashStoreError::TooLarge));
+        let mut buf = [0xEEu8; 64];
+        assert_eq!(store.load(&mut buf), Ok(Some(40)));
+        assert_eq!((&buf[..40], &buf[40..]), (&[5; 40][..], &[0xEE; 24][..]));
+    }
+
+    #[test]
+    fn a_save_that_does_not_read_back_as_written_fails() {
+        let mut flash = Two::new();
+        flash.set_garbage_reads(true);
+        assert_eq!(FlashStore::new(&mut flash, 40).unwrap().save(&[1; 12]), Err(FlashStoreError::Corrupted));
+    }
+
+    #[test]
+    fn wider_words_pad_every_field_and_keep_the_image_exact() {
+        let mut flash = SimFlash::<2048, 8, 512>::new();
+        let mut store = FlashStore::new(&mut flash, 13).unwrap();
+        assert_eq!((store.pages(), store.slots_per_page(), store.page_bytes()), (4, 12, 512));
+        store.save(&[0xA1; 13]).unwrap();
+        store.save(&[0xB2; 9]).unwrap();
+        let mut buf = [0u8; 13];
+        assert_eq!(store.load(&mut buf), Ok(Some(9)));
+        assert_eq!(&buf[..9], &[0xB2; 9]);
+        let c = *flash.contents();
+        // Slots of 16 (header) + 8 (commit word) + 16 (image) bytes.
+        assert_eq!((&c[16..20], &c[20..24]), (&COMMIT[..], &[0xFF; 4][..]));
+        assert_eq!((&c[24..37], &c[37..40]), (&[0xA1; 13][..], &[0xFF; 3][..]));
+        assert_eq!(&c[40..44], b"ATW1");
+    }
+
+    #[test]
+    fn the_store_hands_out_and_back_the_flash_it_was_given() {
+        let mut store = FlashStore::new(Two::new(), 40).unwrap();
+        store.save(&[4; 4]).unwrap();
+        store.flash_mut().contents_mut()[slot(0, 0) + 20] = 0; // the image changed under the CRC
+        let mut buf = [0u8; 40];
+        assert_eq!(store.load(&mut buf), Ok(None));
+        let flash = store.release();
+        assert_eq!((&flash.contents()[..4], flash.contents()[20]), (&b"ATW1"[..], 0));
+    }
+
+    #[test]
+    fn errors_say_what_went_wrong_and_map_to_their_kind() {
+        use std::string::ToString;
+        let layout = [
+            (
+                LayoutError::UnsupportedGeometry,
+                "unsupported flash geometry (read/write size over 32 B or not a power of two)",
+            ),
+            (LayoutError::TooSmall, "flash too small for two pages of one record each"),
+        ];
+        for (error, text) in layout {
+            assert_eq!(error.to_string(), text);
+        }
+        let store = [
+            (FlashStoreError::Flash(SimFlashError::PowerOff), "flash error: PowerOff", ErrorKind::Hardware),
+            (
+                FlashStoreError::TooLarge,
+                "image larger than the store's records, or buffer too short",
+                ErrorKind::TooLarge,
+            ),
+            (
+                FlashStoreError::Corrupted,
+                "record read back differently from what was written",
+                ErrorKind::Corrupted,
+            ),
+            (FlashStoreError::Exhausted, "sequence numbers exhausted", ErrorKind::Other),
+        ];
+        for (error, text, kind) in store {
+            assert_eq!((error.to_string().as_str(), error.kind()), (text, kind));
+        }
+        let region = [
+            (RegionError::NotAligned, NorFlashErrorKind::NotAligned),
+            (RegionError::OutOfBounds, NorFlashErrorKind::OutOfBounds),
+            (RegionError::Flash(SimFlashError::NotAligned), NorFlashErrorKind::NotAligned),
+            (RegionError::Flash(SimFlashError::NotErased), NorFlashErrorKind::Other),
+        ];
+        for (error, kind) in region {
+            assert_eq!(error.kind(), kind, "{error:?}");
+        }
+    }
+
+    #[test]
+    fn a_region_is_the_flash_shifted_by_its_start() {
+        let mut chip = SimFlash::<4096, 4, 1024>::new();
+        chip.contents_mut()[2048..3072].fill(0);
+        let mut r = FlashRegion::new(&mut chip, 1024, 2048).unwrap();
+        assert_eq!(r.capacity(), 2048);
+        r.write(4, &[1, 2, 3, 4]).unwrap();
+        let mut word = [0u8; 4];
+        r.read(4, &mut word).unwrap();
+        assert_eq!(word, [1, 2, 3, 4]);
+        r.erase(1024, 2048).unwrap();
+        let chip = r.release();
+        assert_eq!(
+            &chip.contents()[1024..1036],
+            &[0xFF, 0xFF, 0xFF, 0xFF, 1, 2, 3, 4, 0xFF, 0xFF, 0xFF, 0xFF]
+        );
+        assert!(chip.contents()[2048..3072].iter().all(|b| *b == 0xFF), "the region's second unit erased");
     }
 
     #[test]
