@@ -923,6 +923,42 @@ mod tests {
     }
 
     #[test]
+    fn learn_reports_the_guard_of_each_loop_that_fails_it() {
+        let mut c = TestController::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let r = c.tick(&x0(), 0.0);
+        let inputs = good(plant_step(&x0(), r.command[0]), 0.0);
+        let obs = c.observe(&inputs);
+        // A control entry of zero fails the guard (H_cc > 1e-8): that loop's greedy gain is
+        // undefined, and its flag is raised whatever the other loop does.
+        let tracker_blind = |c: &mut TestController<f64>| {
+            let mut h = *c.tracker.pair.critic().matrix();
+            h[(3, 3)] = 0.0;
+            c.tracker.pair.set_weights(h, *c.tracker.pair.actor().gain());
+        };
+        let optimizer_blind = |c: &mut TestController<f64>| {
+            let mut h = *c.optimizer.pair.critic().matrix();
+            h[(2, 2)] = 0.0;
+            c.optimizer.pair.set_weights(h, *c.optimizer.pair.actor().gain());
+        };
+        let (tracker, optimizer) = (Status::TRACKER_GUARD, Status::OPTIMIZER_GUARD);
+        for (blind_tracker, blind_optimizer) in [(true, false), (false, true), (true, true), (false, false)] {
+            let mut c = c.clone();
+            if blind_tracker {
+                tracker_blind(&mut c);
+            }
+            if blind_optimizer {
+                optimizer_blind(&mut c);
+            }
+            let status = c.learn(&inputs, &obs).status;
+            let guards = Status::from_bits(status.bits() & (tracker | optimizer).bits());
+            let mut expected = Status::NONE;
+            expected.set_if(tracker, blind_tracker);
+            expected.set_if(optimizer, blind_optimizer);
+            assert_eq!(guards, expected, "tracker {blind_tracker}, optimizer {blind_optimizer}: {status:?}");
+        }
+    }
+
+    #[test]
     fn act_requests_each_loops_law_and_nothing_from_a_loop_left_out() {
         let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(0.5, 0.25, 0.0);
@@ -964,6 +1000,46 @@ mod tests {
         c.run.safe.fault_ticks = 0;
         let p = c.protect(&good(x0(), 0.0), &parts(f64::NAN, 1.0));
         assert_eq!((p.command[0], p.status), (0.75, Status::COMMAND_FAULT | Status::HOLDING));
+    }
+
+    #[test]
+    fn a_bad_sample_with_a_non_finite_request_is_one_fault_held_like_any_other() {
+        let mut c = holding(2, 0.0625);
+        c.run.safe.held = parts(0.25, 0.5);
+        let bad = Inputs { ok: false, ..good(x0(), 0.0) };
+        for request in [parts(f64::NAN, 1.0), parts(1.0, f64::INFINITY)] {
+            let p = c.protect(&bad, &request);
+            // The input fault is the sample's (sanitize reports it); the command is held.
+            assert_eq!((p.command[0], p.status, p.latched.fault), (0.75, Status::HOLDING, true));
+        }
+    }
+
+    #[test]
+    fn the_next_transition_is_learned_from_after_a_good_tick_unless_it_was_limited_under_freeze() {
+        // Limits of +-2: a request of U + C = 1.5 passes, 4 saturates.
+        for (policy, request, saturates, learnable) in [
+            (LimitedLearning::Freeze, parts(0.5, 1.0), false, true),
+            (LimitedLearning::Freeze, parts(1.0, 3.0), true, false),
+            (LimitedLearning::LearnApplied, parts(0.5, 1.0), false, true),
+            (LimitedLearning::LearnApplied, parts(1.0, 3.0), true, true),
+        ] {
+            let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
+            config.actuator.limits = limited(-2.0, 2.0);
+            config.actuator.limited_learning = policy;
+            let mut c = TestController::try_new(config).unwrap();
+            let what = format!("{policy:?}, saturated {saturates}");
+            let inputs = good(x0(), 0.25);
+            let obs = c.observe(&inputs);
+            let p = c.protect(&inputs, &request);
+            assert_eq!(p.shaping.contains(Status::SATURATED), saturates, "{what}");
+            c.remember(&inputs, &obs, &request, &p);
+            assert_eq!((c.run.memory_valid, c.run.transition_valid), (true, learnable), "{what}");
+            // After a faulty tick, never.
+            let bad = Inputs { ok: false, ..inputs };
+            let p = c.protect(&bad, &request);
+            c.remember(&bad, &obs, &request, &p);
+            assert_eq!((c.run.memory_valid, c.run.transition_valid), (false, false), "{what}");
+        }
     }
 
     #[test]

@@ -855,6 +855,60 @@ mod tests {
     }
 
     #[test]
+    fn the_guard_is_strict_and_a_guarded_gain_stays_finite() {
+        let guard = 1e-8;
+        let with_control_entry = |cc: f64| {
+            QuadraticCritic::new(nalgebra::Matrix3::new(1.0, 0.0, 2.0, 0.0, 1.0, -4.0, 2.0, -4.0, cc))
+        };
+        assert!(!with_control_entry(guard).control_block_ok::<2, 1>(guard), "H_cc = guard fails");
+        assert!(with_control_entry(2.0 * guard).control_block_ok::<2, 1>(guard));
+        for cc in [0.0, -1.0, guard] {
+            let (g, ok) = with_control_entry(cc).greedy_gain::<2, 1>(guard);
+            assert!(!ok & g.iter().all(|v| v.is_finite()), "H_cc = {cc}: {g}");
+        }
+    }
+
+    #[test]
+    fn greedy_gain_of_two_controls_by_hand() {
+        // S = 2, M = 2: H_cc = diag(2, 4), H_cs = [[2, -4], [4, 8]], so
+        // G = -H_cc^-1 H_cs = -[[1, -2], [1, 2]].
+        let h = nalgebra::Matrix4::new(
+            1.0, 0.0, 2.0, 4.0, //
+            0.0, 1.0, -4.0, 8.0, //
+            2.0, -4.0, 2.0, 0.0, //
+            4.0, 8.0, 0.0, 4.0,
+        );
+        let (g, ok) = QuadraticCritic::new(h).greedy_gain::<2, 2>(1e-8);
+        assert!(ok);
+        assert_eq!(g, nalgebra::Matrix2::new(-1.0, 2.0, -1.0, -2.0));
+        assert!(QuadraticCritic::new(h).control_block_ok::<2, 2>(1e-8));
+        // A singular control block fails the guard.
+        let mut singular = h;
+        singular[(3, 3)] = 0.0;
+        assert!(!QuadraticCritic::new(singular).control_block_ok::<2, 2>(1e-8));
+    }
+
+    #[test]
+    fn the_update_state_checks_visit_every_entry() {
+        let finite = SMatrix::<f64, 3, 3>::identity();
+        assert!(Rls::<3>::state_finite(&finite) & !Rls::<3>::state_nar(&finite));
+        for (i, bad) in [(0, f64::NAN), (4, f64::INFINITY), (8, f64::NEG_INFINITY)] {
+            let mut p = finite;
+            p[i] = bad;
+            assert!(!Rls::<3>::state_finite(&p), "entry {i} = {bad}");
+        }
+        assert!(Gradient::state_finite::<f64>(&()) & !Gradient::state_nar::<f64>(&()));
+        use crate::fixed_point::Fix64;
+        let fix = SMatrix::<Fix64, 3, 3>::identity();
+        assert!(Rls::<3>::state_finite(&fix) & !Rls::<3>::state_nar(&fix));
+        for nars in [1, 2, 3, 9] {
+            let mut p = fix;
+            p.iter_mut().take(nars).for_each(|x| *x = Fix64::NAR);
+            assert!(Rls::<3>::state_nar(&p) & !Rls::<3>::state_finite(&p), "{nars} NaR entries");
+        }
+    }
+
+    #[test]
     fn rls_step_by_arrays() {
         // D = 2 (W = 3), P = diag(2, 1, 0.5), H = [[2, 0.5], [0.5, 1]], z = [1, 2], z' = [0.5, 1],
         // gamma = 1, lambda = 0.9, cost 1: phi = [0.75, 3, 3] (as in the Algorithm 2 test).
