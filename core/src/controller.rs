@@ -959,6 +959,46 @@ mod tests {
     }
 
     #[test]
+    fn learn_reports_a_nar_of_either_loop_or_of_both() {
+        use crate::fixed_point::Fix64;
+        let fix = Fix64::from_f64;
+        let mut c =
+            TestController::<Fix64>::try_new(robust(Mode::TrackerAndOptimizer, Algorithm::Modified)).unwrap();
+        let x = x0().map(fix);
+        let r = c.tick(&x, fix(0.0));
+        let inputs = Inputs {
+            x: plant_step(&x0(), r.command[0].to_f64()).map(fix),
+            reference: fix(0.0),
+            ok: true,
+            rates_ok: true,
+            rates: RateScale::nominal(),
+            status: Status::NONE,
+        };
+        let obs = c.observe(&inputs);
+        assert!(!c.clone().learn(&inputs, &obs).status.contains(Status::FIXED_NAR));
+        // A NaR weight makes that loop's step a NaR (refused, and reported): by one loop, the
+        // other or both, the tick reports it.
+        for (tracker_nar, optimizer_nar) in [(true, false), (false, true), (true, true)] {
+            let mut c = c.clone();
+            if tracker_nar {
+                let mut h = *c.tracker.pair.critic().matrix();
+                h[(0, 0)] = Fix64::NAR;
+                c.tracker.pair.set_weights(h, *c.tracker.pair.actor().gain());
+            }
+            if optimizer_nar {
+                let mut h = *c.optimizer.pair.critic().matrix();
+                h[(0, 0)] = Fix64::NAR;
+                c.optimizer.pair.set_weights(h, *c.optimizer.pair.actor().gain());
+            }
+            let status = c.learn(&inputs, &obs).status;
+            assert!(
+                status.contains(Status::FIXED_NAR),
+                "tracker {tracker_nar}, optimizer {optimizer_nar}: {status:?}"
+            );
+        }
+    }
+
+    #[test]
     fn act_requests_each_loops_law_and_nothing_from_a_loop_left_out() {
         let mut config = robust::<f64>(Mode::TrackerAndOptimizer, Algorithm::Modified);
         config.tracker.initial_gain = SMatrix::<f64, 1, 3>::new(0.5, 0.25, 0.0);
