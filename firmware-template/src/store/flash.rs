@@ -816,6 +816,28 @@ mod tests {
     }
 
     #[test]
+    fn the_widest_words_supported_make_a_header_and_a_commit_word_of_one_word_each() {
+        // 32-byte words (the widest a store takes): 32 + 32 + 64 bytes a slot.
+        let mut flash = SimFlash::<4096, 32, 1024>::new();
+        let mut store = FlashStore::new(&mut flash, 40).unwrap();
+        assert_eq!((store.pages(), store.slots_per_page(), store.page_bytes()), (4, 8, 1024));
+        store.save(&[0xC3; 40]).unwrap();
+        store.save(&[0xD4; 33]).unwrap();
+        let mut buf = [0u8; 40];
+        assert_eq!(store.load(&mut buf), Ok(Some(33)));
+        assert_eq!(&buf[..33], &[0xD4; 33]);
+        let c = *flash.contents();
+        assert_eq!(
+            (&c[..4], &c[16..32], &c[32..36], &c[36..64]),
+            (&b"ATW1"[..], &[0xFF; 16][..], &COMMIT[..], &[0xFF; 28][..])
+        );
+        assert_eq!(
+            (&c[64..104], &c[104..128], &c[128..132]),
+            (&[0xC3; 40][..], &[0xFF; 24][..], &b"ATW1"[..])
+        );
+    }
+
+    #[test]
     fn the_store_hands_out_and_back_the_flash_it_was_given() {
         let mut store = FlashStore::new(Two::new(), 40).unwrap();
         store.save(&[4; 4]).unwrap();
