@@ -128,6 +128,32 @@ mod tests {
     }
 
     #[test]
+    fn the_flags_of_the_module_docs_block_a_save_and_no_other() {
+        // The table of the module docs, flag by flag (not through `BLOCKING` itself).
+        let documented = [
+            Status::MEASUREMENT_FAULT,
+            Status::REFERENCE_FAULT,
+            Status::RATE_FAULT,
+            Status::COMMAND_FAULT,
+            Status::HOLDING,
+            Status::NEUTRAL,
+            Status::TRACKER_CRITIC_REJECTED,
+            Status::OPTIMIZER_CRITIC_REJECTED,
+            Status::TRACKER_ACTOR_REJECTED,
+            Status::OPTIMIZER_ACTOR_REJECTED,
+            Status::TRACKER_GUARD,
+            Status::OPTIMIZER_GUARD,
+            Status::TRACKER_COVARIANCE_RESET,
+            Status::OPTIMIZER_COVARIANCE_RESET,
+            Status::FIXED_NAR,
+        ];
+        for (flag, label) in Status::ALL {
+            let mut gate = SaveGate::new(SavePolicy::new(1, 1));
+            assert_eq!(gate.observe(*flag), !documented.contains(flag), "{label}");
+        }
+    }
+
+    #[test]
     fn a_blocked_offer_comes_as_soon_as_the_quiet_time_is_over() {
         let mut gate = SaveGate::new(SavePolicy::new(10, 5));
         for k in 1..=12u32 {
