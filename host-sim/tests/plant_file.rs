@@ -137,7 +137,7 @@ fn in_f32_the_learner_converges_where_it_can_resolve_and_adopts_nothing_where_it
 fn the_model_learner_converges_on_every_shipped_plant_in_f32_and_f64() {
     use host_sim::scenario::Precision;
     // `method = "model"`: the identified model's LQT gain. Measured: frozen / LQT - 1 within
-    // 2.6e-6 in both precisions (the wing, settled a little off the discounted optimum; the
+    // 2.5e-6 in both precisions (the wing, settled a little off the discounted optimum; the
     // others within 2.3e-7), converged by 2.0 (the wing) to 11.4 s, last steady-state errors at
     // most 8.8e-5 of the reference scale; held to about twice that.
     for name in ["dc-motor-speed", "mass-spring-damper", "aircraft-pitch", "wing"] {
