@@ -183,9 +183,10 @@ fn learner_minimum(verdicts: [f64; 5]) -> [(Path, f64); 7] {
 }
 
 /// Minimum shares of saturated ticks and of ticks with each window verdict, adopted, refused,
-/// reverted and excitation-low, about half of the measured f64 shares: 15.7, 0.080, 0.025, 0.012,
-/// 0.010 % (23.1, 0.061, 0.021, 0.008, 0.010 % before the window grew with the annealed horizon).
-const F64_VERDICTS: [f64; 5] = [0.078, 0.0004, 0.00012, 0.00006, 0.00005];
+/// reverted and excitation-low, about half of the measured f64 shares: 18.3, 0.080, 0.021, 0.018,
+/// 0.0031 % (15.7, 0.080, 0.025, 0.012, 0.010 % before a window held at a limit while its cost
+/// rose failed its gain: more trials reverted, fewer windows reach the excitation test).
+const F64_VERDICTS: [f64; 5] = [0.078, 0.0004, 0.0001, 0.00006, 0.000015];
 /// The same for f32, whose excitation floor (1e-6: below it f32 measures rounding noise) refuses
 /// the wing's windows (docs/REPRODUCTION.md): measured 0 saturated, 0 adopted, 270 refused,
 /// 0 reverted and 754 excitation-low ticks of 256 000. Until the window grew with the annealed
